@@ -1,0 +1,32 @@
+# The two commands of the README. Each creates .venv if missing and installs the project into it.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+OUT     ?= out/demo
+
+.PHONY: test demo lint bench clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --upgrade pip >/dev/null
+	$(BIN)/pip install -e '.[test]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/ruff check rpoemu tests bench examples
+	$(BIN)/pytest
+
+demo: $(STAMP)
+	$(BIN)/rpoemu validate base --plots $(OUT) --json-out $(OUT)/summary.json
+
+lint: $(STAMP)
+	$(BIN)/ruff check rpoemu tests bench examples
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_base_step.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

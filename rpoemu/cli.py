@@ -1,0 +1,88 @@
+"""Command line: ``rpoemu <command> ...``. Exit codes: 0 ok, 1 a check failed, 2 bad input."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from rpoemu import __version__
+from rpoemu.errors import InputError, RpoemuError
+from rpoemu.rig import default_rig_path, load_rig
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _cmd_validate_base(args: argparse.Namespace) -> int:
+    from rpoemu.validation.base_report import format_table, run_base_validation, write_plots
+
+    rig = load_rig(args.rig)
+    if not args.duration > 1.0:
+        raise InputError("--duration", "must be more than 1 s")
+    summary, free, runs = run_base_validation(rig, duration_s=args.duration)
+    if args.plots:
+        summary["plots"] = [str(p) for p in write_plots(Path(args.plots), free, runs)]
+    text = json.dumps(summary, indent=2)
+    if args.json_out:
+        Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json_out).write_text(text + "\n")
+    if args.json:
+        print(text)
+    else:
+        print(f"rpoemu validate base: rig {rig.rig.name!r}, {args.duration:g} s per scenario")
+        print(format_table(summary))
+        for p in summary.get("plots", []):
+            print(f"wrote {p}")
+        if args.json_out:
+            print(f"wrote {args.json_out}")
+    return EXIT_CHECK_FAILED if summary["failed"] else EXIT_OK
+
+
+def _cmd_rig_check(args: argparse.Namespace) -> int:
+    rig = load_rig(args.rig)
+    print(f"{args.rig}: rig {rig.rig.name!r} is valid"
+          + (" (controllers use their own [base_model])" if rig.base_model else ""))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rpoemu", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    rig = sub.add_parser("rig", help="rig configuration tools")
+    rig_sub = rig.add_subparsers(dest="rig_command", required=True)
+    check = rig_sub.add_parser("check", help="validate a rig TOML file (exit 2 if invalid)")
+    check.add_argument("rig", help="rig TOML file")
+    check.set_defaults(func=_cmd_rig_check)
+
+    val = sub.add_parser("validate", help="validation scenarios of the paper")
+    val_sub = val.add_subparsers(dest="what", required=True)
+    base = val_sub.add_parser(
+        "base", help="paper §2.4: free-motion energy/constraints and dynamic vs kinematic "
+                     "tracking (exit 1 if a target is missed)")
+    base.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    base.add_argument("--duration", type=float, default=10.0,
+                      help="seconds per scenario (default 10)")
+    base.add_argument("--json", action="store_true", help="print one JSON object")
+    base.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
+    base.add_argument("--plots", metavar="DIR", help="write Figs 4-9 as PNG files into DIR")
+    base.set_defaults(func=_cmd_validate_base)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as err:
+        print(f"rpoemu: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RpoemuError as err:
+        print(f"rpoemu: error: {err}", file=sys.stderr)
+        return EXIT_CHECK_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""One error tree for rpoemu.
+
+::
+
+    RpoemuError
+     +-- ConfigError          a rig or session file is malformed (file, key, line, reason)
+     +-- TrajectoryError      a trajectory file is malformed (file, line, field, reason)
+     +-- ModelError           a model cannot be evaluated (singular mass matrix, bad state)
+     +-- BackendError
+     |    +-- BackendNotAvailableError (also NotImplementedError)
+     |    +-- BackendInitError
+     |    +-- BackendOperationError
+     +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
+
+The CLI maps ConfigError and TrajectoryError to exit code 2 (bad input). Foreign exceptions
+are re-raised ``from`` the original so the cause stays visible.
+"""
+
+from __future__ import annotations
+
+
+class RpoemuError(Exception):
+    """Base of every error rpoemu raises on purpose."""
+
+
+class InputError(RpoemuError):
+    """A user-supplied file is malformed; carries where and why.
+
+    :param path: the file
+    :param reason: what is wrong, in words
+    :param key: dotted key or field name, if one applies
+    :param line: 1-based line number, if known
+    """
+
+    def __init__(self, path: str, reason: str, *, key: str | None = None,
+                 line: int | None = None) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.key = key
+        self.line = line
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        where = self.path if self.line is None else f"{self.path}:{self.line}"
+        field = f" `{self.key}`" if self.key else ""
+        return f"{where}:{field} {self.reason}"
+
+
+class ConfigError(InputError):
+    """A rig or session configuration file is malformed or non-physical."""
+
+
+class TrajectoryError(InputError):
+    """A trajectory file is malformed."""
+
+
+class ModelError(RpoemuError):
+    """A dynamic model could not be evaluated at the given state."""
+
+
+class BackendError(RpoemuError):
+    """Base of backend failures."""
+
+
+class BackendNotAvailableError(BackendError, NotImplementedError):
+    """The requested backend name is not registered or cannot be imported."""
+
+
+class BackendInitError(BackendError):
+    """A backend failed to start."""
+
+
+class BackendOperationError(BackendError):
+    """A running backend failed."""
+
+
+class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)
+    """Motion was stopped by a watchdog, an e-stop or a fault."""

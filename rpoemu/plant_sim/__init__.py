@@ -1,0 +1,1 @@
+"""Simulated plant: integrates the rig model and emulates the SmartMotor firmware."""

@@ -1,0 +1,286 @@
+"""Rig configuration: one TOML format, loaded into typed, validated structures.
+
+Every field carries its SI unit in its name. Loading rejects unknown keys, wrong types,
+missing values and non-physical values with a :class:`~rpoemu.errors.ConfigError` that names
+the file, the dotted key, the line (when it can be found) and the reason.
+
+The controllers' model of the base is read separately from the plant's (``[base_model]``,
+same schema as ``[base]``); when absent, the controllers use the plant's values.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated
+
+import msgspec
+
+from rpoemu.errors import ConfigError
+
+Positive = Annotated[float, msgspec.Meta(gt=0)]
+NonNegative = Annotated[float, msgspec.Meta(ge=0)]
+PositiveInt = Annotated[int, msgspec.Meta(gt=0)]
+Vec3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+Gains3 = Annotated[list[Annotated[float, msgspec.Meta(ge=0)]], msgspec.Meta(min_length=3,
+                                                                            max_length=3)]
+
+
+class _Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Base for config tables: unknown keys are errors."""
+
+
+class Geometry(_Strict):
+    """Base geometry in the paper's symbols (§2.1, Fig. 3)."""
+
+    R_m: Positive
+    """Base centre of mass to pivot distance R (Eq. 1)."""
+    rho_m: Positive
+    """Pivot to wheel-axle centre along c1, rho (Eq. 6). Yu's d."""
+    d_m: Positive
+    """Axle centre to each wheel along c2, d (Eqs. 7-8). Yu's b/2."""
+    R_w_m: Positive
+    """Wheel radius R_w (Eqs. 13-14)."""
+    phi_deg: Vec3
+    """Pivot angles phi_i from b1 (Eq. 1)."""
+
+
+class Inertia(_Strict):
+    """Masses and inertias of the 16 bodies: base, 3 castors, 6 shafts, 6 wheels."""
+
+    base_mass_kg: Positive
+    base_yaw_inertia_kgm2: Positive
+    castor_mass_kg: Positive
+    castor_yaw_inertia_kgm2: Positive
+    castor_com_behind_pivot_m: NonNegative
+    """Castor body centre of mass, measured from the pivot along -c1."""
+    shaft_mass_kg: Positive
+    shaft_spin_inertia_kgm2: Positive
+    shaft_transverse_inertia_kgm2: Positive
+    shaft_lateral_offset_m: NonNegative
+    """Shaft centre of mass from the axle centre along +-c2."""
+    wheel_mass_kg: Positive
+    wheel_spin_inertia_kgm2: Positive
+    wheel_transverse_inertia_kgm2: Positive
+
+
+class VelocityPid(_Strict):
+    """The SmartMotor's own servo (position-error PID, MV mode), in SI at the motor shaft."""
+
+    kp_V_per_rad: NonNegative
+    ki_V_per_rad_s: NonNegative
+    kd_V_s_per_rad: NonNegative
+    kv_ff_V_s_per_rad: NonNegative
+    """Velocity feed-forward (KV)."""
+    integral_limit_V: NonNegative
+    """Anti-windup clamp on the integral contribution (KL)."""
+
+
+class Motor(_Strict):
+    """Animatics SmartMotor SM2315DT with its gearhead."""
+
+    torque_constant_Nm_per_A: Positive
+    back_emf_V_s_per_rad: Positive
+    winding_resistance_ohm: Positive
+    continuous_current_A: Positive
+    peak_current_A: Positive
+    """Drive current limit (AMPS at its maximum)."""
+    supply_voltage_V: Positive
+    gear_ratio: Positive
+    """Motor turns per wheel turn."""
+    rotor_inertia_kgm2: Positive
+    pwm_full_scale_counts: PositiveInt
+    """MT command T = +-counts is +-100 % PWM of the supply: the voltage quantum is V/counts."""
+    servo_rate_Hz: Positive
+    """Rate of the motor's own PID (PID2 = 8 kHz by default)."""
+    velocity_pid: VelocityPid
+
+
+class Friction(_Strict):
+    """Disturbances of §3.2: bearing friction Eq. 41 and scrubbing torque Eq. 42."""
+
+    enabled: bool
+    wheel_bearing_c_f_Nms_per_rad: NonNegative
+    pivot_bearing_c_f_Nms_per_rad: NonNegative
+    scrub_k_Nm_per_m: float
+    """Slope k of M_s = k r + b; usually negative (less scrubbing at a larger radius)."""
+    scrub_b_Nm: NonNegative
+    scrub_radius_cutoff_m: Positive
+    sign_smoothing_rad_s: Positive
+    """tanh(Omega/eps) replaces sign(Omega) so the model stays smooth near rest."""
+
+
+class BaseParams(_Strict):
+    """Everything the base model needs: geometry, bodies, motors, friction."""
+
+    geometry: Geometry
+    inertia: Inertia
+    motor: Motor
+    friction: Friction
+
+
+class DynamicGains(_Strict):
+    """Eq. 25 gains, per output [x, y, psi]."""
+
+    K1_per_s2: Gains3
+    K2_per_s: Gains3
+    K3_per_s3: Gains3
+
+
+class KinematicGains(_Strict):
+    """Kinematic law V_c = Ydot_r - K (Y - Y_r), per output [x, y, psi]."""
+
+    K_per_s: Gains3
+
+
+class BaseController(_Strict):
+    rate_Hz: Positive
+    dynamic: DynamicGains
+    kinematic: KinematicGains
+
+
+class Simulation(_Strict):
+    plant_rate_Hz: Positive
+    """Integration rate of the plant (a multiple of the control rate)."""
+    baumgarte_alpha_per_s: NonNegative
+    """Velocity-level constraint stabilisation of the full form (ref [11])."""
+
+
+class RigInfo(_Strict):
+    name: Annotated[str, msgspec.Meta(pattern=r"^[a-z0-9][a-z0-9_-]*$")]
+    description: str = ""
+
+
+class RigConfig(_Strict):
+    rig: RigInfo
+    base: BaseParams
+    base_controller: BaseController
+    simulation: Simulation
+    base_model: BaseParams | None = None
+    """The controllers' model of the base; the plant's values when absent."""
+
+    @property
+    def controller_base_model(self) -> BaseParams:
+        """Model parameters the controllers use (deliberately separate from the plant's)."""
+        return self.base_model if self.base_model is not None else self.base
+
+
+_AT_RE = re.compile(r"^(?P<reason>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
+
+
+def _dotted(path: str) -> str:
+    """Convert msgspec's ``.a.b[2]`` location to ``a.b[2]``."""
+    return path.lstrip(".")
+
+
+def _find_line(text: str, key: str) -> int | None:
+    """Best-effort line of a dotted key in a TOML text (table header, then the key)."""
+    parts = [p for p in re.split(r"\.|\[\d+\]", key) if p]
+    if not parts:
+        return None
+    lines = text.splitlines()
+    table: list[str] = []
+    best: int | None = None
+    for number, raw in enumerate(lines, start=1):
+        line = raw.split("#", 1)[0].strip()
+        header = re.match(r"^\[+\s*([^\]]+?)\s*\]+$", line)
+        if header:
+            table = header.group(1).split(".")
+            if table == parts:
+                best = number
+            continue
+        assign = re.match(r"^([A-Za-z0-9_\-\.\"]+)\s*=", line)
+        if assign:
+            full = table + assign.group(1).strip('"').split(".")
+            if full == parts:
+                return number
+            if best is None and full == parts[: len(full)]:
+                best = number
+    return best
+
+
+def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
+    """Checks beyond single-field bounds; returns (key, reason) pairs."""
+    problems: list[tuple[str, str]] = []
+    tables = [("base", cfg.base)]
+    if cfg.base_model is not None:
+        tables.append(("base_model", cfg.base_model))
+    for name, base in tables:
+        phi = base.geometry.phi_deg
+        for i, a in enumerate(phi):
+            if not math.isfinite(a):
+                problems.append((f"{name}.geometry.phi_deg[{i}]", "must be finite"))
+        if len({round(a % 360.0, 9) for a in phi}) < 3:
+            problems.append((f"{name}.geometry.phi_deg", "pivot angles must be distinct"))
+        m = base.motor
+        if m.continuous_current_A > m.peak_current_A:
+            problems.append((f"{name}.motor.continuous_current_A",
+                             "must not exceed peak_current_A"))
+        if base.inertia.castor_com_behind_pivot_m > 2 * base.geometry.rho_m + 1.0:
+            problems.append((f"{name}.inertia.castor_com_behind_pivot_m",
+                             "implausibly far behind the pivot"))
+    ratio = cfg.simulation.plant_rate_Hz / cfg.base_controller.rate_Hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        problems.append(("simulation.plant_rate_Hz",
+                         "must be an integer multiple of base_controller.rate_Hz"))
+    for name, base in tables:
+        sr = base.motor.servo_rate_Hz / cfg.simulation.plant_rate_Hz
+        if abs(sr - round(sr)) > 1e-9 and abs(1 / sr - round(1 / sr)) > 1e-9:
+            problems.append((f"{name}.motor.servo_rate_Hz",
+                             "must divide or be a multiple of simulation.plant_rate_Hz"))
+    return problems
+
+
+def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
+    """Parse and validate a rig TOML text.
+
+    :raises ~rpoemu.errors.ConfigError: on any syntax, schema or physical error
+    """
+    path = str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        m = re.search(r"line (\d+)", str(err))
+        raise ConfigError(path, f"TOML syntax error: {err}",
+                          line=int(m.group(1)) if m else None) from err
+    try:
+        cfg = msgspec.convert(raw, RigConfig, strict=True)
+    except msgspec.ValidationError as err:
+        m = _AT_RE.match(str(err))
+        reason = m.group("reason") if m else str(err)
+        key = _dotted(m.group("path") or "") if m else ""
+        unknown = re.match(r"Object contains unknown field `([^`]+)`", reason)
+        missing = re.match(r"Object missing required field `([^`]+)`", reason)
+        if unknown:
+            key = f"{key}.{unknown.group(1)}" if key else unknown.group(1)
+            reason = "unknown key"
+        elif missing:
+            key = f"{key}.{missing.group(1)}" if key else missing.group(1)
+            reason = "missing value"
+        raise ConfigError(path, reason, key=key or None, line=_find_line(text, key)) from err
+    problems = _physical_checks(cfg)
+    if problems:
+        key, reason = problems[0]
+        raise ConfigError(path, reason, key=key, line=_find_line(text, key))
+    return cfg
+
+
+def load_rig(path: str | Path) -> RigConfig:
+    """Load and validate a rig TOML file.
+
+    :raises ~rpoemu.errors.ConfigError: if the file is missing, unreadable or invalid
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(str(p), f"cannot read: {err.strerror}") from err
+    return parse_rig(text, p)
+
+
+def default_rig_path() -> Path:
+    """The example rig shipped with the repository (``examples/rig.toml``)."""
+    here = Path(__file__).resolve().parent.parent / "examples" / "rig.toml"
+    return here

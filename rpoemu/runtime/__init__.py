@@ -1,0 +1,1 @@
+"""Runtime: controllers and (later) the session, bus and recorder."""
