@@ -176,28 +176,27 @@ def _dotted(path: str) -> str:
 
 
 def _find_line(text: str, key: str) -> int | None:
-    """Best-effort line of a dotted key in a TOML text (table header, then the key)."""
+    """Best-effort line of a dotted key in a TOML text.
+
+    The key's own assignment if present, else the header of the deepest table that holds it
+    (for a missing key: the table it is missing from).
+    """
     parts = [p for p in re.split(r"\.|\[\d+\]", key) if p]
     if not parts:
         return None
-    lines = text.splitlines()
     table: list[str] = []
-    best: int | None = None
-    for number, raw in enumerate(lines, start=1):
+    best_len, best = 0, None
+    for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
         header = re.match(r"^\[+\s*([^\]]+?)\s*\]+$", line)
         if header:
-            table = header.group(1).split(".")
-            if table == parts:
-                best = number
+            table = [t.strip() for t in header.group(1).split(".")]
+            if len(table) > best_len and parts[: len(table)] == table:
+                best_len, best = len(table), number
             continue
         assign = re.match(r"^([A-Za-z0-9_\-\.\"]+)\s*=", line)
-        if assign:
-            full = table + assign.group(1).strip('"').split(".")
-            if full == parts:
-                return number
-            if best is None and full == parts[: len(full)]:
-                best = number
+        if assign and table + assign.group(1).strip('"').split(".") == parts:
+            return number
     return best
 
 

@@ -1,0 +1,33 @@
+"""Shared fixtures: the example rig, its packed parameters, seeded random states."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rpoemu.model.params import PackedBase, pack_base
+from rpoemu.rig import RigConfig, load_rig
+
+REPO = Path(__file__).resolve().parent.parent
+EXAMPLE_RIG = REPO / "examples" / "rig.toml"
+
+
+@pytest.fixture(scope="session")
+def rig() -> RigConfig:
+    return load_rig(EXAMPLE_RIG)
+
+
+@pytest.fixture(scope="session")
+def packed(rig: RigConfig) -> PackedBase:
+    return pack_base(rig.base)
+
+
+def random_state(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random configuration q (angles anywhere) and base velocity v."""
+    rng = np.random.default_rng(seed)
+    q = np.concatenate([rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 4),
+                        rng.uniform(-50, 50, 6)])
+    v = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-1, 1, 1)])
+    return q, v

@@ -1,0 +1,65 @@
+"""CLI conventions: --help everywhere; validate base prints the issue's JSON keys."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rpoemu.cli import build_parser
+
+REQUIRED = ["energy_rel_drift_max", "no_side_slip_max", "rolling_max"]
+PER_CONTROLLER = ["pos_err_rms_m", "pos_err_max_m", "yaw_err_max_rad", "pos_err_ss_max_m",
+                  "yaw_err_ss_max_rad", "effort_As", "energy_J"]
+
+
+def _command_paths(parser: argparse.ArgumentParser, prefix=()):
+    yield prefix
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _command_paths(sub, (*prefix, name))
+
+
+@pytest.mark.parametrize("path", list(_command_paths(build_parser())),
+                         ids=lambda p: " ".join(p) or "rpoemu")
+def test_every_command_has_help(path):
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", *path, "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("usage: rpoemu")
+
+
+def test_validate_base_json_has_the_issue_keys(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "validate", "base", "--json",
+                        "--duration", "4", "--plots", str(tmp_path)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in REQUIRED:
+        assert isinstance(out[key], float)
+    for ctrl in ("dynamic", "kinematic"):
+        for key in PER_CONTROLLER:
+            assert isinstance(out[ctrl][key], float), (ctrl, key)
+    assert out["failed"] == []
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert names == ["fig4_energy.png", "fig5_no_side_slip.png", "fig6_rolling.png",
+                     "fig7_tracking_errors.png", "fig8_currents.png", "fig9_voltages.png"]
+    assert all(p.stat().st_size > 10_000 for p in tmp_path.glob("*.png"))
+
+
+def test_missed_target_exits_1(tmp_path):
+    """A controller that cannot reach the band (gains zero) fails the check, exit code 1."""
+    from tests.conftest import EXAMPLE_RIG
+
+    text = EXAMPLE_RIG.read_text().replace("K_per_s = [5.0, 5.0, 5.0]",
+                                           "K_per_s = [0.0, 0.0, 0.0]")
+    rig = tmp_path / "rig.toml"
+    rig.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "validate", "base", "--json",
+                        "--duration", "4", "--rig", str(rig)], capture_output=True, text=True)
+    assert r.returncode == 1, r.stderr
+    assert "kinematic.pos_err_ss_max_m" in json.loads(r.stdout)["failed"]

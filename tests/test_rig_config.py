@@ -1,0 +1,114 @@
+"""Rig TOML loading: every kind of bad value names the file, the key and the reason."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+import pytest
+
+from rpoemu.errors import ConfigError
+from rpoemu.rig import load_rig, parse_rig
+from tests.conftest import EXAMPLE_RIG
+
+TEXT = EXAMPLE_RIG.read_text()
+
+
+def _edit(old: str, new: str) -> str:
+    assert old in TEXT, old
+    return TEXT.replace(old, new, 1)
+
+
+def _line_of(text: str, fragment: str) -> int:
+    return next(n for n, line in enumerate(text.splitlines(), 1) if fragment in line)
+
+
+CASES = [
+    ("unknown key", _edit("R_m = 0.35", "R_m = 0.35\nR_meters = 0.35"),
+     "base.geometry.R_meters", "unknown key", "R_meters = 0.35"),
+    ("wrong type", _edit("base_mass_kg = 150.0", 'base_mass_kg = "heavy"'),
+     "base.inertia.base_mass_kg", "Expected `float`, got `str`", 'base_mass_kg = "heavy"'),
+    ("missing value", _edit("wheel_mass_kg = 0.6", ""),
+     "base.inertia.wheel_mass_kg", "missing value", "[base.inertia]"),
+    ("negative mass", _edit("castor_mass_kg = 3.0", "castor_mass_kg = -3.0"),
+     "base.inertia.castor_mass_kg", "Expected `float` > 0.0", "castor_mass_kg = -3.0"),
+    ("inertia not positive", _edit("base_yaw_inertia_kgm2 = 12.0", "base_yaw_inertia_kgm2 = 0.0"),
+     "base.inertia.base_yaw_inertia_kgm2", "> 0.0", "base_yaw_inertia_kgm2 = 0.0"),
+    ("integer where a float is meant is fine, a bool is not",
+     _edit("enabled = true", "enabled = 1"), "base.friction.enabled", "Expected `bool`",
+     "enabled = 1"),
+    ("gains need three values", _edit("K_per_s = [5.0, 5.0, 5.0]", "K_per_s = [5.0, 5.0]"),
+     "base_controller.kinematic.K_per_s", "length >= 3", "K_per_s = [5.0, 5.0]"),
+    ("non-physical: continuous above peak current",
+     _edit("continuous_current_A = 5.9", "continuous_current_A = 12.0"),
+     "base.motor.continuous_current_A", "must not exceed peak_current_A",
+     "continuous_current_A = 12.0"),
+    ("plant rate not a multiple of the control rate",
+     _edit("plant_rate_Hz = 8000.0", "plant_rate_Hz = 1500.0"),
+     "simulation.plant_rate_Hz", "integer multiple", "plant_rate_Hz = 1500.0"),
+    ("pivot angles must differ",
+     _edit("phi_deg = [0.0, 120.0, 240.0]", "phi_deg = [0.0, 0.0, 240.0]"),
+     "base.geometry.phi_deg", "distinct", "phi_deg = [0.0, 0.0, 240.0]"),
+]
+
+
+@pytest.mark.parametrize(("label", "text", "key", "reason", "line_fragment"), CASES,
+                         ids=[c[0] for c in CASES])
+def test_bad_value_names_file_key_line_and_reason(tmp_path, label, text, key, reason,
+                                                  line_fragment):
+    path = tmp_path / "rig.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_rig(path)
+    err = info.value
+    assert err.path == str(path)
+    assert err.key == key
+    assert reason in err.reason
+    assert err.line == _line_of(text, line_fragment)
+    assert str(err).startswith(f"{path}:{err.line}: `{key}`")
+
+
+def test_integers_are_accepted_for_floats():
+    assert parse_rig(_edit("R_m = 0.35", "R_m = 1")).base.geometry.R_m == 1.0
+
+
+def test_toml_syntax_error_gives_its_line(tmp_path):
+    text = _edit("rho_m = 0.05", "rho_m = = 0.05")
+    with pytest.raises(ConfigError) as info:
+        parse_rig(text, tmp_path / "x.toml")
+    assert info.value.line == _line_of(text, "rho_m = = 0.05")
+    assert "TOML syntax error" in info.value.reason
+
+
+def test_missing_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_rig(tmp_path / "nope.toml")
+
+
+def test_controller_model_is_read_separately():
+    rig = parse_rig(TEXT)
+    assert rig.base_model is None and rig.controller_base_model is rig.base
+    base_block = TEXT[TEXT.index("[base.geometry]"):TEXT.index("[base_controller]")]
+    model_block = re.sub(r"^\[base\.", "[base_model.", base_block, flags=re.M)
+    model_block = model_block.replace("base_mass_kg = 150.0", "base_mass_kg = 180.0")
+    rig2 = parse_rig(TEXT + "\n" + model_block)
+    assert rig2.base.inertia.base_mass_kg == 150.0
+    assert rig2.controller_base_model.inertia.base_mass_kg == 180.0
+
+
+def test_cli_exits_2_and_names_the_file_and_key(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(_edit("wheel_mass_kg = 0.6", "wheel_mass_kg = -0.6"))
+    for argv in (["rig", "check", str(path)], ["validate", "base", "--rig", str(path)]):
+        r = subprocess.run([sys.executable, "-m", "rpoemu.cli", *argv], capture_output=True,
+                           text=True)
+        assert r.returncode == 2, r.stderr
+        assert str(path) in r.stderr and "base.inertia.wheel_mass_kg" in r.stderr
+        assert r.stdout == ""
+
+
+def test_example_rig_is_valid_from_the_cli():
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "rig", "check", str(EXAMPLE_RIG)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "tamu-asoc" in r.stdout
