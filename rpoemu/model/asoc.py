@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# Packed geometry: GEO = [R, rho, d, R_w, phi_1, phi_2, phi_3]
-G_R, G_RHO, G_D, G_RW, G_PHI = 0, 1, 2, 3, 4
+# Packed geometry: GEO = [R, rho, d, R_w, phi_1..3, cos phi_1..3, sin phi_1..3]
+G_R, G_RHO, G_D, G_RW, G_PHI, G_CPHI, G_SPHI = 0, 1, 2, 3, 4, 7, 10
 # Packed inertia: INERT = [m_base, I_base_yaw, I_castor_assembly_yaw, I_wheel_spin_eff]
 I_MB, I_IB, I_IYAW, I_ISPIN = 0, 1, 2, 3
 # Castor-attached points: PTS[k] = [a_m, s_m, mass_kg]
@@ -32,24 +32,32 @@ NQ, NV, NC, NU = 12, 3, 9, 6
 
 
 @njit(cache=True)
-def _castor(q, geo, i):
-    """Trigonometry of castor i.
+def castor_trig(q, geo):
+    """Trigonometry of the three castors from 8 sin/cos, one row per castor.
 
-    Returns (sin beta, cos beta, sin gamma, cos gamma, sin(th-phi), cos(th-phi)) with
-    beta = psi + phi_i (pivot direction, Eq. 1) and gamma = psi + theta_i (castor heading, Eq. 4).
+    Row i = [sin beta, cos beta, sin gamma, cos gamma, sin(th-phi), cos(th-phi)] with
+    beta = psi + phi_i (pivot direction, Eq. 1) and gamma = psi + theta_i (castor heading,
+    Eq. 4); the sums come from angle-addition formulas on precomputed cos/sin phi_i.
     """
-    beta = q[2] + geo[G_PHI + i]
-    gam = q[2] + q[3 + i]
-    dth = q[3 + i] - geo[G_PHI + i]
-    return np.sin(beta), np.cos(beta), np.sin(gam), np.cos(gam), np.sin(dth), np.cos(dth)
+    T = np.empty((3, 6))
+    sp, cp = np.sin(q[2]), np.cos(q[2])
+    for i in range(3):
+        st, ct = np.sin(q[3 + i]), np.cos(q[3 + i])
+        cf, sf = geo[G_CPHI + i], geo[G_SPHI + i]
+        T[i, 0] = sp * cf + cp * sf
+        T[i, 1] = cp * cf - sp * sf
+        T[i, 2] = sp * ct + cp * st
+        T[i, 3] = cp * ct - sp * st
+        T[i, 4] = st * cf - ct * sf
+        T[i, 5] = ct * cf + st * sf
+    return T
 
 
 @njit(cache=True)
-def pivot_velocity(q, qd, geo, i):
+def pivot_velocity(T, qd, geo, i):
     """Eq. 1: inertial velocity of pivot i, v_p = v_b + BI [-psid R sin phi, psid R cos phi]."""
-    sb, cb = np.sin(q[2] + geo[G_PHI + i]), np.cos(q[2] + geo[G_PHI + i])
     R = geo[G_R]
-    return qd[0] - R * qd[2] * sb, qd[1] + R * qd[2] * cb
+    return qd[0] - R * qd[2] * T[i, 0], qd[1] + R * qd[2] * T[i, 1]
 
 
 @njit(cache=True)
@@ -58,11 +66,12 @@ def castor_velocities(q, qd, geo):
 
     omega_i is Eq. 5 (theta_i_dot + psi_dot); the wheel speeds use it as Eqs. 7-8 do.
     """
+    T = castor_trig(q, geo)
     out = np.empty((3, 5))
     d = geo[G_D]
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
-        vpx, vpy = pivot_velocity(q, qd, geo, i)
+        sg, cg = T[i, 2], T[i, 3]
+        vpx, vpy = pivot_velocity(T, qd, geo, i)
         vc1 = cg * vpx + sg * vpy           # Eq. 3-4: IC v_p
         vc2 = -sg * vpx + cg * vpy
         om = qd[3 + i] + qd[2]              # Eq. 5
@@ -77,10 +86,11 @@ def castor_velocities(q, qd, geo):
 @njit(cache=True)
 def constraint_matrix(q, geo):
     """The 9x12 constraint matrix C(q) of Eq. 16, rows per castor: Eq. 12, Eq. 13, Eq. 14."""
+    T = castor_trig(q, geo)
     R, rho, d, Rw = geo[G_R], geo[G_RHO], geo[G_D], geo[G_RW]
     C = np.zeros((NC, NQ))
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
+        sg, cg, s_tp, c_tp = T[i, 2], T[i, 3], T[i, 4], T[i, 5]
         r = 3 * i
         # Eq. 12: omega_i - v_c2 / rho = 0, with v_c2 = -sg xd + cg yd + R cos(th-phi) psid
         C[r, 0] = sg / rho
@@ -101,11 +111,12 @@ def constraint_matrix(q, geo):
 @njit(cache=True)
 def constraint_bias(q, qd, geo):
     """Cdot(q, qdot) qdot: the velocity-product part of d/dt (C qdot)."""
+    T = castor_trig(q, geo)
     R, rho = geo[G_R], geo[G_RHO]
     out = np.zeros(NC)
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
-        vpx, vpy = pivot_velocity(q, qd, geo, i)
+        sg, cg, s_tp, c_tp = T[i, 2], T[i, 3], T[i, 4], T[i, 5]
+        vpx, vpy = pivot_velocity(T, qd, geo, i)
         vc1 = cg * vpx + sg * vpy
         vc2 = -sg * vpx + cg * vpy
         om = qd[2] + qd[3 + i]
@@ -121,6 +132,12 @@ def constraint_bias(q, qd, geo):
 
 @njit(cache=True)
 def null_space(q, geo):
+    """S(q); see :func:`null_space_T`."""
+    return null_space_T(castor_trig(q, geo), geo)
+
+
+@njit(cache=True)
+def null_space_T(T, geo):
     """S(q), 12x3, with qdot = S v and v = [xd, yd, psid] (Eqs. 17-18); C S = 0.
 
     The top block is the identity, so J S = I (Eq. 23): the decoupling matrix phi has
@@ -132,7 +149,7 @@ def null_space(q, geo):
     S[1, 1] = 1.0
     S[2, 2] = 1.0
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
+        sg, cg, s_tp, c_tp = T[i, 2], T[i, 3], T[i, 4], T[i, 5]
         # c2 . v_p and c1 . v_p as rows acting on v
         c2x, c2y, c2p = -sg, cg, R * c_tp
         c1x, c1y, c1p = cg, sg, R * s_tp
@@ -151,12 +168,18 @@ def null_space(q, geo):
 
 @njit(cache=True)
 def null_space_bias(q, v, geo):
+    """Sdot v; see :func:`null_space_bias_T`."""
+    return null_space_bias_T(castor_trig(q, geo), v, geo)
+
+
+@njit(cache=True)
+def null_space_bias_T(T, v, geo):
     """Sdot(q, qdot) v with qdot = S v: the velocity-product part of qddot (Eq. 19)."""
     R, rho, d, Rw = geo[G_R], geo[G_RHO], geo[G_D], geo[G_RW]
     out = np.zeros(NQ)
     psid = v[2]
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
+        sb, cb, sg, cg, s_tp, c_tp = T[i, 0], T[i, 1], T[i, 2], T[i, 3], T[i, 4], T[i, 5]
         vpx = v[0] - R * psid * sb
         vpy = v[1] + R * psid * cb
         vc1 = cg * vpx + sg * vpy
@@ -173,6 +196,7 @@ def null_space_bias(q, v, geo):
 @njit(cache=True)
 def mass_matrix(q, geo, pts, inert):
     """M(q), 12x12 symmetric positive definite, from the kinetic energy (Eq. 15)."""
+    T = castor_trig(q, geo)
     R = geo[G_R]
     M = np.zeros((NQ, NQ))
     M[0, 0] = inert[I_MB]
@@ -180,7 +204,7 @@ def mass_matrix(q, geo, pts, inert):
     M[2, 2] = inert[I_IB]
     J = np.zeros((2, 4))  # columns x, y, psi, theta_i
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
+        sb, cb, sg, cg = T[i, 0], T[i, 1], T[i, 2], T[i, 3]
         cols = (0, 1, 2, 3 + i)
         for k in range(pts.shape[0]):
             a, s, m = pts[k, 0], pts[k, 1], pts[k, 2]
@@ -207,11 +231,12 @@ def mass_matrix(q, geo, pts, inert):
 @njit(cache=True)
 def coriolis(q, qd, geo, pts):
     """N(q, qdot) qdot of Eq. 15: sum_k m_k J_k^T (Jdot_k qdot)."""
+    T = castor_trig(q, geo)
     R = geo[G_R]
     out = np.zeros(NQ)
     psid2 = qd[2] * qd[2]
     for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
+        sb, cb, sg, cg = T[i, 0], T[i, 1], T[i, 2], T[i, 3]
         om2 = (qd[2] + qd[3 + i]) ** 2
         for k in range(pts.shape[0]):
             a, s, m = pts[k, 0], pts[k, 1], pts[k, 2]
@@ -273,90 +298,3 @@ def full_accel(q, qd, Q, alpha, geo, pts, inert):
     b[NQ:] = -constraint_bias(q, qd, geo) - alpha * (C @ qd)
     x = np.linalg.solve(A, b)
     return x[:NQ], x[NQ:]
-
-
-@njit(cache=True)
-def min_norm_wheel_torques(q, v, vdot_des, geo, pts, inert):
-    """Eq. 21 solved for the six motor torques with the pseudoinverse of S^T B.
-
-    S^T B u = S^T M S vdot + S^T (M Sdot v + N S v); S^T B is 3x6, so the Moore-Penrose
-    solution (S^T B)^T ((S^T B)(S^T B)^T)^-1 (.) is the one of least ||u||_2.
-    """
-    Mv, nv, S, _ = reduced_dynamics(q, v, geo, pts, inert)
-    rhs = Mv @ vdot_des + nv
-    A = np.ascontiguousarray(S[6:, :].T)  # S^T B
-    return A.T @ np.linalg.solve(A @ A.T, rhs)
-
-
-@njit(cache=True)
-def reduced_dynamics(q, v, geo, pts, inert):
-    """S^T M S and S^T (M Sdot v + N S v) of Eq. 19, assembled body by body.
-
-    Same quantities as the 12x12 route of :func:`reduced_accel`, without forming M: each
-    point mass contributes m G^T G and m G^T a0, where G = J S maps v to the point's velocity
-    and a0 is its acceleration at vdot = 0. Returns (Mv (3,3), nv (3,), S (12,3), Sdot v (12,)).
-    """
-    R = geo[G_R]
-    S = null_space(q, geo)
-    Sdv = null_space_bias(q, v, geo)
-    Mv = np.zeros((3, 3))
-    nv = np.zeros(3)
-    Mv[0, 0] = inert[I_MB]
-    Mv[1, 1] = inert[I_MB]
-    Mv[2, 2] = inert[I_IB]
-    psid = v[2]
-    G = np.zeros((2, 3))
-    for i in range(3):
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
-        om = psid + S[3 + i, 0] * v[0] + S[3 + i, 1] * v[1] + S[3 + i, 2] * v[2]
-        thdd = Sdv[3 + i]
-        for k in range(pts.shape[0]):
-            a, s, m = pts[k, 0], pts[k, 1], pts[k, 2]
-            gx = -a * sg - s * cg
-            gy = a * cg - s * sg
-            for c in range(3):                        # G = J[:, :3] + J[:, theta] S_theta
-                G[0, c] = gx * S[3 + i, c]
-                G[1, c] = gy * S[3 + i, c]
-            G[0, 0] += 1.0
-            G[1, 1] += 1.0
-            G[0, 2] += -R * sb + gx
-            G[1, 2] += R * cb + gy
-            ox = a * cg - s * sg
-            oy = a * sg + s * cg
-            ax = -R * psid * psid * cb - om * om * ox + gx * thdd   # J Sdot v + Jdot S v
-            ay = -R * psid * psid * sb - om * om * oy + gy * thdd
-            for r in range(3):
-                nv[r] += m * (G[0, r] * ax + G[1, r] * ay)
-                for c in range(3):
-                    Mv[r, c] += m * (G[0, r] * G[0, c] + G[1, r] * G[1, c])
-        Iy = inert[I_IYAW]
-        for r in range(3):
-            wr = S[3 + i, r] + (1.0 if r == 2 else 0.0)        # omega_i = (e3 + S_theta) v
-            nv[r] += Iy * wr * thdd
-            for c in range(3):
-                wc = S[3 + i, c] + (1.0 if c == 2 else 0.0)
-                Mv[r, c] += Iy * wr * wc
-        Is = inert[I_ISPIN]
-        for j in (6 + 2 * i, 7 + 2 * i):
-            for r in range(3):
-                nv[r] += Is * S[j, r] * Sdv[j]
-                for c in range(3):
-                    Mv[r, c] += Is * S[j, r] * S[j, c]
-    return Mv, nv, S, Sdv
-
-
-@njit(cache=True)
-def solve3(A, b):
-    """Solve a 3x3 system by the adjugate (fast for the reduced mass matrix, which is SPD)."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-    x = np.empty(3)
-    x[0] = (b[0] * c00 + b[1] * (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2])
-            + b[2] * (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1])) / det
-    x[1] = (b[0] * c01 + b[1] * (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0])
-            + b[2] * (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2])) / det
-    x[2] = (b[0] * c02 + b[1] * (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1])
-            + b[2] * (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])) / det
-    return x

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rpoemu.model.asoc import NQ, _castor, pivot_velocity
+from rpoemu.model.asoc import NQ, castor_trig, pivot_velocity
 
 # Packed friction: [enabled, c_wheel, c_pivot, k, b, r_cut, eps]
 F_ON, F_CW, F_CP, F_K, F_B, F_RCUT, F_EPS = 0, 1, 2, 3, 4, 5, 6
@@ -32,6 +32,12 @@ def scrub_torque(vc1, omega, d, fric):
 
 @njit(cache=True)
 def friction_forces(q, qd, geo, fric):
+    """Friction forces at q; see :func:`friction_forces_T`."""
+    return friction_forces_T(castor_trig(q, geo), qd, geo, fric)
+
+
+@njit(cache=True)
+def friction_forces_T(T, qd, geo, fric):
     """Generalised friction forces on q (12,): Eq. 41 on wheels and pivots, Eq. 42 on castors.
 
     Bearing friction acts on relative rotations, so it enters only the wheel (Pi) and castor
@@ -46,8 +52,8 @@ def friction_forces(q, qd, geo, fric):
     d = geo[2]
     for i in range(3):
         Q[3 + i] -= fric[F_CP] * qd[3 + i]
-        sb, cb, sg, cg, s_tp, c_tp = _castor(q, geo, i)
-        vpx, vpy = pivot_velocity(q, qd, geo, i)
+        sg, cg = T[i, 2], T[i, 3]
+        vpx, vpy = pivot_velocity(T, qd, geo, i)
         vc1 = cg * vpx + sg * vpy
         ms = scrub_torque(vc1, qd[2] + qd[3 + i], d, fric)
         Q[2] += ms

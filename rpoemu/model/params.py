@@ -14,7 +14,7 @@ from rpoemu.rig import BaseParams
 class PackedBase:
     """Arrays for :mod:`rpoemu.model.asoc` and :mod:`rpoemu.model.smartmotor` kernels."""
 
-    geo: np.ndarray     # [R, rho, d, R_w, phi_1..3 (rad)]
+    geo: np.ndarray     # [R, rho, d, R_w, phi_1..3 (rad), cos phi_1..3, sin phi_1..3]
     pts: np.ndarray     # castor-attached point masses, rows [a_m, s_m, mass_kg]
     inert: np.ndarray   # [m_base, I_base, I_castor_assembly_yaw, I_wheel_spin_eff]
     motor: np.ndarray   # see smartmotor.M_* indices
@@ -29,7 +29,8 @@ class PackedBase:
 def pack_base(p: BaseParams) -> PackedBase:
     """Pack a :class:`~rpoemu.rig.BaseParams` (SI) for the kernels."""
     g, b, m, f = p.geometry, p.inertia, p.motor, p.friction
-    geo = np.array([g.R_m, g.rho_m, g.d_m, g.R_w_m, *[math.radians(a) for a in g.phi_deg]])
+    phi = [math.radians(a) for a in g.phi_deg]
+    geo = np.array([g.R_m, g.rho_m, g.d_m, g.R_w_m, *phi, *np.cos(phi), *np.sin(phi)])
     # Bodies on castor i, positions from the pivot in (c1, c2): castor body on the c1 axis,
     # shafts and wheels on the axle rho behind the pivot; wheel 1 at +d (Eq. 7), wheel 2 at -d.
     pts = np.array([

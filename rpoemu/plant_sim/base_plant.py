@@ -14,17 +14,19 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rpoemu.model.asoc import NQ, NU, full_accel, null_space, reduced_dynamics, solve3
-from rpoemu.model.friction import friction_forces
+from rpoemu.model.asoc import NQ, NU, castor_trig, full_accel, null_space
+from rpoemu.model.asoc_reduced import reduced_dynamics_T
+from rpoemu.model.friction import friction_forces, friction_forces_T
 from rpoemu.model.params import PackedBase, pack_base
+from rpoemu.model.small_linalg import matTvec, matvec, solve3
 from rpoemu.model.smartmotor import quantize_voltage, servo_step, wheel_torque, winding_current
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.signals import WheelMode
 
 
 @njit(cache=True)
-def _generalized_forces(q, qd, volts, currents, enabled, p_geo, p_motor, p_fric):
-    Q = friction_forces(q, qd, p_geo, p_fric)
+def _generalized_forces(T, qd, volts, currents, enabled, p_geo, p_motor, p_fric):
+    Q = friction_forces_T(T, qd, p_geo, p_fric)
     for k in range(NU):
         i = winding_current(volts[k], qd[6 + k], p_motor) if enabled else 0.0
         currents[k] = i
@@ -34,16 +36,17 @@ def _generalized_forces(q, qd, volts, currents, enabled, p_geo, p_motor, p_fric)
 
 @njit(cache=True)
 def _deriv(q, v, volts, currents, enabled, geo, pts, inert, motor, fric):
-    Mv, nv, S, _ = reduced_dynamics(q, v, geo, pts, inert)
-    qd = S @ v                                            # Eq. 18 / Eq. 20 top
-    Q = _generalized_forces(q, qd, volts, currents, enabled, geo, motor, fric)
-    return qd, solve3(Mv, S.T @ Q - nv)                   # Eq. 19
+    T = castor_trig(q, geo)
+    Mv, nv, S, _ = reduced_dynamics_T(T, v, geo, pts, inert)
+    qd = matvec(S, v)                                     # Eq. 18 / Eq. 20 top
+    Q = _generalized_forces(T, qd, volts, currents, enabled, geo, motor, fric)
+    return qd, solve3(Mv, matTvec(S, Q) - nv)             # Eq. 19
 
 
 @njit(cache=True)
-def advance(q, v, mode, command, n_sub, h, servo_every, servo_state,
+def advance(q, v, qd, mode, command, n_sub, h, servo_every, servo_state,
             geo, pts, inert, motor, fric, pid, volts, currents, effort):
-    """Advance q (12,), v (3,) in place by n_sub RK4 steps of h seconds.
+    """Advance q (12,), v (3,) in place by n_sub RK4 steps of h seconds; qd = S v at the end.
 
     ``volts`` (6,) holds the applied voltages on return, ``currents`` (6,) the last currents,
     ``effort`` (6, 2) accumulates [integral |i| dt, integral |V i| dt] per motor.
@@ -55,9 +58,13 @@ def advance(q, v, mode, command, n_sub, h, servo_every, servo_state,
             volts[:] = 0.0
         elif mode == 1:
             if n % servo_every == 0:
+                S_now = null_space(q, geo)
                 for k in range(NU):
-                    vk = servo_step(command[k], q[6 + k], (null_space(q, geo) @ v)[6 + k],
-                                    servo_state[k], h * servo_every, motor, pid)
+                    wheel_speed = 0.0
+                    for c in range(3):
+                        wheel_speed += S_now[6 + k, c] * v[c]
+                    vk = servo_step(command[k], q[6 + k], wheel_speed, servo_state[k],
+                                    h * servo_every, motor, pid)
                     volts[k] = quantize_voltage(vk, motor)
         else:
             for k in range(NU):
@@ -74,6 +81,7 @@ def advance(q, v, mode, command, n_sub, h, servo_every, servo_state,
         qd4, a4 = _deriv(q + h * qd3, v + h * a3, volts, cur, enabled, geo, pts, inert, motor, fric)
         q += (h / 6.0) * (qd1 + 2.0 * qd2 + 2.0 * qd3 + qd4)
         v += (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    qd[:] = matvec(null_space(q, geo), v)
 
 
 @dataclass
@@ -99,6 +107,7 @@ class BasePlant:
         self.servo_every = max(1, round(ratio))
         self.q = np.zeros(NQ)
         self.v = np.zeros(3)
+        self.qd = np.zeros(NQ)
         self.volts = np.zeros(NU)
         self.currents = np.zeros(NU)
         self.effort = np.zeros((NU, 2))
@@ -110,6 +119,7 @@ class BasePlant:
         follow from the constraints (Eq. 18)."""
         self.q = np.array(q0, dtype=float)
         self.v = np.array(v0, dtype=float)
+        self.qd = null_space(self.q, self.p.geo) @ self.v
         self.volts[:] = 0.0
         self.currents[:] = 0.0
         self.effort[:] = 0.0
@@ -119,15 +129,14 @@ class BasePlant:
         return self.sample()
 
     def sample(self) -> BaseSample:
-        qd = null_space(self.q, self.p.geo) @ self.v
-        return BaseSample(self.q.copy(), qd, self.volts.copy(), self.currents.copy())
+        return BaseSample(self.q.copy(), self.qd.copy(), self.volts.copy(), self.currents.copy())
 
     def step(self, mode: WheelMode, command: np.ndarray) -> BaseSample:
         """Apply one control period of ``command`` (6,) in ``mode`` and advance."""
         p = self.p
-        advance(self.q, self.v, int(mode), np.asarray(command, dtype=float), self.n_sub,
-                self.h_s, self.servo_every, self.servo_state, p.geo, p.pts, p.inert, p.motor,
-                p.fric, p.pid, self.volts, self.currents, self.effort)
+        advance(self.q, self.v, self.qd, int(mode), np.asarray(command, dtype=float),
+                self.n_sub, self.h_s, self.servo_every, self.servo_state, p.geo, p.pts,
+                p.inert, p.motor, p.fric, p.pid, self.volts, self.currents, self.effort)
         self.t_ns += self.period_ns
         return self.sample()
 

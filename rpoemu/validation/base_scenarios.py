@@ -76,12 +76,13 @@ def free_motion(rig: RigConfig, duration_s: float = 10.0, psi_rate_rad_s: float 
     roll = np.zeros((n_samples + 1, 6))
     hol = np.zeros((n_samples + 1, 3))
     volts, cur, eff, servo = np.zeros(6), np.zeros(6), np.zeros((6, 2)), np.zeros((6, 2))
+    qdr = np.zeros(12)
     zero = np.zeros(6)
     for k in range(n_samples + 1):
         if k:
             advance_full_free(qf, qdf, n_per, h, alpha, p.geo, p.pts, p.inert, p.fric)
-            advance(qr, vr, int(WheelMode.DISABLED), zero, n_per, h, 1, servo, p.geo, p.pts,
-                    p.inert, p.motor, p.fric, p.pid, volts, cur, eff)
+            advance(qr, vr, qdr, int(WheelMode.DISABLED), zero, n_per, h, 1, servo, p.geo,
+                    p.pts, p.inert, p.motor, p.fric, p.pid, volts, cur, eff)
         t[k] = k * n_per * h
         e_full[k] = kinetic_energy(qf, qdf, p.geo, p.pts, p.inert) / E0 - 1.0
         qdr = null_space(qr, p.geo) @ vr

@@ -13,12 +13,11 @@ from rpoemu.model.asoc import (
     full_accel,
     kinetic_energy,
     mass_matrix,
-    min_norm_wheel_torques,
     null_space,
     null_space_bias,
     reduced_accel,
-    reduced_dynamics,
 )
+from rpoemu.model.asoc_reduced import min_norm_wheel_torques, reduced_dynamics
 from tests.conftest import random_state
 
 SEEDS = st.integers(0, 2**31 - 1)

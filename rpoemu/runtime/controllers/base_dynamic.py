@@ -9,19 +9,34 @@ effort), and each torque becomes a winding voltage through the controller's moto
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from rpoemu.model.asoc import min_norm_wheel_torques
+import numpy as np
+from numba import njit
+
+from rpoemu.model.asoc_reduced import min_norm_wheel_torques
 from rpoemu.model.params import pack_base
 from rpoemu.model.smartmotor import voltage_for_torque
 from rpoemu.rig import BaseController, BaseParams
-from rpoemu.runtime.signals import (
-    BaseMeasurement,
-    BaseReference,
-    WheelCommand,
-    WheelMode,
-    output_error,
-)
+from rpoemu.runtime.signals import BaseMeasurement, BaseReference, WheelCommand, WheelMode
+
+
+@njit(cache=True)
+def dynamic_law(Y_r, Yd_r, Ydd_r, q, qd, eps, dt, K1, K2, K3, geo, pts, inert, motor):
+    """One step of Eq. 25 and Eq. 21; advances the error integral ``eps`` in place.
+
+    Returns (wheel voltages (6,), wheel torques (6,)).
+    """
+    vdot_des = np.empty(3)
+    for j in range(3):
+        e = Y_r[j] - q[j]
+        if j == 2:                                    # heading error wrapped to (-pi, pi]
+            e = math.pi - ((math.pi - e) % (2.0 * math.pi))
+        ed = Yd_r[j] - qd[j]
+        vdot_des[j] = Ydd_r[j] + K1[j] * e + K2[j] * ed + K3[j] * eps[j]   # Eq. 25
+        eps[j] += e * dt                                                 # eps_dot = e
+    tau = min_norm_wheel_torques(q, qd[:3].copy(), vdot_des, geo, pts, inert)   # Eq. 21
+    return voltage_for_torque(tau, qd[6:].copy(), motor), tau
 
 
 class DynamicBaseController:
@@ -40,11 +55,8 @@ class DynamicBaseController:
         self.eps[:] = 0.0
 
     def step(self, t_ns: int, ref: BaseReference, meas: BaseMeasurement) -> WheelCommand:
-        e, ed = output_error(ref, meas)
-        vdot_des = ref.Ydd_r + self.K1 * e + self.K2 * ed + self.K3 * self.eps   # Eq. 25
-        self.eps += e * self.dt_s                                               # eps_dot = e
-        tau = min_norm_wheel_torques(meas.q, meas.qd[:3].copy(), vdot_des,
-                                     self.p.geo, self.p.pts, self.p.inert)     # Eq. 21
-        self.last_torques_Nm = tau
-        return WheelCommand(WheelMode.VOLTAGE,
-                            voltage_for_torque(tau, meas.qd[6:].copy(), self.p.motor))
+        p = self.p
+        volts, self.last_torques_Nm = dynamic_law(
+            ref.Y_r, ref.Yd_r, ref.Ydd_r, meas.q, meas.qd, self.eps, self.dt_s, self.K1,
+            self.K2, self.K3, p.geo, p.pts, p.inert, p.motor)
+        return WheelCommand(WheelMode.VOLTAGE, volts)
