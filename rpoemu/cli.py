@@ -23,13 +23,8 @@ def _cmd_validate_base(args: argparse.Namespace) -> int:
     summary, free, runs = run_base_validation(rig, duration_s=args.duration)
     if args.plots:
         summary["plots"] = [str(p) for p in write_plots(Path(args.plots), free, runs)]
-    text = json.dumps(summary, indent=2)
-    if args.json_out:
-        Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json_out).write_text(text + "\n")
-    if args.json:
-        print(text)
-    else:
+    _emit(args, summary)
+    if not args.json:
         print(f"rpoemu validate base: rig {rig.rig.name!r}, {args.duration:g} s per scenario")
         print(format_table(summary))
         for p in summary.get("plots", []):
@@ -37,6 +32,44 @@ def _cmd_validate_base(args: argparse.Namespace) -> int:
         if args.json_out:
             print(f"wrote {args.json_out}")
     return EXIT_CHECK_FAILED if summary["failed"] else EXIT_OK
+
+
+def _cmd_validate_stewart(args: argparse.Namespace) -> int:
+    from rpoemu.validation.stewart_report import format_sweep, run_stewart_validation, write_plots
+
+    rig = load_rig(args.rig)
+    if rig.platform is None:
+        raise InputError(args.rig, "has no [platform] section", key="platform")
+    if not args.duration > 0.2:
+        raise InputError("--duration", "must be more than 0.2 s")
+    summary, main, energy, rows = run_stewart_validation(rig, args.duration,
+                                                         do_sweep=not args.no_sweep)
+    if args.plots:
+        summary["plots"] = [str(p) for p in write_plots(Path(args.plots), main, energy, rows)]
+    _emit(args, summary)
+    if not args.json:
+        print(f"rpoemu validate stewart: rig {rig.rig.name!r}")
+        for key in ("stewart_pos_err_rms_m", "stewart_pos_err_max_m", "stewart_vel_err_rms_mps",
+                    "interaction_force_max_N", "leg_force_max_N", "leg_speed_max_m_s",
+                    "coupled_energy_rel_drift_max", "formulation_agreement_rel",
+                    "coupled_form_agreement_rel"):
+            print(f"  {key:32s} {summary[key]:.4g}")
+        if rows:
+            print(format_sweep(rows))
+        print("failed: " + (", ".join(summary["failed"]) or "none"))
+        for p in summary.get("plots", []):
+            print(f"wrote {p}")
+    return EXIT_CHECK_FAILED if summary["failed"] else EXIT_OK
+
+
+def _emit(args: argparse.Namespace, summary: dict) -> None:
+    """Write --json-out and print --json; the same object either way."""
+    text = json.dumps(summary, indent=2)
+    if args.json_out:
+        Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json_out).write_text(text + "\n")
+    if args.json:
+        print(text)
 
 
 def _cmd_rig_check(args: argparse.Namespace) -> int:
@@ -69,6 +102,18 @@ def build_parser() -> argparse.ArgumentParser:
     base.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
     base.add_argument("--plots", metavar="DIR", help="write Figs 4-9 as PNG files into DIR")
     base.set_defaults(func=_cmd_validate_base)
+    stew = val_sub.add_parser(
+        "stewart", help="paper §3.2: coupled base + platform tracking (Eqs. 39-40), energy, "
+                        "formulation agreement, frequency/rate sweep "
+                        "(exit 1 if a target is missed)")
+    stew.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    stew.add_argument("--duration", type=float, default=3.0,
+                      help="seconds of the Eq. 39-40 run (default 3)")
+    stew.add_argument("--no-sweep", action="store_true", help="skip the frequency/rate sweep")
+    stew.add_argument("--json", action="store_true", help="print one JSON object")
+    stew.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
+    stew.add_argument("--plots", metavar="DIR", help="write Figs 10-12 and the sweep into DIR")
+    stew.set_defaults(func=_cmd_validate_stewart)
     return parser
 
 

@@ -146,6 +146,83 @@ class Simulation(_Strict):
     """Integration rate of the plant (a multiple of the control rate)."""
     baumgarte_alpha_per_s: NonNegative
     """Velocity-level constraint stabilisation of the full form (ref [11])."""
+    gravity_m_s2: Positive = 9.80665
+
+
+Point3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+Joints6 = Annotated[list[Point3], msgspec.Meta(min_length=6, max_length=6)]
+Gains6 = Annotated[list[Annotated[float, msgspec.Meta(ge=0)]], msgspec.Meta(min_length=6,
+                                                                            max_length=6)]
+
+
+class PlatformGeometry(_Strict):
+    """Stewart platform joints and limits (paper §3.1)."""
+
+    base_joints_m: Joints6
+    """Base joints B_i in the platform base frame (fixed to the mobile base, z up)."""
+    top_joints_m: Joints6
+    """Top joints s_i in the top-plate frame, origin at the plate's centre of mass."""
+    mount_height_m: Positive
+    """Platform base frame above the mobile base's centre of mass plane."""
+    nominal_height_m: Positive
+    """Top-plate centre of mass above the platform base frame at the home pose."""
+    leg_min_length_m: Positive
+    leg_max_length_m: Positive
+    max_base_joint_angle_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)]
+    max_top_joint_angle_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)]
+    min_singular_value: Positive
+    """Smallest singular value of the leg Jacobian still considered away from singularity."""
+
+
+class TopPlate(_Strict):
+    mass_kg: Positive
+    principal_inertia_kgm2: Annotated[list[Positive], msgspec.Meta(min_length=3, max_length=3)]
+    """About the centre of mass, along the plate axes (Ixx, Iyy, Izz)."""
+
+
+class Leg(_Strict):
+    """Two bodies per leg. Spin convention: the leg does not spin about its own axis
+    (omega_leg = n x n_dot), so only the transverse inertias enter."""
+
+    cylinder_mass_kg: Positive
+    cylinder_transverse_inertia_kgm2: Positive
+    cylinder_com_from_base_joint_m: NonNegative
+    piston_mass_kg: Positive
+    piston_transverse_inertia_kgm2: Positive
+    piston_com_from_top_joint_m: NonNegative
+
+
+class LegActuator(_Strict):
+    """Motor + gear + ball screw, current-controlled drive."""
+
+    torque_constant_Nm_per_A: Positive
+    back_emf_V_s_per_rad: Positive
+    winding_resistance_ohm: Positive
+    current_limit_A: Positive
+    supply_voltage_V: Positive
+    gear_ratio: Positive
+    screw_lead_m: Positive
+    """Leg travel per screw turn."""
+    rotor_inertia_kgm2: Positive
+    efficiency: Annotated[float, msgspec.Meta(gt=0, le=1)]
+    force_limit_N: Positive
+    speed_limit_m_s: Positive
+
+
+class PlatformParams(_Strict):
+    geometry: PlatformGeometry
+    top_plate: TopPlate
+    leg: Leg
+    actuator: LegActuator
+
+
+class PlatformController(_Strict):
+    """Computed-torque tracking with an integral term, per q_m = [X, Y, Z, th1, th2, th3]."""
+
+    rate_Hz: Positive
+    Kp_per_s2: Gains6
+    Kd_per_s: Gains6
+    Ki_per_s3: Gains6
 
 
 class RigInfo(_Strict):
@@ -160,11 +237,19 @@ class RigConfig(_Strict):
     simulation: Simulation
     base_model: BaseParams | None = None
     """The controllers' model of the base; the plant's values when absent."""
+    platform: PlatformParams | None = None
+    platform_controller: PlatformController | None = None
+    platform_model: PlatformParams | None = None
+    """The Stewart controller's model of the platform; the plant's values when absent."""
 
     @property
     def controller_base_model(self) -> BaseParams:
         """Model parameters the controllers use (deliberately separate from the plant's)."""
         return self.base_model if self.base_model is not None else self.base
+
+    @property
+    def controller_platform_model(self) -> PlatformParams | None:
+        return self.platform_model if self.platform_model is not None else self.platform
 
 
 _AT_RE = re.compile(r"^(?P<reason>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
@@ -220,6 +305,7 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if base.inertia.castor_com_behind_pivot_m > 2 * base.geometry.rho_m + 1.0:
             problems.append((f"{name}.inertia.castor_com_behind_pivot_m",
                              "implausibly far behind the pivot"))
+    problems += _platform_checks(cfg)
     ratio = cfg.simulation.plant_rate_Hz / cfg.base_controller.rate_Hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         problems.append(("simulation.plant_rate_Hz",
@@ -229,6 +315,32 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if abs(sr - round(sr)) > 1e-9 and abs(1 / sr - round(1 / sr)) > 1e-9:
             problems.append((f"{name}.motor.servo_rate_Hz",
                              "must divide or be a multiple of simulation.plant_rate_Hz"))
+    return problems
+
+
+def _platform_checks(cfg: RigConfig) -> list[tuple[str, str]]:
+    problems: list[tuple[str, str]] = []
+    if (cfg.platform is None) != (cfg.platform_controller is None):
+        problems.append(("platform_controller" if cfg.platform else "platform",
+                         "platform and platform_controller come together"))
+    if cfg.platform_model is not None and cfg.platform is None:
+        problems.append(("platform_model", "needs a [platform]"))
+    for name, p in (("platform", cfg.platform), ("platform_model", cfg.platform_model)):
+        if p is None:
+            continue
+        g = p.geometry
+        if g.leg_max_length_m <= g.leg_min_length_m:
+            problems.append((f"{name}.geometry.leg_max_length_m",
+                             "must exceed leg_min_length_m"))
+        I = p.top_plate.principal_inertia_kgm2
+        if max(I) > sum(I) - max(I):
+            problems.append((f"{name}.top_plate.principal_inertia_kgm2",
+                             "violates the triangle inequality of a rigid body"))
+    if cfg.platform_controller is not None:
+        ratio = cfg.simulation.plant_rate_Hz / cfg.platform_controller.rate_Hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            problems.append(("platform_controller.rate_Hz",
+                             "simulation.plant_rate_Hz must be an integer multiple of it"))
     return problems
 
 

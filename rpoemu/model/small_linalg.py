@@ -43,3 +43,56 @@ def matTvec(A, x):
         for c in range(A.shape[1]):
             out[c] += A[r, c] * x[r]
     return out
+
+
+@njit(cache=True)
+def matmul(A, B):
+    """A @ B by loops (small matrices)."""
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for r in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[r, k]
+            for c in range(B.shape[1]):
+                out[r, c] += a * B[k, c]
+    return out
+
+
+@njit(cache=True)
+def matTmul(A, B):
+    """A.T @ B by loops (small matrices)."""
+    out = np.zeros((A.shape[1], B.shape[1]))
+    for k in range(A.shape[0]):
+        for r in range(A.shape[1]):
+            a = A[k, r]
+            for c in range(B.shape[1]):
+                out[r, c] += a * B[k, c]
+    return out
+
+
+@njit(cache=True)
+def solve_spd(A, b):
+    """Solve A x = b for symmetric positive-definite A by Cholesky, in loops (n <= ~20)."""
+    n = A.shape[0]
+    Lc = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= Lc[i, k] * Lc[j, k]
+            if i == j:
+                Lc[i, i] = np.sqrt(s)
+            else:
+                Lc[i, j] = s / Lc[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= Lc[i, k] * y[k]
+        y[i] = s / Lc[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= Lc[k, i] * x[k]
+        x[i] = s / Lc[i, i]
+    return x

@@ -25,7 +25,8 @@ from rpoemu.runtime.signals import WheelMode
 
 
 @njit(cache=True)
-def _generalized_forces(T, qd, volts, currents, enabled, p_geo, p_motor, p_fric):
+def base_generalized_forces(T, qd, volts, currents, enabled, p_geo, p_motor, p_fric):
+    """Q_t: friction (Eqs. 41-42) plus wheel torques from the motor currents (Eq. 15, B u)."""
     Q = friction_forces_T(T, qd, p_geo, p_fric)
     for k in range(NU):
         i = winding_current(volts[k], qd[6 + k], p_motor) if enabled else 0.0
@@ -39,8 +40,29 @@ def _deriv(q, v, volts, currents, enabled, geo, pts, inert, motor, fric):
     T = castor_trig(q, geo)
     Mv, nv, S, _ = reduced_dynamics_T(T, v, geo, pts, inert)
     qd = matvec(S, v)                                     # Eq. 18 / Eq. 20 top
-    Q = _generalized_forces(T, qd, volts, currents, enabled, geo, motor, fric)
+    Q = base_generalized_forces(T, qd, volts, currents, enabled, geo, motor, fric)
     return qd, solve3(Mv, matTvec(S, Q) - nv)             # Eq. 19
+
+
+@njit(cache=True)
+def motor_voltages(mode, command, n, servo_every, h, q, v, servo_state, geo, motor, pid, volts):
+    """Winding voltages for sub-step n: held PWM (VOLTAGE), the motors' own servo every
+    ``servo_every`` sub-steps (VELOCITY), or open windings (DISABLED)."""
+    if mode == 2:
+        volts[:] = 0.0
+    elif mode == 1:
+        if n % servo_every == 0:
+            S_now = null_space(q, geo)
+            for k in range(NU):
+                wheel_speed = 0.0
+                for c in range(3):
+                    wheel_speed += S_now[6 + k, c] * v[c]
+                vk = servo_step(command[k], q[6 + k], wheel_speed, servo_state[k],
+                                h * servo_every, motor, pid)
+                volts[k] = quantize_voltage(vk, motor)
+    else:
+        for k in range(NU):
+            volts[k] = quantize_voltage(command[k], motor)
 
 
 @njit(cache=True)
@@ -54,21 +76,8 @@ def advance(q, v, qd, mode, command, n_sub, h, servo_every, servo_state,
     cur = np.zeros(NU)
     enabled = mode != 2
     for n in range(n_sub):
-        if mode == 2:
-            volts[:] = 0.0
-        elif mode == 1:
-            if n % servo_every == 0:
-                S_now = null_space(q, geo)
-                for k in range(NU):
-                    wheel_speed = 0.0
-                    for c in range(3):
-                        wheel_speed += S_now[6 + k, c] * v[c]
-                    vk = servo_step(command[k], q[6 + k], wheel_speed, servo_state[k],
-                                    h * servo_every, motor, pid)
-                    volts[k] = quantize_voltage(vk, motor)
-        else:
-            for k in range(NU):
-                volts[k] = quantize_voltage(command[k], motor)
+        motor_voltages(mode, command, n, servo_every, h, q, v, servo_state, geo, motor, pid,
+                       volts)
         qd1, a1 = _deriv(q, v, volts, cur, enabled, geo, pts, inert, motor, fric)
         for k in range(NU):
             currents[k] = cur[k]

@@ -54,3 +54,35 @@ def output_error(ref: BaseReference, meas: BaseMeasurement) -> tuple[np.ndarray,
     e = ref.Y_r - meas.q[:3]
     e[2] = wrap_angle(e[2])
     return e, ref.Yd_r - meas.qd[:3]
+
+
+class LegMode(IntEnum):
+    """How the six leg actuators are commanded."""
+
+    CURRENT = 0   # drive current per leg (A); force = K_f i within current and voltage limits
+    LOCKED = 1    # brakes on: each leg a spring of stiffness ``values`` (N/m) at its lock length
+
+
+@dataclass(frozen=True)
+class PlatformReference:
+    """Top-plate reference q_m = [X, Y, Z, th1, th2, th3] (inertial) and derivatives."""
+
+    q_m: np.ndarray
+    qd_m: np.ndarray
+    qdd_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlatformMeasurement:
+    """Top-plate state and the base plate's [x, y, psi] and its rates."""
+
+    q_m: np.ndarray
+    qd_m: np.ndarray
+    q_b: np.ndarray
+    qd_b: np.ndarray
+
+
+@dataclass(frozen=True)
+class LegCommand:
+    mode: LegMode
+    values: np.ndarray
