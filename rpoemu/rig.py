@@ -305,7 +305,6 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if base.inertia.castor_com_behind_pivot_m > 2 * base.geometry.rho_m + 1.0:
             problems.append((f"{name}.inertia.castor_com_behind_pivot_m",
                              "implausibly far behind the pivot"))
-    problems += _platform_checks(cfg)
     ratio = cfg.simulation.plant_rate_Hz / cfg.base_controller.rate_Hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         problems.append(("simulation.plant_rate_Hz",
@@ -315,7 +314,7 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if abs(sr - round(sr)) > 1e-9 and abs(1 / sr - round(1 / sr)) > 1e-9:
             problems.append((f"{name}.motor.servo_rate_Hz",
                              "must divide or be a multiple of simulation.plant_rate_Hz"))
-    return problems
+    return problems + _platform_checks(cfg)
 
 
 def _platform_checks(cfg: RigConfig) -> list[tuple[str, str]]:

@@ -63,3 +63,37 @@ def test_missed_target_exits_1(tmp_path):
                         "--duration", "4", "--rig", str(rig)], capture_output=True, text=True)
     assert r.returncode == 1, r.stderr
     assert "kinematic.pos_err_ss_max_m" in json.loads(r.stdout)["failed"]
+
+
+STEWART_KEYS = ["stewart_pos_err_rms_m", "stewart_pos_err_max_m", "stewart_vel_err_rms_mps",
+                "coupled_energy_rel_drift_max", "formulation_agreement_rel"]
+
+
+def test_validate_stewart_json_has_the_issue_keys_and_the_sweep(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "validate", "stewart", "--json",
+                        "--duration", "1", "--plots", str(tmp_path)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in STEWART_KEYS:
+        assert isinstance(out[key], float), key
+    assert out["stewart_pos_err_rms_m"] < 1e-4
+    sweep = out["sweep"]
+    assert {(row["frequency_Hz"], row["control_rate_Hz"]) for row in sweep} == {
+        (f, c) for f in (0.5, 1.0, 2.0, 5.0, 10.0) for c in (250.0, 500.0, 1000.0)}
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert names == ["coupled_energy.png", "fig10_stewart_position_errors.png",
+                     "fig11_stewart_velocity_errors.png", "fig12_interaction_force.png",
+                     "stewart_sweep.png"]
+
+
+def test_validate_stewart_without_a_platform_is_bad_input(tmp_path):
+    from tests.conftest import EXAMPLE_RIG
+
+    text = EXAMPLE_RIG.read_text()
+    rig = tmp_path / "base_only.toml"
+    rig.write_text(text[:text.index("[platform.geometry]")])
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "validate", "stewart", "--rig",
+                        str(rig)], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "platform" in r.stderr and str(rig) in r.stderr

@@ -53,6 +53,24 @@ CASES = [
 ]
 
 
+CASES += [
+    ("leg stroke inverted", _edit("leg_max_length_m = 0.45", "leg_max_length_m = 0.30"),
+     "platform.geometry.leg_max_length_m", "must exceed", "leg_max_length_m = 0.30"),
+    ("plate inertia not a rigid body",
+     _edit("principal_inertia_kgm2 = [0.6, 0.6, 1.0]", "principal_inertia_kgm2 = [0.1, 0.1, 1.0]"),
+     "platform.top_plate.principal_inertia_kgm2", "triangle inequality",
+     "principal_inertia_kgm2 = [0.1, 0.1, 1.0]"),
+    ("five top joints", _edit("[0.068404, -0.187939, -0.05]]", "]").replace(", ]", "]"),
+     "platform.geometry.top_joints_m", "length >= 6", "top_joints_m ="),
+    ("platform rate does not divide the plant rate",
+     _edit("rate_Hz = 1000.0                 # the paper's rate (section 3.2)",
+           "rate_Hz = 3000.0"), "platform_controller.rate_Hz", "integer multiple",
+     "rate_Hz = 3000.0"),
+    ("efficiency above one", _edit("efficiency = 0.9", "efficiency = 1.2"),
+     "platform.actuator.efficiency", "<= 1", "efficiency = 1.2"),
+]
+
+
 @pytest.mark.parametrize(("label", "text", "key", "reason", "line_fragment"), CASES,
                          ids=[c[0] for c in CASES])
 def test_bad_value_names_file_key_line_and_reason(tmp_path, label, text, key, reason,

@@ -33,6 +33,8 @@ class StewartCase:
     amplitude_m: float = 1e-3        # Eq. 40
     frequency_Hz: float = 10.0       # Eq. 40: sin(2 pi t / 0.1)
     duration_s: float = 3.0
+    initial_offset: tuple[float, ...] = (0.0,) * 6
+    """Plate pose offset from the reference at t = 0 (m, rad); zero in the paper's run."""
 
 
 @dataclass
@@ -96,7 +98,8 @@ def run_stewart(rig: RigConfig, case: StewartCase | None = None) -> StewartResul
     z_home = plant.pp.home_height_m
     V = case.base_speed_m_s
     ref0 = plate_reference(case, z_home, 0.0)
-    s = plant.reset(np.zeros(12), np.array([V, 0.0, 0.0]), ref0.q_m, ref0.qd_m)
+    s = plant.reset(np.zeros(12), np.array([V, 0.0, 0.0]),
+                    ref0.q_m + np.array(case.initial_offset), ref0.qd_m)
     base_ctrl.reset()
     plat_ctrl.reset()
     n = round(case.duration_s * 1e9 / period)
