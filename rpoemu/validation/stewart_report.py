@@ -119,7 +119,10 @@ def run_stewart_validation(rig: RigConfig, duration_s: float = 3.0, do_sweep: bo
                "sweep": rows,
                "targets": {"stewart_pos_err_rms_m": POS_RMS_TARGET_M,
                            "coupled_energy_rel_drift_max": 1e-8,
-                           "formulation_agreement_rel": 1e-9}}
+                           "formulation_agreement_rel": 1e-9,
+                           "coupled_form_agreement_rel": 1e-10,
+                           "leg_force_max_N": rig.platform.actuator.force_limit_N,
+                           "leg_speed_max_m_s": rig.platform.actuator.speed_limit_m_s}}
     summary["failed"] = [k for k, lim in summary["targets"].items() if not summary[k] <= lim]
     return summary, main, (t_e, e), rows
 
