@@ -72,6 +72,40 @@ def _emit(args: argparse.Namespace, summary: dict) -> None:
         print(text)
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from rpoemu.session_config import load_session
+    from rpoemu.traj.load import load_trajectory
+    from rpoemu.traj.preflight import preflight
+
+    rig = load_rig(args.rig)
+    session = load_session(args.session)
+    traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
+                           fmt=args.format)
+    report, _ = preflight(traj, rig, session)
+    out = report.to_dict()
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        verdict = "feasible" if report.feasible else "INFEASIBLE"
+        print(f"{args.trajectory}: {verdict}; {report.duration_s:.3f} s, {report.samples} "
+              f"samples at {session.split.control_rate_Hz:g} Hz")
+        print("smallest margin per constraint (negative: violated):")
+        for k, v in report.margins.items():
+            print(f"  {k:36s} {v: .6g}")
+        if report.first_violation:
+            fv = report.first_violation
+            print(f"first violation: t = {fv['t_s']:.3f} s, {fv['constraint']} by {fv['by']:.6g}")
+    return EXIT_OK if report.feasible else EXIT_CHECK_FAILED
+
+
+def _cmd_gen(args: argparse.Namespace) -> int:
+    from rpoemu.traj.generate import generate
+
+    for line in generate(args):
+        print(line)
+    return EXIT_OK
+
+
 def _cmd_rig_check(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     print(f"{args.rig}: rig {rig.rig.name!r} is valid"
@@ -89,6 +123,26 @@ def build_parser() -> argparse.ArgumentParser:
     check = rig_sub.add_parser("check", help="validate a rig TOML file (exit 2 if invalid)")
     check.add_argument("rig", help="rig TOML file")
     check.set_defaults(func=_cmd_rig_check)
+
+    chk = sub.add_parser("check", help="preflight a trajectory: parse, map into the lab, split "
+                         "base/platform, check every sample (exit 0 feasible, 1 infeasible, "
+                         "2 bad input)")
+    chk.add_argument("trajectory", help="CSV or CCSDS OEM file")
+    chk.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    chk.add_argument("--session", default=None, help="session TOML (lab mapping, split); "
+                     "default examples/session.toml")
+    chk.add_argument("--attitude", metavar="FILE.aem", help="attitude for an OEM trajectory")
+    chk.add_argument("--target", metavar="FILE.oem",
+                     help="the target's absolute OEM, when TRAJ is the chaser's absolute OEM")
+    chk.add_argument("--format", choices=["csv", "oem"], help="override the file suffix")
+    chk.add_argument("--json", action="store_true", help="print one JSON object")
+    chk.set_defaults(func=_cmd_check)
+
+    gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
+    from rpoemu.traj.generate import add_arguments
+
+    add_arguments(gen)
+    gen.set_defaults(func=_cmd_gen)
 
     val = sub.add_parser("validate", help="validation scenarios of the paper")
     val_sub = val.add_subparsers(dest="what", required=True)
@@ -119,6 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "session", "") is None:
+        from rpoemu.session_config import default_session_path
+
+        args.session = str(default_session_path())
     try:
         return args.func(args)
     except InputError as err:

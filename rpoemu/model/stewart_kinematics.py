@@ -163,3 +163,43 @@ class PlatformKinematics:
             "top_joint_angle_rad": float(self.max_top_angle_rad - top_angle),
             "singularity": float(sv - self.min_singular_value),
         }
+
+
+def batch_margins(kin: PlatformKinematics, poses: np.ndarray, dt_s: float, speed_limit_m_s: float,
+                  singularity_every: int = 10) -> dict[str, np.ndarray]:
+    """Per-sample margins (negative: violated) for poses (N,6) sampled every dt_s.
+
+    Same constraints as :meth:`PlatformKinematics.margins`, plus leg speed from the
+    sampled lengths; the singularity margin is evaluated on every ``singularity_every``-th
+    sample (the others repeat it) because a batched 6x6 SVD costs ~2.5 us.
+    """
+    from rpoemu.traj.rotations import euler_zyx_to_matrix
+
+    R = euler_zyx_to_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+    r = np.einsum("nij,kj->nki", R, kin.top_joints_m)                 # (N,6,3)
+    d = poses[:, None, :3] + r - kin.base_joints_m[None]
+    L = np.linalg.norm(d, axis=2)
+    n = d / L[..., None]
+    base_angle = np.arccos(np.clip(n[..., 2], -1.0, 1.0)).max(axis=1)
+    top_angle = np.arccos(np.clip(np.einsum("nkj,nj->nk", n, R[:, :, 2]), -1, 1)).max(axis=1)
+    out = {
+        "stroke_min_m": (L - kin.leg_min_m).min(axis=1),
+        "stroke_max_m": (kin.leg_max_m - L).min(axis=1),
+        "base_joint_angle_rad": kin.max_base_angle_rad - base_angle,
+        "top_joint_angle_rad": kin.max_top_angle_rad - top_angle,
+    }
+    speed = np.zeros(L.shape[0])
+    if L.shape[0] > 1:
+        speed[1:] = np.abs(np.diff(L, axis=0)).max(axis=1) / dt_s
+    out["leg_speed_m_s"] = speed_limit_m_s - speed
+    idx = np.arange(0, poses.shape[0], singularity_every)
+    th = poses[idx, 3:]
+    c2, s2, c3, s3 = np.cos(th[:, 1]), np.sin(th[:, 1]), np.cos(th[:, 2]), np.sin(th[:, 2])
+    E = np.zeros((idx.size, 3, 3))
+    E[:, 0, 0], E[:, 1, 0], E[:, 2, 0] = c3 * c2, s3 * c2, -s2
+    E[:, 0, 1], E[:, 1, 1] = -s3, c3
+    E[:, 2, 2] = 1.0
+    J = np.concatenate([n[idx], np.einsum("nki,nij->nkj", np.cross(r[idx], n[idx]), E)], axis=2)
+    sv = np.linalg.svd(J, compute_uv=False).min(axis=1) - kin.min_singular_value
+    out["singularity"] = np.repeat(sv, singularity_every)[: poses.shape[0]]
+    return out

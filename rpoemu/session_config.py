@@ -1,0 +1,109 @@
+"""Session configuration (TOML, next to the rig file): how a trajectory maps into the lab and
+how it is split between base and platform. Validated like the rig file (file, key, line)."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated
+
+import msgspec
+
+from rpoemu.errors import ConfigError
+from rpoemu.rig import _AT_RE, _dotted, _find_line, _Strict
+
+Positive = Annotated[float, msgspec.Meta(gt=0)]
+Pair = Annotated[list[float], msgspec.Meta(min_length=2, max_length=2)]
+AXIS = r"^[+-](R|T|N)$"
+
+
+class Lab(_Strict):
+    """Similitude: lab length = distance_scale x orbit length, lab time = time_scale x orbit
+    time; so velocities scale by distance_scale/time_scale and accelerations by
+    distance_scale/time_scale^2, angles not at all, angular rates by 1/time_scale. Gravity on
+    the platform is 1 g whatever the scales (the emulated spacecraft feel none)."""
+
+    distance_scale: Positive
+    time_scale: Positive
+    axes: Annotated[list[Annotated[str, msgspec.Meta(pattern=AXIS)]],
+                    msgspec.Meta(min_length=3, max_length=3)]
+    """Lab x, y, z as signed RTN axes, e.g. ["+T", "+R", "-N"]; must be right-handed."""
+    origin_m: Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+    """Lab position of the target point; z is the height above the platform base frame."""
+    floor_x_m: Pair
+    floor_y_m: Pair
+    """Floor area the base centre of mass may use (the base's footprint is added)."""
+
+
+class Split(_Strict):
+    control_rate_Hz: Positive
+    replan_rate_Hz: Positive
+    """ruckig replans the base path at this rate and is sampled at the control rate."""
+    lookahead_s: Positive
+    base_max_velocity_m_s: Positive
+    base_max_acceleration_m_s2: Positive
+    base_max_jerk_m_s3: Positive
+    base_max_yaw_rate_rad_s: Positive
+    base_max_yaw_acceleration_rad_s2: Positive
+    base_max_yaw_jerk_rad_s3: Positive
+    singularity_check_every: Annotated[int, msgspec.Meta(ge=1)] = 10
+    """The leg Jacobian's smallest singular value is checked on every n-th sample."""
+
+
+class SessionConfig(_Strict):
+    lab: Lab
+    split: Split
+
+
+def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
+    """:raises ~rpoemu.errors.ConfigError: on a syntax, schema or consistency error"""
+    path = str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(path, f"TOML syntax error: {err}") from err
+    try:
+        cfg = msgspec.convert(raw, SessionConfig, strict=True)
+    except msgspec.ValidationError as err:
+        m = _AT_RE.match(str(err))
+        reason, key = (m.group("reason"), _dotted(m.group("path") or "")) if m else (str(err), "")
+        for pat, word in (("Object contains unknown field `", "unknown key"),
+                          ("Object missing required field `", "missing value")):
+            if reason.startswith(pat):
+                key = f"{key}.{reason[len(pat):].rstrip('`')}".lstrip(".")
+                reason = word
+        raise ConfigError(path, reason, key=key or None, line=_find_line(text, key)) from err
+    axes = [a[1] for a in cfg.lab.axes]
+    if sorted(axes) != ["N", "R", "T"]:
+        raise ConfigError(path, "must name each of R, T, N once", key="lab.axes",
+                          line=_find_line(text, "lab.axes"))
+    import numpy as np
+
+    from rpoemu.traj.lab_map import axis_matrix
+
+    if np.linalg.det(axis_matrix(cfg.lab.axes)) < 0:
+        raise ConfigError(path, "is left-handed (a mirror image); flip one sign",
+                          key="lab.axes", line=_find_line(text, "lab.axes"))
+    for key in ("floor_x_m", "floor_y_m"):
+        lo, hi = getattr(cfg.lab, key)
+        if not lo < hi:
+            raise ConfigError(path, "needs [min, max] with min < max", key=f"lab.{key}",
+                              line=_find_line(text, f"lab.{key}"))
+    ratio = cfg.split.control_rate_Hz / cfg.split.replan_rate_Hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError(path, "control_rate_Hz must be an integer multiple of it",
+                          key="split.replan_rate_Hz", line=_find_line(text, "split.replan_rate_Hz"))
+    return cfg
+
+
+def load_session(path: str | Path) -> SessionConfig:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(str(p), f"cannot read: {err.strerror}") from err
+    return parse_session(text, p)
+
+
+def default_session_path() -> Path:
+    return Path(__file__).resolve().parent.parent / "examples" / "session.toml"
