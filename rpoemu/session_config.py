@@ -40,6 +40,9 @@ class Split(_Strict):
     replan_rate_Hz: Positive
     """ruckig replans the base path at this rate and is sampled at the control rate."""
     lookahead_s: Positive
+    base_smoothing_s: Annotated[float, msgspec.Meta(ge=0)]
+    """Zero-phase moving-average width applied to the base's target (fast motion stays on
+    the platform); 0 turns it off."""
     base_max_velocity_m_s: Positive
     base_max_acceleration_m_s2: Positive
     base_max_jerk_m_s3: Positive

@@ -165,41 +165,66 @@ class PlatformKinematics:
         }
 
 
-def batch_margins(kin: PlatformKinematics, poses: np.ndarray, dt_s: float, speed_limit_m_s: float,
-                  singularity_every: int = 10) -> dict[str, np.ndarray]:
+def batch_margins(kin: PlatformKinematics, poses: np.ndarray, dt_s: float,
+                  speed_limit_m_s: float, singularity_every: int = 10) -> dict[str, np.ndarray]:
     """Per-sample margins (negative: violated) for poses (N,6) sampled every dt_s.
 
     Same constraints as :meth:`PlatformKinematics.margins`, plus leg speed from the
     sampled lengths; the singularity margin is evaluated on every ``singularity_every``-th
     sample (the others repeat it) because a batched 6x6 SVD costs ~2.5 us.
     """
-    from rpoemu.traj.rotations import euler_zyx_to_matrix
-
-    R = euler_zyx_to_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
-    r = np.einsum("nij,kj->nki", R, kin.top_joints_m)                 # (N,6,3)
-    d = poses[:, None, :3] + r - kin.base_joints_m[None]
-    L = np.linalg.norm(d, axis=2)
-    n = d / L[..., None]
-    base_angle = np.arccos(np.clip(n[..., 2], -1.0, 1.0)).max(axis=1)
-    top_angle = np.arccos(np.clip(np.einsum("nkj,nj->nk", n, R[:, :, 2]), -1, 1)).max(axis=1)
+    m = _batch_geometry(poses, kin.base_joints_m, kin.top_joints_m, dt_s)
     out = {
-        "stroke_min_m": (L - kin.leg_min_m).min(axis=1),
-        "stroke_max_m": (kin.leg_max_m - L).min(axis=1),
-        "base_joint_angle_rad": kin.max_base_angle_rad - base_angle,
-        "top_joint_angle_rad": kin.max_top_angle_rad - top_angle,
+        "stroke_min_m": m[:, 0] - kin.leg_min_m,
+        "stroke_max_m": kin.leg_max_m - m[:, 1],
+        "base_joint_angle_rad": kin.max_base_angle_rad - np.arccos(np.clip(m[:, 2], -1, 1)),
+        "top_joint_angle_rad": kin.max_top_angle_rad - np.arccos(np.clip(m[:, 3], -1, 1)),
+        "leg_speed_m_s": speed_limit_m_s - m[:, 4],
     }
-    speed = np.zeros(L.shape[0])
-    if L.shape[0] > 1:
-        speed[1:] = np.abs(np.diff(L, axis=0)).max(axis=1) / dt_s
-    out["leg_speed_m_s"] = speed_limit_m_s - speed
     idx = np.arange(0, poses.shape[0], singularity_every)
+    _, n, r = _legs_at(poses[idx], kin)
     th = poses[idx, 3:]
     c2, s2, c3, s3 = np.cos(th[:, 1]), np.sin(th[:, 1]), np.cos(th[:, 2]), np.sin(th[:, 2])
     E = np.zeros((idx.size, 3, 3))
     E[:, 0, 0], E[:, 1, 0], E[:, 2, 0] = c3 * c2, s3 * c2, -s2
     E[:, 0, 1], E[:, 1, 1] = -s3, c3
     E[:, 2, 2] = 1.0
-    J = np.concatenate([n[idx], np.einsum("nki,nij->nkj", np.cross(r[idx], n[idx]), E)], axis=2)
+    J = np.concatenate([n, np.einsum("nki,nij->nkj", np.cross(r, n), E)], axis=2)
     sv = np.linalg.svd(J, compute_uv=False).min(axis=1) - kin.min_singular_value
     out["singularity"] = np.repeat(sv, singularity_every)[: poses.shape[0]]
+    return out
+
+
+def _legs_at(poses: np.ndarray, kin: PlatformKinematics):
+    """(L (N,6), n (N,6,3), r (N,6,3)) for a batch of poses, vectorised."""
+    from rpoemu.traj.rotations import euler_zyx_to_matrix
+
+    R = euler_zyx_to_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+    r = np.swapaxes(R @ kin.top_joints_m.T, 1, 2)
+    d = poses[:, None, :3] + r - kin.base_joints_m[None]
+    L = np.sqrt(np.sum(d * d, axis=2))
+    return L, d / L[..., None], r
+
+
+@njit(cache=True)
+def _batch_geometry(poses, base_joints, top_joints, dt):
+    """Per pose: [min L, max L, min cos(base angle), min cos(top angle), max |Ldot|]."""
+    out = np.empty((poses.shape[0], 5))
+    prev = np.empty(6)
+    for k in range(poses.shape[0]):
+        R = rotation(poses[k, 3:6])
+        lo, hi, cb, ct, sp = 1e300, -1e300, 2.0, 2.0, 0.0
+        for i in range(6):
+            t, b = top_joints[i], base_joints[i]
+            d0 = poses[k, 0] + R[0, 0] * t[0] + R[0, 1] * t[1] + R[0, 2] * t[2] - b[0]
+            d1 = poses[k, 1] + R[1, 0] * t[0] + R[1, 1] * t[1] + R[1, 2] * t[2] - b[1]
+            d2 = poses[k, 2] + R[2, 0] * t[0] + R[2, 1] * t[1] + R[2, 2] * t[2] - b[2]
+            L = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            lo, hi = min(lo, L), max(hi, L)
+            cb = min(cb, d2 / L)
+            ct = min(ct, (d0 * R[0, 2] + d1 * R[1, 2] + d2 * R[2, 2]) / L)
+            if k > 0:
+                sp = max(sp, abs(L - prev[i]) / dt)
+            prev[i] = L
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4] = lo, hi, cb, ct, sp
     return out

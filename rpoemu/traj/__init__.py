@@ -1,1 +1,2 @@
-"""Trajectory readers, lab mapping and planning (later issue). Imports neither zenoh nor can."""
+"""Trajectories: readers (CSV, CCSDS OEM/AEM), the Clohessy-Wiltshire generator, lab mapping,
+the ruckig base/platform split and the preflight. Imports neither zenoh nor can."""

@@ -100,8 +100,8 @@ def range_profile(schedule: list[tuple[float, float]], holds: dict[float, float]
         ts.append(t)
         ss.append(s)
     tt, sv = np.array(ts), np.array(ss)
-    grid = np.arange(0.0, tt[-1] + 0.5 * step_s, step_s)
-    return grid, np.interp(grid, tt, sv)
+    grid = np.arange(0.0, math.ceil(tt[-1] / step_s - 1e-9) * step_s + 0.5 * step_s, step_s)
+    return grid, np.interp(grid, tt, sv)          # past the end: the final range, at rest
 
 
 def straight_line(n: float, axis: str, t: np.ndarray, s: np.ndarray) -> Approach:

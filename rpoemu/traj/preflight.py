@@ -47,16 +47,32 @@ class PreflightReport:
                 "first_violation": self.first_violation}
 
 
+def settle_time_s(split) -> float:
+    """Tail held at the final pose so the base comes to rest: the lookahead plus a full
+    jerk-limited stop from maximum speed, in the slowest of the three axes."""
+    worst = 0.0
+    for v, a, j in ((split.base_max_velocity_m_s, split.base_max_acceleration_m_s2,
+                     split.base_max_jerk_m_s3),
+                    (split.base_max_yaw_rate_rad_s, split.base_max_yaw_acceleration_rad_s2,
+                     split.base_max_yaw_jerk_rad_s3)):
+        worst = max(worst, v / a + a / j)
+    return split.lookahead_s + 2.0 * worst
+
+
 def make_plan(traj: RelativeTrajectory, session: SessionConfig) -> Plan:
+    """Sample, map and split at the control rate; a settling tail holds the final pose."""
     split, lab = session.split, session.lab
     dt = 1.0 / split.control_rate_Hz
     n = int(np.floor(traj.duration_s * lab.time_scale / dt + 1e-9)) + 1
-    t_lab = np.arange(n) * dt
-    t_orbit = traj.states.t_s[0] + t_lab / lab.time_scale
+    n_tail = int(np.ceil(settle_time_s(split) / dt))
+    t_lab = np.arange(n + n_tail) * dt
+    t_orbit = traj.states.t_s[0] + np.minimum(t_lab, (n - 1) * dt) / lab.time_scale
     r = sample_positions(traj.states, t_orbit)
     q = sample_attitude(traj.attitude, t_orbit)
     poses = map_to_lab(lab, t_orbit - traj.states.t_s[0], r, q)
-    base = plan_base(t_lab, base_targets(poses), split)
+    poses = type(poses)(t_lab, poses.p_lab_m, poses.R_lab)
+    target = base_targets(poses, split.base_smoothing_s, dt)
+    base = plan_base(t_lab, target, split, held_from=n - 1)
     return Plan(poses, base, platform_poses(poses, base))
 
 

@@ -66,3 +66,17 @@ def test_home_pose_is_inside_and_limits_are_detected(kin):
     assert kin.margins(down)["stroke_min_m"] < 0
     tilted = kin.home_pose + np.array([0, 0, 0, 0.0, 0.0, 1.2])  # big yaw: legs lean over
     assert kin.margins(tilted)["base_joint_angle_rad"] < 0
+
+
+def test_batch_margins_equal_the_single_pose_ones(kin):
+    from rpoemu.model.stewart_kinematics import batch_margins
+
+    poses = np.array([_pose(s, kin, scale=1.5) for s in range(40)])
+    batch = batch_margins(kin, poses, 1e-3, 0.25, singularity_every=1)
+    for k, pose in enumerate(poses):
+        single = kin.margins(pose)
+        for name, value in single.items():
+            assert batch[name][k] == pytest.approx(value, abs=1e-12), name
+    L = np.array([kin.inverse(p) for p in poses])
+    speed = np.abs(np.diff(L, axis=0)).max(axis=1) / 1e-3
+    assert np.allclose(batch["leg_speed_m_s"][1:], 0.25 - speed)
