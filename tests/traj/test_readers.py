@@ -160,3 +160,24 @@ def test_interpolation_follows_the_declared_method():
     got = sample_positions(traj.states, tq)
     assert np.allclose(got[:, 1], -20.0 + 0.1 * tq, atol=1e-12)       # linear data: exact
     assert np.allclose(sample_attitude(None, tq), [[1, 0, 0, 0]] * 3)
+
+
+def test_oem_segments_accelerations_covariance_and_comments(tmp_path):
+    from tests.traj.make_fixtures import OEM_HEAD, meta, rows
+
+    seg2 = rows(8, 8).replace(" 0.0 0.0001 0.0\n", " 0.0 0.0001 0.0 1e-9 0 0\n")
+    cov = ("COVARIANCE_START\nEPOCH = 2026-01-01T00:00:08\nCOV_REF_FRAME = RTN\n"
+           + "\n".join(" ".join(["1e-6"] * (k + 1)) for k in range(6)) + "\nCOVARIANCE_STOP\n")
+    text = (OEM_HEAD + meta(stop="2026-01-01T00:00:07") + rows(0, 8)
+            + meta(start="2026-01-01T00:00:08", stop="2026-01-01T00:00:15")
+            + seg2.replace("2026-01-01T00:00:09", "COMMENT inside the data\n"
+                           "2026-01-01T00:00:09") + cov)
+    p = tmp_path / "multi.oem"
+    p.write_text(text)
+    s = read_file(p).states
+    assert s.t_s.size == 16 and len(s.segments) == 2
+    assert np.allclose(s.t_s, np.arange(16.0))
+    broken = text.replace(" ".join(["1e-6"] * 6), " ".join(["1e-6"] * 5))
+    p.write_text(broken)
+    with pytest.raises(TrajectoryError, match="21 values"):
+        read_file(p)

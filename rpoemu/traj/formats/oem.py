@@ -77,7 +77,7 @@ class OemReader(TrajectoryReader):
                     raise TrajectoryError(str(path), f"keyword {ln.key} inside the data block",
                                           line=ln.number, key=ln.key)
                 rows.append((parse_epoch_field(path, ln),
-                             parse_floats(path, ln, (6, 9), "state"), ln))
+                             parse_floats(path, ln, (6, 9), "state")[:6], ln))
                 i += 1
             if i < len(lines) and lines[i].text == "COVARIANCE_START":
                 i = _skip_covariance(path, lines, i)
