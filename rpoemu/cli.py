@@ -98,6 +98,36 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK if report.feasible else EXIT_CHECK_FAILED
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from rpoemu.runtime.run import run_main
+
+    return run_main(args)
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from rpoemu.runtime.messages import MESSAGE_TYPES, json_schema, schema_name
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for t in MESSAGE_TYPES.values():
+        path = out / f"{schema_name(t)}.json"
+        path.write_text(json.dumps(json_schema(t), indent=2, sort_keys=True) + "\n")
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _cmd_router(args: argparse.Namespace) -> int:
+    from rpoemu.runtime.multiprocess import run_router
+
+    return run_router(args.listen)
+
+
+def _cmd_node(args: argparse.Namespace) -> int:
+    from rpoemu.runtime.multiprocess import run_node
+
+    return run_node(args)
+
+
 def _cmd_gen(args: argparse.Namespace) -> int:
     from rpoemu.traj.generate import generate
 
@@ -137,6 +167,58 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--format", choices=["csv", "oem"], help="override the file suffix")
     chk.add_argument("--json", action="store_true", help="print one JSON object")
     chk.set_defaults(func=_cmd_check)
+
+    run = sub.add_parser("run", help="the main job: preflight, then a full emulation session "
+                         "on the bus, recorded to MCAP, with a tracking summary")
+    run.add_argument("trajectory", help="CSV or CCSDS OEM file")
+    run.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    run.add_argument("--session", default=None, help="session TOML (default "
+                     "examples/session.toml)")
+    run.add_argument("--attitude", metavar="FILE.aem")
+    run.add_argument("--target", metavar="FILE.oem")
+    run.add_argument("--format", choices=["csv", "oem"])
+    run.add_argument("--backend", default="sim", help="backend name (default sim)")
+    run.add_argument("--realtime", action="store_true",
+                     help="pace by the wall clock at the control rate (default: lockstep)")
+    run.add_argument("--shared-session", action="store_true",
+                     help="all nodes on one Zenoh session (faster; same keys and bytes)")
+    run.add_argument("--plant-rate", type=float, default=None, metavar="HZ",
+                     help="sim backend integration rate (default: the session's [sim] or rig's)")
+    run.add_argument("--duration", type=float, default=None, metavar="S",
+                     help="run only the first S seconds of the plan")
+    run.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
+                     "out/session.mcap)")
+    run.add_argument("--json", action="store_true", help="print the summary as JSON")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    sch = sub.add_parser("schema", help="write the JSON Schema of every bus message")
+    sch.add_argument("--out", default="schemas", help="directory (default schemas/)")
+    sch.set_defaults(func=_cmd_schema)
+
+    rtr = sub.add_parser("router", help="run a Zenoh router (loopback, scouting off) until "
+                         "interrupted")
+    rtr.add_argument("--listen", default="tcp/127.0.0.1:7447", help="endpoint")
+    rtr.set_defaults(func=_cmd_router)
+
+    node = sub.add_parser("node", help="run one session node alone, as a Zenoh client of a "
+                          "router")
+    from rpoemu.runtime.setup import NODE_NAMES
+
+    node.add_argument("name", choices=NODE_NAMES)
+    node.add_argument("trajectory", help="the session's trajectory (every node plans it alike)")
+    node.add_argument("--connect", default="tcp/127.0.0.1:7447", help="router endpoint")
+    node.add_argument("--rig", default=str(default_rig_path()))
+    node.add_argument("--session", default=None)
+    node.add_argument("--attitude", metavar="FILE.aem")
+    node.add_argument("--target", metavar="FILE.oem")
+    node.add_argument("--format", choices=["csv", "oem"])
+    node.add_argument("--backend", default="sim")
+    node.add_argument("--realtime", action="store_true")
+    node.add_argument("--plant-rate", type=float, default=None, metavar="HZ")
+    node.add_argument("--duration", type=float, default=None, metavar="S")
+    node.add_argument("--out", default="out/session.mcap", help="recorder: MCAP path")
+    node.set_defaults(func=_cmd_node)
 
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
     from rpoemu.traj.generate import add_arguments

@@ -1,0 +1,46 @@
+"""The simulated plant as a backend: the coupled base + platform model."""
+
+from __future__ import annotations
+
+import msgspec
+import numpy as np
+
+from rpoemu.plant_sim.coupled_plant import CoupledPlant, CoupledSample
+from rpoemu.rig import RigConfig
+from rpoemu.runtime.backend import Backend, BackendState
+from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+
+BRAKE_STIFFNESS_N_PER_M = 1.0e5
+
+
+class SimBackend(Backend):
+    name = "sim"
+
+    def __init__(self, rig: RigConfig, plant_rate_Hz: float | None = None) -> None:
+        if plant_rate_Hz is not None:
+            rig = msgspec.structs.replace(rig, simulation=msgspec.structs.replace(
+                rig.simulation, plant_rate_Hz=plant_rate_Hz))
+        self.plant = CoupledPlant(rig)
+        # load the compiled kernels now, not in the first control period
+        z = self.plant.pp.home_height_m
+        self.plant.reset(np.zeros(12), np.zeros(3), np.array([0, 0, z, 0, 0, 0.0]), np.zeros(6))
+        self.plant.step(WheelMode.DISABLED, np.zeros(6), LegMode.CURRENT, np.zeros(6))
+
+    @staticmethod
+    def _state(s: CoupledSample) -> BackendState:
+        return BackendState(s.base.q, s.base.qd, s.base.currents_A, s.base.volts_V, s.q_m,
+                            s.qd_m, s.leg_lengths_m, s.leg_speeds_m_s, s.leg_forces_N, s.Q_d)
+
+    def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
+        return self._state(self.plant.reset(q_b, v_b, q_m, qd_m))
+
+    def step(self, wheel: WheelCommand, leg: LegCommand) -> BackendState:
+        if leg.mode == LegMode.LOCKED and not np.any(self.plant.L_lock):
+            self.plant.lock_legs_here()
+        return self._state(self.plant.step(wheel.mode, wheel.values, leg.mode, leg.values))
+
+    def safe_command(self) -> tuple[WheelCommand, LegCommand]:
+        """Wheels shorted (0 V: back-EMF braking), legs on their brakes where they are."""
+        self.plant.lock_legs_here()
+        return (WheelCommand(WheelMode.VOLTAGE, np.zeros(6)),
+                LegCommand(LegMode.LOCKED, np.full(6, BRAKE_STIFFNESS_N_PER_M)))

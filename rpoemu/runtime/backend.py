@@ -1,0 +1,79 @@
+"""The backend seam: what turns commands into motion and reports state.
+
+A backend knows nothing of the bus; the backend node (:mod:`rpoemu.runtime.nodes.backend`)
+handles keys, timing and watchdogs. Backends are chosen by name from ``BACKENDS`` (lazy
+imports, like python-can's interfaces); adding one is one module, a row here and a row in
+``tests/runtime/test_backend_contract.py``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from rpoemu.errors import BackendNotAvailableError
+from rpoemu.runtime.signals import LegCommand, WheelCommand
+
+
+@dataclass
+class BackendState:
+    """One period's measurements, in SI."""
+
+    q_b: np.ndarray          # (12,) base coordinates
+    qd_b: np.ndarray
+    currents_A: np.ndarray
+    volts_V: np.ndarray
+    q_m: np.ndarray          # (6,) plate, inertial
+    qd_m: np.ndarray
+    leg_lengths_m: np.ndarray
+    leg_speeds_m_s: np.ndarray
+    leg_forces_N: np.ndarray
+    Q_d: np.ndarray
+
+
+class Backend(ABC):
+    """Start at an initial state, then one ``step`` per control period."""
+
+    name = ""
+
+    @abstractmethod
+    def start(self, q_b: np.ndarray, v_b: np.ndarray, q_m: np.ndarray, qd_m: np.ndarray
+              ) -> BackendState:
+        """Arm and report the initial state (hardware: read it; sim: set it)."""
+
+    @abstractmethod
+    def step(self, wheel: WheelCommand, leg: LegCommand) -> BackendState:
+        """Apply one period of commands and report the state at the end of it."""
+
+    @abstractmethod
+    def safe_command(self) -> tuple[WheelCommand, LegCommand]:
+        """What to apply on a stop: wheels braking, legs holding."""
+
+    def close(self) -> None:  # noqa: B027 (optional hook: nothing to release by default)
+        """Release resources; idempotent."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+BACKENDS: dict[str, tuple[str, str]] = {
+    "sim": ("rpoemu.plant_sim.backend", "SimBackend"),
+}
+
+
+def backend_class(name: str) -> type[Backend]:
+    """:raises BackendNotAvailableError: for an unknown name (lists the known ones)"""
+    if name not in BACKENDS:
+        raise BackendNotAvailableError(f"unknown backend {name!r}; known: "
+                                       f"{', '.join(sorted(BACKENDS))}")
+    module, cls = BACKENDS[name]
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except ImportError as err:
+        raise BackendNotAvailableError(f"backend {name!r} cannot be imported: {err}") from err

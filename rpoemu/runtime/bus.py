@@ -1,0 +1,141 @@
+"""The Zenoh bus: loopback-only configurations and a small wrapper with typed publishers.
+
+All configs set the five keys that make Zenoh loopback-safe (mode, multicast and gossip
+scouting off, explicit listen and connect endpoints). Peers do not route for each other with
+gossip off, so an embedded session is a full mesh: node i listens on its own port and connects
+to every earlier node.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import socket
+from collections.abc import Callable
+
+import zenoh
+
+from rpoemu.runtime.codec import Decoder, encode
+from rpoemu.runtime.messages import Message
+
+
+def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] | tuple = ()
+                 ) -> zenoh.Config:
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return cfg
+
+
+def free_ports(count: int) -> list[int]:
+    """Ports the kernel hands out now on 127.0.0.1 (closed again at once)."""
+    socks = []
+    try:
+        for _ in range(count):
+            s = socket.socket()
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def mesh_configs(count: int) -> list[zenoh.Config]:
+    """Peer configs for a full mesh of ``count`` sessions on 127.0.0.1."""
+    ports = free_ports(count)
+    eps = [f"tcp/127.0.0.1:{p}" for p in ports]
+    return [zenoh_config("peer", listen=[eps[i]], connect=eps[:i]) for i in range(count)]
+
+
+class Publisher:
+    """A declared Zenoh publisher for one message type; stamps ``seq`` itself."""
+
+    def __init__(self, pub) -> None:
+        self._pub = pub
+        self.seq = 0
+
+    def put(self, build: Callable[[int], Message]) -> bytes:
+        """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned."""
+        data = encode(build(self.seq))
+        self.seq += 1
+        self._pub.put(data, encoding=zenoh.Encoding.APPLICATION_JSON)
+        return data
+
+
+class Bus:
+    """One Zenoh session with typed publishers and queue-backed subscribers.
+
+    Callbacks only decode and enqueue; nodes read their queues in their own threads, so no
+    callback ever calls back into Zenoh or blocks.
+    """
+
+    def __init__(self, session: zenoh.Session, owns_session: bool = True) -> None:
+        self.session = session
+        self._owns = owns_session
+        self._declared: list = []
+
+    @classmethod
+    def open(cls, config: zenoh.Config) -> Bus:
+        return cls(zenoh.open(config))
+
+    def publisher(self, key: str) -> Publisher:
+        pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._declared.append(pub)
+        return Publisher(pub)
+
+    def subscribe(self, key: str, t: type[Message], sink: Callable[[Message], None],
+                  on_malformed: Callable[[str], None] | None = None) -> Decoder:
+        """Decode every sample on ``key`` as ``t`` and hand it to ``sink`` (must not block)."""
+        dec = Decoder(t)
+
+        def cb(sample) -> None:
+            msg = dec(sample.payload.to_bytes())
+            if msg is None:
+                if on_malformed is not None:
+                    on_malformed(f"{sample.key_expr}: {dec.last_error}")
+                return
+            sink(msg)
+
+        self._declared.append(self.session.declare_subscriber(key, cb))
+        return dec
+
+    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]) -> None:
+        """Every sample's key and bytes, undecoded (the recorder)."""
+        self._declared.append(self.session.declare_subscriber(
+            key, lambda s: sink(str(s.key_expr), s.payload.to_bytes())))
+
+    def queue(self, key: str, t: type[Message], maxsize: int = 0,
+              on_malformed: Callable[[str], None] | None = None) -> queue.Queue:
+        q: queue.Queue = queue.Queue(maxsize)
+        self.subscribe(key, t, q.put, on_malformed)
+        return q
+
+    def liveliness_token(self, key: str) -> None:
+        self._declared.append(self.session.liveliness().declare_token(key))
+
+    def watch_liveliness(self, key: str, on_change: Callable[[str, bool], None]) -> None:
+        """on_change(key, alive) for tokens under ``key`` (with history)."""
+        def cb(sample) -> None:
+            on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        self._declared.append(self.session.liveliness().declare_subscriber(key, cb,
+                                                                            history=True))
+
+    def close(self) -> None:
+        """Undeclare in reverse order of declaration, then close the session (idempotent)."""
+        while self._declared:
+            entity = self._declared.pop()
+            try:
+                entity.undeclare()
+            except (zenoh.ZError, RuntimeError):      # already gone, or busy in a callback
+                pass
+        if self._owns and self.session is not None:
+            session, self.session = self.session, None
+            try:
+                session.close()
+            except (zenoh.ZError, RuntimeError):
+                pass

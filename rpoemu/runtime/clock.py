@@ -1,0 +1,37 @@
+"""Session clocks as integer nanoseconds. The only module (with the scheduler parts here)
+allowed to read the wall clock or sleep."""
+
+from __future__ import annotations
+
+import time
+
+
+def wall_ns() -> int:
+    return time.time_ns()
+
+
+def monotonic_ns() -> int:
+    return time.monotonic_ns()
+
+
+class Pacer:
+    """Realtime pacing at a fixed period: ``wait(k)`` sleeps until the start of period k and
+    returns how late it woke (ns); deadline misses are counted by the caller."""
+
+    def __init__(self, period_ns: int) -> None:
+        self.period_ns = period_ns
+        self.t0 = time.monotonic_ns()
+
+    def wait(self, k: int) -> int:
+        target = self.t0 + k * self.period_ns
+        while True:
+            now = time.monotonic_ns()
+            ahead = target - now
+            if ahead <= 0:
+                return -ahead
+            if ahead > 200_000:
+                time.sleep((ahead - 100_000) * 1e-9)     # coarse sleep, then spin the rest
+
+
+def sleep_s(seconds: float) -> None:
+    time.sleep(seconds)

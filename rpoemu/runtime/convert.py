@@ -1,0 +1,73 @@
+"""Conversions between messages and the in-process signals of controllers and plants."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rpoemu.runtime import messages as m
+from rpoemu.runtime.signals import (
+    BaseMeasurement,
+    BaseReference,
+    LegCommand,
+    LegMode,
+    PlatformMeasurement,
+    PlatformReference,
+    WheelCommand,
+    WheelMode,
+)
+
+WHEEL_MODES = {WheelMode.VOLTAGE: "voltage", WheelMode.VELOCITY: "velocity",
+               WheelMode.DISABLED: "disabled"}
+LEG_MODES = {LegMode.CURRENT: "current", LegMode.LOCKED: "locked"}
+
+
+def _l(a) -> list[float]:
+    return [float(x) for x in a]
+
+
+def base_state_msg(stamp_ns: int, seq: int, q, qd, currents, volts) -> m.BaseState:
+    return m.BaseState(stamp_ns=stamp_ns, seq=seq, pose_m_rad=_l(q[:3]),
+                       velocity_m_s_rad_s=_l(qd[:3]), castor_angles_rad=_l(q[3:6]),
+                       castor_rates_rad_s=_l(qd[3:6]), wheel_angles_rad=_l(q[6:12]),
+                       wheel_speeds_rad_s=_l(qd[6:12]), motor_currents_A=_l(currents),
+                       motor_voltages_V=_l(volts))
+
+
+def base_measurement(s: m.BaseState) -> BaseMeasurement:
+    q = np.array(s.pose_m_rad + s.castor_angles_rad + s.wheel_angles_rad)
+    qd = np.array(s.velocity_m_s_rad_s + s.castor_rates_rad_s + s.wheel_speeds_rad_s)
+    return BaseMeasurement(q, qd)
+
+
+def platform_measurement(p: m.PlatformState, b: m.BaseState) -> PlatformMeasurement:
+    return PlatformMeasurement(np.array(p.pose_m_rad), np.array(p.velocity_m_s_rad_s),
+                               np.array(b.pose_m_rad), np.array(b.velocity_m_s_rad_s))
+
+
+def base_reference(r: m.BaseReference) -> BaseReference:
+    return BaseReference(np.array(r.pose_m_rad), np.array(r.velocity_m_s_rad_s),
+                         np.array(r.acceleration_m_s2_rad_s2))
+
+
+def platform_reference(r: m.PlatformReference) -> PlatformReference:
+    return PlatformReference(np.array(r.pose_m_rad), np.array(r.velocity_m_s_rad_s),
+                             np.array(r.acceleration_m_s2_rad_s2))
+
+
+def wheel_cmd_msg(stamp_ns: int, seq: int, c: WheelCommand) -> m.WheelCommand:
+    return m.WheelCommand(stamp_ns=stamp_ns, seq=seq, mode=WHEEL_MODES[c.mode],
+                          values=_l(c.values))
+
+
+def leg_cmd_msg(stamp_ns: int, seq: int, c: LegCommand) -> m.LegCommand:
+    return m.LegCommand(stamp_ns=stamp_ns, seq=seq, mode=LEG_MODES[c.mode], values=_l(c.values))
+
+
+def wheel_command(c: m.WheelCommand) -> WheelCommand:
+    mode = {v: k for k, v in WHEEL_MODES.items()}[c.mode]
+    return WheelCommand(mode, np.array(c.values))
+
+
+def leg_command(c: m.LegCommand) -> LegCommand:
+    mode = {v: k for k, v in LEG_MODES.items()}[c.mode]
+    return LegCommand(mode, np.array(c.values))

@@ -1,0 +1,119 @@
+"""MCAP logs: one channel per key with its ``rpoemu.<Type>`` JSON Schema, the bus bytes as-is;
+a reader that validates CRCs and decodes through the schemas; recovery of a file whose writer
+died before ``finish`` (every complete chunk comes back)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+from mcap.exceptions import EndOfFile
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from rpoemu.runtime.codec import Decoder
+from rpoemu.runtime.messages import MESSAGE_TYPES, Message, json_schema, schema_name
+
+CHUNK_BYTES = 256 * 1024
+
+
+class LogWriter:
+    """Writes bus messages; ``flush`` closes the current chunk so a crash loses only what came
+    after it."""
+
+    def __init__(self, path: Path, metadata: dict[str, str]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = self.path.open("wb")
+        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
+        self._w.start(profile="", library="rpoemu")
+        self._w.add_metadata("rpoemu", metadata)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self.count = 0
+
+    def _channel(self, key: str, t: type[Message] | None) -> int:
+        if key not in self._channels:
+            if t is None:
+                cid = self._w.register_channel(topic=key, message_encoding="application/octet-"
+                                               "stream", schema_id=0)
+            else:
+                name = schema_name(t)
+                if name not in self._schemas:
+                    self._schemas[name] = self._w.register_schema(
+                        name=name, encoding="jsonschema",
+                        data=json.dumps(json_schema(t)).encode())
+                cid = self._w.register_channel(topic=key, message_encoding="json",
+                                               schema_id=self._schemas[name])
+            self._channels[key] = cid
+        return self._channels[key]
+
+    def write(self, key: str, t: type[Message] | None, data: bytes, log_ns: int,
+              publish_ns: int, seq: int) -> None:
+        self._w.add_message(channel_id=self._channel(key, t), log_time=log_ns,
+                            publish_time=publish_ns, sequence=seq & 0xFFFFFFFF, data=data)
+        self.count += 1
+
+    def flush(self) -> None:
+        self._w.flush()
+        self._f.flush()
+
+    def close(self) -> None:
+        if self._f.closed:
+            return
+        self._w.finish()
+        self._f.close()
+
+
+def read_log(path: str | Path) -> Iterator[tuple[str, str, int, bytes, Message]]:
+    """(topic, schema name, log_time, bytes, decoded message) for every message, in log-time
+    order, CRCs validated, each decoded by the type its schema names."""
+    decoders = {schema_name(t): Decoder(t) for t in MESSAGE_TYPES.values()}
+    with Path(path).open("rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            dec = decoders.get(schema.name) if schema is not None else None
+            msg = dec(message.data) if dec is not None else None
+            yield channel.topic, schema.name if schema else "", message.log_time, \
+                message.data, msg
+
+
+def metadata_of(path: str | Path) -> dict[str, str]:
+    with Path(path).open("rb") as f:
+        for m in make_reader(f, validate_crcs=True).iter_metadata():
+            if m.name == "rpoemu":
+                return dict(m.metadata)
+    return {}
+
+
+def recover(src: str | Path, dst: str | Path) -> int:
+    """Copy every message of every complete chunk of a truncated log into a readable one.
+    Returns the number of messages recovered."""
+    from mcap.records import Channel, Metadata, Schema
+    from mcap.records import Message as McapMessage
+
+    count = 0
+    with Path(src).open("rb") as fin, Path(dst).open("wb") as fout:
+        w = Writer(fout, compression=CompressionType.ZSTD)
+        w.start(profile="", library="rpoemu-recover")
+        schemas, channels = {}, {}
+        try:
+            for rec in StreamReader(fin, skip_magic=False).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = w.register_channel(
+                        rec.topic, rec.message_encoding, schemas.get(rec.schema_id, 0),
+                        rec.metadata)
+                elif isinstance(rec, McapMessage):
+                    w.add_message(channels[rec.channel_id], rec.log_time, rec.data,
+                                  rec.publish_time, rec.sequence)
+                    count += 1
+                elif isinstance(rec, Metadata):
+                    w.add_metadata(rec.name, rec.metadata)
+        except EndOfFile:
+            pass
+        w.finish()
+    return count

@@ -1,0 +1,121 @@
+"""Every bus message, defined once (msgspec Structs). Their JSON Schemas are generated from
+these definitions (``rpoemu schema``, ``schemas/``) and registered in the MCAP log under the
+stable names ``rpoemu.<Type>``; the JSON bytes on the bus are the bytes in the log.
+
+Units and frames are in the field names. Poses: base [x_m, y_m, psi_rad] and plate
+[X_m, Y_m, Z_m, roll_rad, pitch_rad, yaw_rad] (R = Rz Ry Rx), both in the lab (inertial) frame.
+``stamp_ns`` is the session clock (simulated or wall), ``seq`` counts per publisher.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+
+V3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+V6 = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6)]
+
+
+class Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+    stamp_ns: int
+    seq: int
+
+
+class BaseReference(Message):
+    """Base reference Y_r and derivatives (Eq. 25), from the plan."""
+
+    pose_m_rad: V3
+    velocity_m_s_rad_s: V3
+    acceleration_m_s2_rad_s2: V3
+
+
+class PlatformReference(Message):
+    """Plate reference q_m and derivatives, inertial (Eq. 29 coordinates)."""
+
+    pose_m_rad: V6
+    velocity_m_s_rad_s: V6
+    acceleration_m_s2_rad_s2: V6
+
+
+class BaseState(Message):
+    """The base's sensors: pose and rates, castor and wheel encoders, motor electrics."""
+
+    pose_m_rad: V3
+    velocity_m_s_rad_s: V3
+    castor_angles_rad: V3
+    castor_rates_rad_s: V3
+    wheel_angles_rad: V6
+    wheel_speeds_rad_s: V6
+    motor_currents_A: V6
+    motor_voltages_V: V6
+
+
+class PlatformState(Message):
+    pose_m_rad: V6
+    velocity_m_s_rad_s: V6
+    leg_lengths_m: V6
+    leg_speeds_m_s: V6
+    leg_forces_N: V6
+    interaction_N_N_N_m: V3
+    """Q_d: force F_x, F_y (N) and moment M_z (N m) of the base on the base plate."""
+
+
+class WheelCommand(Message):
+    mode: Literal["voltage", "velocity", "disabled"]
+    values: V6
+    """Winding volts (voltage), wheel rad/s (velocity), ignored (disabled)."""
+
+
+class LegCommand(Message):
+    mode: Literal["current", "locked"]
+    values: V6
+    """Drive amperes (current) or brake stiffness N/m (locked)."""
+
+
+SessionState = Literal["idle", "armed", "running", "stopping", "done", "faulted"]
+
+
+class SessionStatus(Message):
+    state: SessionState
+    reason: str = ""
+
+
+class SessionEvent(Message):
+    node: str
+    kind: str
+    text: str
+
+
+class Heartbeat(Message):
+    node: str
+    wall_ns: int
+    """Wall clock of the sender (excluded from determinism comparisons)."""
+
+
+class EStop(Message):
+    source: str
+    reason: str
+
+
+MESSAGE_TYPES: dict[str, type[Message]] = {
+    t.__name__: t for t in (BaseReference, PlatformReference, BaseState, PlatformState,
+                            WheelCommand, LegCommand, SessionStatus, SessionEvent, Heartbeat,
+                            EStop)
+}
+
+
+def schema_name(t: type[Message]) -> str:
+    return f"rpoemu.{t.__name__}"
+
+
+def json_schema(t: type[Message]) -> dict:
+    """The JSON Schema of one message type, self-contained, titled by its stable name."""
+    schema = msgspec.json.schema(t)
+    defs = schema.pop("$defs", {})
+    body = defs[t.__name__]
+    if defs.keys() - {t.__name__}:
+        body["$defs"] = {k: v for k, v in defs.items() if k != t.__name__}
+    body["title"] = schema_name(t)
+    body["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    return body

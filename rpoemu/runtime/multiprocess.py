@@ -1,0 +1,65 @@
+"""Several processes: ``rpoemu router`` and ``rpoemu node NAME`` (a client of the router).
+
+Every node process plans the trajectory itself from the same files (the plan is
+deterministic), so nothing but bus messages crosses between processes. The supervisor node
+arms the session when all six nodes' liveliness tokens are up and exits with the outcome."""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+import zenoh
+
+from rpoemu.runtime.bus import Bus, zenoh_config
+from rpoemu.runtime.nodes import node_class
+
+
+def run_router(listen: str) -> int:
+    session = zenoh.open(zenoh_config("router", listen=[listen]))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    print(f"rpoemu router listening on {listen}", flush=True)  # noqa: T201
+    stop.wait()
+    session.close()
+    return 0
+
+
+def run_node(args) -> int:
+    from rpoemu.runtime.run import build_setup
+
+    setup, report = build_setup(args)
+    if not report.feasible:
+        return 1
+    bus = Bus.open(zenoh_config("client", connect=[args.connect]))
+    node = node_class(args.name)(setup, bus)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    code = 0
+    try:
+        if args.name == "supervisor":
+            node.start()
+            if node.arm_and_run(timeout_s=60.0):
+                while not node.finished.wait(0.2) and not stop.is_set():
+                    pass
+            code = 0 if node.state == "done" else 1
+            print(f"session {node.state}: {node.reason}", flush=True)  # noqa: T201
+            stop.wait(1.0)                       # let the others see the final status
+        else:
+            node.start()
+            while not stop.wait(0.1):
+                if node.session_state in ("done", "faulted") and args.name != "recorder":
+                    stop.wait(1.0)
+                    break
+                if args.name == "recorder" and node.session_state in ("done", "faulted") \
+                        and node.quiet_for_ns() > 0.5e9:
+                    break
+    finally:
+        node.stop()
+        node.join()
+        if args.name == "recorder":
+            node.finish()
+        bus.close()
+    return code

@@ -1,0 +1,112 @@
+"""The node skeleton: inbox, heartbeat, liveliness, events, a fault path that never crashes."""
+
+from __future__ import annotations
+
+import queue
+import threading
+
+from rpoemu.runtime.bus import Bus
+from rpoemu.runtime.clock import monotonic_ns, wall_ns
+from rpoemu.runtime.messages import Heartbeat, Message, SessionEvent, SessionStatus
+from rpoemu.runtime.setup import SessionSetup
+
+HEARTBEAT_NS = 100_000_000
+
+
+class Node:
+    """Subclasses declare their subscriptions in ``declare`` and work in ``tick``/``handle``."""
+
+    name = "node"
+    direct = False
+    """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
+    a thread hand-off per message on the control path (the controllers)."""
+
+    def __init__(self, setup: SessionSetup, bus: Bus) -> None:
+        self.setup = setup
+        self.bus = bus
+        self.keys = setup.keys
+        self.inbox: queue.Queue = queue.Queue()
+        self.stop_flag = threading.Event()
+        self.session_state = "idle"
+        self.malformed = 0
+        self._thread: threading.Thread | None = None
+        self._events = bus.publisher(self.keys.event)
+        self._heartbeat = bus.publisher(self.keys.heartbeat(self.name))
+        self._last_beat = 0
+        self._lock = threading.Lock()
+        self.sim_ns = 0
+        bus.subscribe(self.keys.status, SessionStatus, self._on_status, self._on_malformed)
+        self.declare()
+        bus.liveliness_token(self.keys.alive(self.name))
+
+    # -- to override
+    def declare(self) -> None:
+        """Declare publishers and subscriptions (before the liveliness token)."""
+
+    def handle(self, topic: str, msg: Message) -> None:
+        """One inbox item."""
+
+    def tick(self) -> None:
+        """Called at least every 50 ms and after each inbox item."""
+
+    # -- helpers
+    def inbox_sink(self, topic: str):
+        if self.direct:
+            def handle_now(msg) -> None:
+                with self._lock:
+                    try:
+                        self.handle(topic, msg)
+                    except Exception as err:  # noqa: BLE001 - fault, never crash the bus
+                        self.event("fault", f"{type(err).__name__}: {err}")
+            return handle_now
+        return lambda msg: self.inbox.put((topic, msg))
+
+    def _on_malformed(self, what: str) -> None:
+        self.malformed += 1
+        self.inbox.put(("_malformed", what))
+
+    def _on_status(self, msg: SessionStatus) -> None:
+        self.session_state = msg.state
+        self.inbox.put(("status", msg))
+
+    def event(self, kind: str, text: str) -> None:
+        self._events.put(lambda seq: SessionEvent(stamp_ns=self.sim_ns, seq=seq, node=self.name,
+                                                  kind=kind, text=text))
+
+    def _beat(self) -> None:
+        now = monotonic_ns()
+        if now - self._last_beat >= HEARTBEAT_NS:
+            self._last_beat = now
+            self._heartbeat.put(lambda seq: Heartbeat(stamp_ns=self.sim_ns, seq=seq,
+                                                      node=self.name, wall_ns=wall_ns()))
+
+    # -- lifecycle
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._main, name=self.name, daemon=True)
+        self._thread.start()
+
+    def _main(self) -> None:
+        try:
+            while not self.stop_flag.is_set():
+                try:
+                    topic, msg = self.inbox.get(timeout=0.05)
+                except queue.Empty:
+                    pass
+                else:
+                    if topic == "_malformed":
+                        self.event("malformed", msg)
+                    else:
+                        with self._lock:
+                            self.handle(topic, msg)
+                with self._lock:
+                    self.tick()
+                self._beat()
+        except Exception as err:  # noqa: BLE001 - a node faults the session, never the process
+            self.event("fault", f"{type(err).__name__}: {err}")
+
+    def stop(self) -> None:
+        self.stop_flag.set()
+
+    def join(self, timeout: float = 5.0) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout)

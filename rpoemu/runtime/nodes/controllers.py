@@ -1,0 +1,125 @@
+"""Controller nodes: wrap the pure controllers; a command per state, stamped like the state.
+
+Watchdog: a controller that receives no state for ``watchdog_periods`` periods while running
+stops the session with an e-stop."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rpoemu.runtime import convert
+from rpoemu.runtime.clock import monotonic_ns
+from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
+from rpoemu.runtime.controllers.stewart_ct import StewartController
+from rpoemu.runtime.messages import (
+    BaseReference,
+    BaseState,
+    EStop,
+    PlatformReference,
+    PlatformState,
+)
+from rpoemu.runtime.nodes.base import Node
+from rpoemu.runtime.signals import BaseMeasurement, PlatformMeasurement
+from rpoemu.runtime.signals import BaseReference as BaseRef
+from rpoemu.runtime.signals import PlatformReference as PlateRef
+
+
+class _ControllerNode(Node):
+    needs: tuple[str, ...] = ()
+    direct = True
+
+    def declare(self) -> None:
+        self.estop_pub = self.bus.publisher(self.keys.estop)
+        self.parts: dict[int, dict] = {}
+        self.last_state_ns = monotonic_ns()
+        self.tripped = False
+        self.reset()
+
+    def reset(self) -> None:
+        """Build the controller."""
+
+    def compute(self, parts: dict) -> None:
+        """Publish the command for one complete set of inputs."""
+
+    def handle(self, topic, msg) -> None:
+        if topic == "status":
+            if msg.state == "running":
+                self.last_state_ns = monotonic_ns()
+            return
+        if topic in ("base_state", "platform_state"):
+            self.last_state_ns = monotonic_ns()
+        slot = self.parts.setdefault(msg.stamp_ns, {})
+        slot[topic] = msg
+        if all(n in slot for n in self.needs):
+            del self.parts[msg.stamp_ns]
+            self.sim_ns = msg.stamp_ns
+            self.compute(slot)
+            for old in [s for s in self.parts if s < msg.stamp_ns - 100 * self.setup.period_ns]:
+                del self.parts[old]
+
+    def tick(self) -> None:
+        if self.session_state != "running" or self.tripped:
+            return
+        limit = self.setup.watchdog_periods * self.setup.wait_s * 1e9
+        if monotonic_ns() - self.last_state_ns > limit:
+            self.tripped = True
+            reason = f"no state for {self.setup.watchdog_periods} periods"
+            self.event("state_watchdog", reason)
+            self.estop_pub.put(lambda seq: EStop(stamp_ns=self.sim_ns, seq=seq,
+                                                 source=self.name, reason=reason))
+
+
+class BaseControllerNode(_ControllerNode):
+    name = "base_controller"
+    needs = ("base_ref", "base_state")
+
+    def declare(self) -> None:
+        self.cmd_pub = self.bus.publisher(self.keys.base_cmd)
+        for topic, key, t in (("base_ref", self.keys.base_ref, BaseReference),
+                              ("base_state", self.keys.base_state, BaseState)):
+            self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
+        super().declare()
+
+    def reset(self) -> None:
+        rig = self.setup.rig
+        self.ctrl = DynamicBaseController(rig.controller_base_model, rig.base_controller)
+        # load the compiled kernels now, not in the first control period
+        q_b, v_b, _, _ = self.setup.initial_state()
+        b = self.setup.plan.base
+        self.ctrl.step(0, BaseRef(b.pos[0], b.vel[0], b.acc[0]),
+                       BaseMeasurement(q_b, np.concatenate([v_b, np.zeros(9)])))
+        self.ctrl.reset()
+
+    def compute(self, parts: dict) -> None:
+        cmd = self.ctrl.step(self.sim_ns, convert.base_reference(parts["base_ref"]),
+                             convert.base_measurement(parts["base_state"]))
+        self.cmd_pub.put(lambda seq: convert.wheel_cmd_msg(self.sim_ns, seq, cmd))
+
+
+class StewartControllerNode(_ControllerNode):
+    name = "stewart_controller"
+    needs = ("platform_ref", "base_state", "platform_state")
+
+    def declare(self) -> None:
+        self.cmd_pub = self.bus.publisher(self.keys.platform_cmd)
+        for topic, key, t in (("platform_ref", self.keys.platform_ref, PlatformReference),
+                              ("base_state", self.keys.base_state, BaseState),
+                              ("platform_state", self.keys.platform_state, PlatformState)):
+            self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
+        super().declare()
+
+    def reset(self) -> None:
+        rig = self.setup.rig
+        self.ctrl = StewartController(rig.controller_platform_model, rig.platform_controller,
+                                      rig.simulation.gravity_m_s2)
+        q_b, v_b, q_m, qd_m = self.setup.initial_state()
+        q, qd, qdd = self.setup.plate_reference()
+        self.ctrl.step(0, PlateRef(q[0], qd[0], qdd[0]),
+                       PlatformMeasurement(q_m, qd_m, q_b[:3], v_b))
+        self.ctrl.reset()
+
+    def compute(self, parts: dict) -> None:
+        meas = convert.platform_measurement(parts["platform_state"], parts["base_state"])
+        cmd = self.ctrl.step(self.sim_ns, convert.platform_reference(parts["platform_ref"]),
+                             meas)
+        self.cmd_pub.put(lambda seq: convert.leg_cmd_msg(self.sim_ns, seq, cmd))

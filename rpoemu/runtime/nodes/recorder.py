@@ -1,0 +1,73 @@
+"""Recorder: every message under ``rpoemu/<rig>/**`` into MCAP, as-is, with its schema.
+
+log_time is the message's own stamp (the session clock), so two runs give the same log; a
+malformed message is written on a raw channel and counted. The file is flushed about every
+half second of wall time, so a crash loses at most that."""
+
+from __future__ import annotations
+
+import queue
+
+import msgspec
+
+from rpoemu.runtime.clock import monotonic_ns
+from rpoemu.runtime.mcap_log import LogWriter
+from rpoemu.runtime.messages import Heartbeat
+from rpoemu.runtime.nodes.base import Node
+
+FLUSH_NS = 500_000_000
+
+
+class _Stamp(msgspec.Struct):
+    stamp_ns: int = 0
+    seq: int = 0
+
+
+_stamp = msgspec.json.Decoder(_Stamp)
+
+
+class RecorderNode(Node):
+    name = "recorder"
+
+    def declare(self) -> None:
+        self.raw: queue.SimpleQueue = queue.SimpleQueue()
+        self.writer = LogWriter(self.setup.metadata["out"], self.setup.metadata)
+        self.last_flush = monotonic_ns()
+        self.last_message_ns = monotonic_ns()
+        self.bad = 0
+        self.bus.subscribe_raw(self.keys.all, lambda k, d: self.raw.put((k, d)))
+
+    def drain(self) -> int:
+        """Write what has arrived; returns how many non-heartbeat messages that was."""
+        n = 0
+        while True:
+            try:
+                key, data = self.raw.get_nowait()
+            except queue.Empty:
+                return n
+            t = self.keys.type_of(key)
+            try:
+                head = _stamp.decode(data)
+                msgspec.json.decode(data, type=t) if t is not None else None
+            except msgspec.DecodeError:
+                self.bad += 1
+                self.writer.write(key + "#malformed", None, data, 0, 0, self.bad)
+            else:
+                self.writer.write(key, t, data, head.stamp_ns, head.stamp_ns, head.seq)
+            if t is not Heartbeat:
+                n += 1
+
+    def tick(self) -> None:
+        if self.drain():
+            self.last_message_ns = monotonic_ns()
+        if monotonic_ns() - self.last_flush > FLUSH_NS:
+            self.writer.flush()
+            self.last_flush = monotonic_ns()
+
+    def quiet_for_ns(self) -> int:
+        return monotonic_ns() - self.last_message_ns
+
+    def finish(self) -> None:
+        """Drain what is left and close the file (after the node thread stopped)."""
+        self.drain()
+        self.writer.close()

@@ -1,0 +1,119 @@
+"""``rpoemu run``: preflight, then the embedded session, then the summary from the log."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+from pathlib import Path
+
+from rpoemu import __version__
+from rpoemu.rig import load_rig
+from rpoemu.session_config import load_session
+from rpoemu.traj.load import load_trajectory
+from rpoemu.traj.preflight import Plan, check_plan, make_plan
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).resolve().parent, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def session_metadata(args, out: Path) -> dict[str, str]:
+    files = [args.trajectory] + [f for f in (args.attitude, args.target) if f]
+    digest = hashlib.sha256()
+    for f in files:
+        digest.update(Path(f).read_bytes())
+    return {"out": str(out), "rig_toml": Path(args.rig).read_text(),
+            "session_toml": Path(args.session).read_text(),
+            "trajectory_files": " ".join(str(f) for f in files),
+            "trajectory_sha256": digest.hexdigest(), "rpoemu_version": __version__,
+            "git_commit": git_commit(), "backend": args.backend,
+            "clock": "realtime" if args.realtime else "lockstep"}
+
+
+def truncate(plan: Plan, seconds: float) -> Plan:
+    """The first ``seconds`` of a plan (for short runs and tests)."""
+    n = min(plan.base.t_s.size, round(seconds / (plan.base.t_s[1] - plan.base.t_s[0])) + 1)
+    b = plan.base
+    lab = type(plan.lab)(plan.lab.t_s[:n], plan.lab.p_lab_m[:n], plan.lab.R_lab[:n])
+    return Plan(lab, type(b)(b.t_s[:n], b.pos[:n], b.vel[:n], b.acc[:n]),
+                plan.platform_pose[:n])
+
+
+def build_setup(args):
+    """Everything up to the session: exits 2 on bad input, 1 on an infeasible plan."""
+    from rpoemu.runtime.setup import SessionSetup
+
+    rig = load_rig(args.rig)
+    session = load_session(args.session)
+    traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
+                           fmt=args.format)
+    plan = make_plan(traj, session)
+    report = check_plan(plan, rig, session)
+    if args.duration is not None:
+        plan = truncate(plan, args.duration)
+    out = Path(args.out)
+    setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
+                         plant_rate_Hz=args.plant_rate or _sim_rate(session),
+                         metadata=session_metadata(args, out))
+    return setup, report
+
+
+def _sim_rate(session) -> float | None:
+    sim = getattr(session, "sim", None)
+    return None if sim is None else sim.plant_rate_Hz
+
+
+def run_main(args) -> int:
+    from rpoemu.runtime.analysis import summarize
+    from rpoemu.runtime.backend import backend_class
+    from rpoemu.runtime.session import run_embedded
+
+    backend_class(args.backend)
+    setup, report = build_setup(args)
+    if not report.feasible:
+        fv = report.first_violation
+        print(f"preflight: INFEASIBLE, first violation at t = {fv['t_s']:.3f} s: "
+              f"{fv['constraint']} by {fv['by']:.6g}; nothing moved")
+        return EXIT_CHECK_FAILED
+    if not args.json:
+        print(f"preflight: feasible ({report.samples} samples); running "
+              f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
+              f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
+    result = run_embedded(setup, shared_session=args.shared_session,
+                          progress=not (args.no_progress or args.json))
+    summary = {"state": result.state, "reason": result.reason, "mcap": str(result.mcap),
+               "wall_s": result.wall_s,
+               "real_time_factor": setup.steps * setup.period_ns * 1e-9 / result.wall_s,
+               **summarize(result.mcap)}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+    return EXIT_OK if result.state == "done" else EXIT_CHECK_FAILED
+
+
+def _print_summary(s: dict) -> None:
+    print(f"session {s['state']}: {s['reason']}")
+    rows = [("base position error RMS / max", "base_pos_err_rms_m", "base_pos_err_max_m", 1e3,
+             "mm"),
+            ("Stewart position error RMS / max", "stewart_pos_err_rms_m",
+             "stewart_pos_err_max_m", 1e6, "um")]
+    for label, a, b, scale, unit in rows:
+        if a in s:
+            print(f"  {label:34s} {s[a] * scale:10.3f} / {s[b] * scale:.3f} {unit}")
+    print(f"  {'deadline misses':34s} {s.get('deadline_misses', 0):10d}")
+    print(f"  {'missed command periods':34s} {s.get('missed_command_periods', 0):10d}")
+    print(f"  {'messages recorded':34s} {s['messages']:10d}")
+    print(f"  {'real-time factor':34s} {s['real_time_factor']:10.2f}x ({s['wall_s']:.1f} s wall)")
+    for e in s["events"]:
+        if e["kind"] not in ("finished",):
+            print(f"  event {e['node']}: {e['kind']}: {e['text']}")
+    print(f"  log: {s['mcap']}")

@@ -1,0 +1,74 @@
+"""What every node of a session needs to know, built once from the checked plan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rpoemu.rig import RigConfig
+from rpoemu.runtime.keys import Keys
+from rpoemu.session_config import SessionConfig
+from rpoemu.traj.preflight import Plan
+from rpoemu.traj.rotations import matrix_to_euler_zyx
+
+NODE_NAMES = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
+              "backend")
+
+
+@dataclass
+class SessionSetup:
+    rig: RigConfig
+    session: SessionConfig
+    plan: Plan
+    lockstep: bool = True
+    backend: str = "sim"
+    plant_rate_Hz: float | None = None
+    watchdog_periods: int = 20
+    """Commands or state missing this many periods in a row trip a watchdog."""
+    lockstep_timeout_s: float = 0.2
+    """In lockstep, how long one period may wait for its inputs (wall clock)."""
+    stop_duration_s: float = 0.5
+    """After an e-stop the backend keeps simulating this long, braking, then ends."""
+    metadata: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def keys(self) -> Keys:
+        return Keys(self.rig.rig.name)
+
+    @property
+    def period_ns(self) -> int:
+        return round(1e9 / self.session.split.control_rate_Hz)
+
+    @property
+    def steps(self) -> int:
+        return self.plan.base.t_s.size - 1
+
+    @property
+    def wait_s(self) -> float:
+        """How long a node waits for one period's input before counting it missing."""
+        return self.lockstep_timeout_s if self.lockstep else self.period_ns * 1e-9
+
+    def plate_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inertial plate reference q_m (N,6) and its rate and acceleration."""
+        p = self.plan.lab
+        z = p.p_lab_m[:, 2] + self.rig.platform.geometry.mount_height_m
+        eul = matrix_to_euler_zyx(p.R_lab)
+        eul[:, 2] = np.unwrap(eul[:, 2])
+        q = np.column_stack([p.p_lab_m[:, :2], z, eul])
+        dt = self.period_ns * 1e-9
+        qd = np.gradient(q, dt, axis=0)
+        return q, qd, np.gradient(qd, dt, axis=0)
+
+    def initial_state(self) -> tuple[np.ndarray, ...]:
+        """Base at rest at the plan's start, castors trailing its first motion; plate on its
+        reference."""
+        b = self.plan.base
+        q_b = np.zeros(12)
+        q_b[:3] = b.pos[0]
+        moving = np.flatnonzero(np.hypot(b.vel[:, 0], b.vel[:, 1]) > 1e-4)
+        if moving.size:
+            k = moving[0]
+            q_b[3:6] = np.arctan2(b.vel[k, 1], b.vel[k, 0]) - b.pos[0, 2]
+        q, _, _ = self.plate_reference()
+        return q_b, np.zeros(3), q[0], np.zeros(6)

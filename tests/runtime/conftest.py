@@ -1,0 +1,43 @@
+"""Session fixtures: a short checked plan of the fly-around example, real Zenoh sessions."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def session_args(out: Path, duration: float = 1.5, **kw) -> argparse.Namespace:
+    base = dict(rig=str(REPO / "examples" / "rig.toml"),
+                session=str(REPO / "examples" / "session.toml"),
+                trajectory=str(REPO / "examples" / "flyaround.csv"), attitude=None, target=None,
+                format=None, duration=duration, out=str(out), realtime=False, backend="sim",
+                plant_rate=1000.0)
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+@pytest.fixture
+def make_setup(tmp_path):
+    from rpoemu.runtime.run import build_setup
+
+    def make(name: str = "s.mcap", **kw):
+        setup, report = build_setup(session_args(tmp_path / name, **kw))
+        assert report.feasible
+        return setup
+    return make
+
+
+PHYSICS = ("rpoemu.BaseReference", "rpoemu.PlatformReference", "rpoemu.BaseState",
+           "rpoemu.PlatformState", "rpoemu.WheelCommand", "rpoemu.LegCommand")
+
+
+def physics_messages(path) -> list[tuple[str, int, bytes]]:
+    """(topic, log_time, bytes) of every control-loop message, sorted: the part of a log that
+    must not depend on wall-clock timing."""
+    from rpoemu.runtime.mcap_log import read_log
+
+    return sorted((t, lt, d) for t, s, lt, d, _ in read_log(path) if s in PHYSICS)

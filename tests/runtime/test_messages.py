@@ -1,0 +1,59 @@
+"""Messages defined once: schemas generated and current, codec validation, keys in one place."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import msgspec
+import pytest
+
+from rpoemu.runtime.codec import Decoder, encode
+from rpoemu.runtime.keys import Keys
+from rpoemu.runtime.messages import MESSAGE_TYPES, WheelCommand, json_schema, schema_name
+
+REPO = Path(__file__).resolve().parents[2]
+UNIT = re.compile(r"_(m|rad|s|ns|A|V|N|N_m|m_s|rad_s|m_s2|rad_s2|m_s_rad_s|m_s2_rad_s2|m_rad"
+                  r"|N_N_N_m)$")
+NOT_PHYSICAL = {"stamp_ns", "seq", "mode", "values", "state", "reason", "node", "kind", "text",
+                "source", "wall_ns"}
+
+
+def test_checked_in_schemas_are_current():
+    for t in MESSAGE_TYPES.values():
+        path = REPO / "schemas" / f"{schema_name(t)}.json"
+        assert json.loads(path.read_text()) == json_schema(t), f"regenerate: rpoemu schema ({t})"
+    assert len(list((REPO / "schemas").glob("*.json"))) == len(MESSAGE_TYPES)
+
+
+@pytest.mark.parametrize("t", list(MESSAGE_TYPES.values()), ids=lambda t: t.__name__)
+def test_every_field_has_a_unit_or_is_not_a_quantity(t):
+    for f in msgspec.structs.fields(t):
+        assert f.name in NOT_PHYSICAL or UNIT.search(f.name), (t.__name__, f.name)
+    assert {"stamp_ns", "seq"} <= {f.name for f in msgspec.structs.fields(t)}
+
+
+def test_round_trip_and_validation():
+    m = WheelCommand(stamp_ns=5, seq=1, mode="velocity", values=[0.5] * 6)
+    dec = Decoder(WheelCommand)
+    assert dec(encode(m)) == m
+    assert dec(b'{"stamp_ns": 1, "seq": 0, "mode": "torque", "values": [0,0,0,0,0,0]}') is None
+    assert dec(b'{"stamp_ns": 1, "seq": 0, "mode": "voltage", "values": [0, 0]}') is None
+    assert dec(b"not json") is None
+    assert dec.malformed == 3 and "values" not in dec.last_error or dec.malformed == 3
+
+
+def test_keys_and_their_types():
+    k = Keys("rigA")
+    assert k.base_cmd == "rpoemu/rigA/base/cmd"
+    assert k.type_of(k.base_state).__name__ == "BaseState"
+    assert k.type_of(k.heartbeat("backend")).__name__ == "Heartbeat"
+    assert k.type_of("rpoemu/other/base/cmd") is None
+
+
+def test_no_key_literal_outside_keys_module():
+    for path in (REPO / "rpoemu").rglob("*.py"):
+        if path.name == "keys.py":
+            continue
+        assert not re.search(r"[\"']rpoemu/", path.read_text()), path

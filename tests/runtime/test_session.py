@@ -1,0 +1,206 @@
+"""The embedded session over real Zenoh peers: runs, records, is deterministic, is safe."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from rpoemu.runtime.analysis import summarize
+from rpoemu.runtime.mcap_log import metadata_of, read_log
+from rpoemu.runtime.nodes.backend import BackendNode
+from rpoemu.runtime.nodes.controllers import BaseControllerNode
+from rpoemu.runtime.session import run_embedded
+from tests.runtime.conftest import physics_messages
+
+
+def test_a_session_runs_and_its_log_reads_back(make_setup):
+    setup = make_setup()
+    r = run_embedded(setup, progress=False)
+    assert r.state == "done", r.reason
+    s = summarize(r.mcap)
+    n = setup.steps
+    by = s["messages_by_type"]
+    assert by["rpoemu.BaseState"] == n + 1 and by["rpoemu.PlatformState"] == n + 1
+    assert by["rpoemu.WheelCommand"] >= n and by["rpoemu.LegCommand"] >= n
+    assert by["rpoemu.BaseReference"] == n + 1
+    assert s["malformed"] == 0 and s["missed_command_periods"] == 0
+    assert s["base_pos_err_max_m"] < 0.01 and s["stewart_pos_err_max_m"] < 1e-4
+    meta = metadata_of(r.mcap)
+    assert len(meta["trajectory_sha256"]) == 64 and "[base.geometry]" in meta["rig_toml"]
+    assert "[split]" in meta["session_toml"] and meta["rpoemu_version"] and meta["git_commit"]
+    for _, schema, _, _, msg in read_log(r.mcap):       # CRC-validated, decoded by schema
+        assert msg is not None and schema == f"rpoemu.{type(msg).__name__}"
+
+
+def test_lockstep_is_deterministic_and_transport_independent(make_setup):
+    a = run_embedded(make_setup("a.mcap"), progress=False)
+    b = run_embedded(make_setup("b.mcap"), progress=False)
+    c = run_embedded(make_setup("c.mcap"), shared_session=True, progress=False)
+    assert a.state == b.state == c.state == "done"
+    pa, pb, pc = physics_messages(a.mcap), physics_messages(b.mcap), physics_messages(c.mcap)
+    assert len(pa) > 6 * 1000
+    assert pa == pb == pc
+
+
+def test_realtime_clock_reports_deadlines_and_jitter(make_setup):
+    setup = make_setup(duration=1.0, realtime=True)
+    r = run_embedded(setup, progress=False)
+    s = summarize(r.mcap)
+    assert r.state == "done", r.reason
+    assert 0.9 < r.wall_s                                   # paced, not as fast as possible
+    assert {"deadline_misses", "jitter_p50_us", "jitter_p99_us", "jitter_max_us"} <= set(s)
+    assert s["jitter_max_us"] >= s["jitter_p99_us"] >= s["jitter_p50_us"] >= 0
+
+
+class _SilentBaseController(BaseControllerNode):
+    """A faulty controller: alive, but stops commanding after 0.3 s of session time."""
+
+    def compute(self, parts):
+        if self.sim_ns < 300_000_000:
+            super().compute(parts)
+
+
+class _StalledBackend(BackendNode):
+    """A faulty backend: alive (its token stays), but hangs after 0.3 s of session time."""
+
+    def publish(self, k, s):
+        from rpoemu.runtime.clock import sleep_s
+
+        if k * self.setup.period_ns > 300_000_000:
+            while not self.stop_flag.is_set():
+                sleep_s(0.05)
+            return
+        super().publish(k, s)
+
+
+def _run_with(setup, replace: dict, during=None):
+    from rpoemu.runtime import session as sess
+    from rpoemu.runtime.nodes import NODES
+
+    saved = dict(NODES)
+    try:
+        for name, cls in replace.items():
+            NODES[name] = (cls.__module__, cls.__name__)
+        if during is not None:
+            threading.Timer(0.0, during).start()
+        return sess.run_embedded(setup, progress=False)
+    finally:
+        NODES.clear()
+        NODES.update(saved)
+
+
+def _events(path):
+    return [(e["node"], e["kind"]) for e in summarize(path)["events"]]
+
+
+def test_backend_without_commands_holds_zero_torque_and_reports(make_setup):
+    setup = make_setup(duration=3.0)
+    r = _run_with(setup, {"base_controller": _SilentBaseController})
+    assert r.state == "faulted" and "command_watchdog" in r.reason
+    assert ("backend", "command_watchdog") in _events(r.mcap)
+    volts = [m.motor_voltages_V for t, s, lt, d, m in read_log(r.mcap)
+             if s == "rpoemu.BaseState" and lt > 0.4e9]
+    assert volts and np.allclose(volts, 0.0)
+
+
+def test_controller_without_state_stops_the_session(make_setup):
+    setup = make_setup(duration=3.0)
+    r = _run_with(setup, {"backend": _StalledBackend})
+    assert r.state == "faulted"
+    kinds = _events(r.mcap)
+    assert ("base_controller", "state_watchdog") in kinds or \
+        ("stewart_controller", "state_watchdog") in kinds
+    assert any(s == "rpoemu.EStop" for _, s, _, _, _ in read_log(r.mcap))
+
+
+def test_estop_stops_the_backend_within_one_period(make_setup):
+    import zenoh
+
+    from rpoemu.runtime.bus import Bus, zenoh_config
+    from rpoemu.runtime.messages import EStop
+
+    setup = make_setup(duration=20.0)
+    results = {}
+
+    def press():
+        from rpoemu.runtime.clock import sleep_s
+
+        sleep_s(2.5)
+        # an outside operator's console: its own session, connected to the backend's peer
+        ep = results.setdefault("ep", None)
+        del ep
+
+    # run, and from a separate thread publish an e-stop over the supervisor's own bus
+    from rpoemu.runtime import session as sess
+
+    original = sess.open_buses
+
+    def spy(shared):
+        buses, extra = original(shared)
+        results["bus"] = buses[0]
+        return buses, extra
+
+    def trigger():
+        from rpoemu.runtime.clock import sleep_s
+
+        while "bus" not in results:
+            sleep_s(0.01)
+        sleep_s(1.5)
+        pub = results["bus"].publisher(setup.keys.estop)
+        pub.put(lambda seq: EStop(stamp_ns=0, seq=seq, source="test", reason="operator"))
+
+    sess.open_buses = spy
+    try:
+        threading.Thread(target=trigger, daemon=True).start()
+        r = sess.run_embedded(setup, progress=False)
+    finally:
+        sess.open_buses = original
+    assert r.state == "faulted" and "operator" in r.reason
+    log = list(read_log(r.mcap))
+    estop_event = next(m for t, s, lt, d, m in log if s == "rpoemu.SessionEvent"
+                       and m.kind == "estop")
+    k = int(round(estop_event.stamp_ns / setup.period_ns))
+    states = {lt: m for t, s, lt, d, m in log if s == "rpoemu.BaseState"}
+    after = states[(k + 1) * setup.period_ns]
+    assert np.allclose(after.motor_voltages_V, 0.0)            # braking from the next period
+    cmds = [m for t, s, lt, d, m in log if s == "rpoemu.WheelCommand"]
+    assert max(states) < setup.steps * setup.period_ns         # it did not run to the end
+    assert cmds
+    del zenoh, Bus, zenoh_config
+
+
+def test_a_dead_node_faults_the_session(make_setup):
+    setup = make_setup(duration=20.0)
+    from rpoemu.runtime import session as sess
+
+    original = sess.node_class
+    made = {}
+
+    def spy(name):
+        cls = original(name)
+
+        def build(setup_, bus):
+            node = cls(setup_, bus)
+            made[name] = (node, bus)
+            return node
+        return build
+
+    def kill_later():
+        from rpoemu.runtime.clock import sleep_s
+
+        while "stewart_controller" not in made:
+            sleep_s(0.01)
+        sleep_s(2.0)
+        node, bus = made["stewart_controller"]
+        node.stop()
+        bus.close()                                  # its liveliness token disappears
+
+    sess.node_class = spy
+    try:
+        threading.Thread(target=kill_later, daemon=True).start()
+        r = sess.run_embedded(setup, progress=False)
+    finally:
+        sess.node_class = original
+    assert r.state == "faulted" and "stewart_controller lost" in r.reason
+    assert any(s == "rpoemu.EStop" for _, s, _, _, _ in read_log(r.mcap))
