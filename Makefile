@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out/demo
 
-.PHONY: test demo lint bench clean
+.PHONY: test demo validate lint bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -20,13 +20,20 @@ test: $(STAMP)
 	$(BIN)/pytest
 
 demo: $(STAMP)
-	$(BIN)/rpoemu validate base --plots $(OUT) --json-out $(OUT)/summary.json
+	$(BIN)/rpoemu run examples/vbar_demo.oem --attitude examples/vbar_demo.aem --out $(OUT)/session.mcap
+
+validate: $(STAMP)
+	$(BIN)/rpoemu validate base --plots $(OUT)/base --json-out $(OUT)/base/summary.json
+	$(BIN)/rpoemu validate stewart --plots $(OUT)/stewart --json-out $(OUT)/stewart/summary.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check rpoemu tests bench examples
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_base_step.py
+	$(BIN)/python bench/bench_coupled_step.py
+	$(BIN)/python bench/bench_preflight.py
+	$(BIN)/python bench/bench_session.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -53,9 +53,17 @@ class Split(_Strict):
     """The leg Jacobian's smallest singular value is checked on every n-th sample."""
 
 
+class Sim(_Strict):
+    plant_rate_Hz: Positive
+    """Integration rate of the simulated backend for this session (overrides the rig's). With
+    the dynamic base controller (voltage held per period) the control rate is enough: the
+    Eq. 39-40 run gives the same errors to 9 digits at 1 kHz and 8 kHz (docs/benchmarks.md)."""
+
+
 class SessionConfig(_Strict):
     lab: Lab
     split: Split
+    sim: Sim | None = None
 
 
 def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:

@@ -16,7 +16,10 @@ def monotonic_ns() -> int:
 
 class Pacer:
     """Realtime pacing at a fixed period: ``wait(k)`` sleeps until the start of period k and
-    returns how late it woke (ns); deadline misses are counted by the caller."""
+    returns how late it woke (ns); deadline misses are counted by the caller.
+
+    It only sleeps, never spins: a spinning Python thread holds the GIL and starves the other
+    nodes' threads for a whole switch interval."""
 
     def __init__(self, period_ns: int) -> None:
         self.period_ns = period_ns
@@ -25,12 +28,10 @@ class Pacer:
     def wait(self, k: int) -> int:
         target = self.t0 + k * self.period_ns
         while True:
-            now = time.monotonic_ns()
-            ahead = target - now
+            ahead = target - time.monotonic_ns()
             if ahead <= 0:
                 return -ahead
-            if ahead > 200_000:
-                time.sleep((ahead - 100_000) * 1e-9)     # coarse sleep, then spin the rest
+            time.sleep(ahead * 1e-9)
 
 
 def sleep_s(seconds: float) -> None:

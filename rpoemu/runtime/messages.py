@@ -91,6 +91,8 @@ class Heartbeat(Message):
     node: str
     wall_ns: int
     """Wall clock of the sender (excluded from determinism comparisons)."""
+    tracking_error_m: float = 0.0
+    """The base controller's latest position error (for the progress display)."""
 
 
 class EStop(Message):

@@ -71,16 +71,21 @@ def run_embedded(setup: SessionSetup, shared_session: bool = False,
 
 
 def _wait(setup: SessionSetup, sup, t0: int, progress: bool) -> None:
+    """Wait for the end; a progress bar on a terminal, a line every 10 s otherwise."""
     total = setup.steps * setup.period_ns * 1e-9
-    last = 0
+    tty = sys.stderr.isatty()
+    every = 0.5e9 if tty else 10e9
+    last = monotonic_ns()
     while not sup.finished.wait(0.2):
-        if progress and monotonic_ns() - last > 0.5e9:
+        if progress and monotonic_ns() - last > every:
             last = monotonic_ns()
             sim = sup.sim_progress_ns * 1e-9
             wall = (last - t0) * 1e-9
             bar = "#" * int(30 * sim / total) if total else ""
-            sys.stderr.write(f"\r[{bar:30s}] sim {sim:8.2f}/{total:.2f} s  "
-                             f"RTF {sim / wall if wall else 0:6.2f}x")
+            line = (f"[{bar:30s}] sim {sim:8.2f}/{total:.2f} s  RTF "
+                    f"{sim / wall if wall else 0:5.2f}x  base error "
+                    f"{sup.tracking_err_m * 1e3:7.3f} mm")
+            sys.stderr.write(f"\r{line}" if tty else f"{line}\n")
             sys.stderr.flush()
-    if progress:
+    if progress and tty:
         sys.stderr.write("\n")

@@ -9,6 +9,7 @@ import sys
 import time
 
 import pytest
+from mcap.exceptions import McapError
 
 from rpoemu.runtime.bus import free_ports
 from rpoemu.runtime.mcap_log import read_log, recover
@@ -80,7 +81,7 @@ def test_a_killed_recorder_loses_at_most_about_a_second(tmp_path):
             if p.poll() is None:
                 p.kill()
     assert "faulted" in sup and "recorder lost" in sup, sup       # its token vanished
-    with pytest.raises(Exception):                                 # no footer: unreadable as is
+    with pytest.raises(McapError):                                 # no footer: unreadable as is
         list(read_log(out))
     fixed = tmp_path / "recovered.mcap"
     n = recover(out, fixed)
@@ -90,4 +91,4 @@ def test_a_killed_recorder_loses_at_most_about_a_second(tmp_path):
     assert kill_ns - max(beats) < 1.5e9                            # lost <= ~1 s (+ margin)
     stamps = sorted(lt for _, s, lt, _, _ in log if s == "rpoemu.BaseState")
     period = 1_000_000
-    assert stamps[0] == 0 and all(b - a == period for a, b in zip(stamps, stamps[1:]))
+    assert stamps[0] == 0 and all(b - a == period for a, b in zip(stamps, stamps[1:], strict=False))

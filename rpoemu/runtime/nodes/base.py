@@ -17,6 +17,8 @@ class Node:
     """Subclasses declare their subscriptions in ``declare`` and work in ``tick``/``handle``."""
 
     name = "node"
+    poll_s = 0.05
+    """How often ``tick`` runs at the latest."""
     direct = False
     """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
     a thread hand-off per message on the control path (the controllers)."""
@@ -35,6 +37,7 @@ class Node:
         self._last_beat = 0
         self._lock = threading.Lock()
         self.sim_ns = 0
+        self.tracking_error_m = 0.0
         bus.subscribe(self.keys.status, SessionStatus, self._on_status, self._on_malformed)
         self.declare()
         bus.liveliness_token(self.keys.alive(self.name))
@@ -77,8 +80,9 @@ class Node:
         now = monotonic_ns()
         if now - self._last_beat >= HEARTBEAT_NS:
             self._last_beat = now
-            self._heartbeat.put(lambda seq: Heartbeat(stamp_ns=self.sim_ns, seq=seq,
-                                                      node=self.name, wall_ns=wall_ns()))
+            self._heartbeat.put(lambda seq: Heartbeat(
+                stamp_ns=self.sim_ns, seq=seq, node=self.name, wall_ns=wall_ns(),
+                tracking_error_m=self.tracking_error_m))
 
     # -- lifecycle
     def start(self) -> None:
@@ -89,7 +93,7 @@ class Node:
         try:
             while not self.stop_flag.is_set():
                 try:
-                    topic, msg = self.inbox.get(timeout=0.05)
+                    topic, msg = self.inbox.get(timeout=self.poll_s)
                 except queue.Empty:
                     pass
                 else:

@@ -33,6 +33,7 @@ class _ControllerNode(Node):
         self.parts: dict[int, dict] = {}
         self.last_state_ns = monotonic_ns()
         self.tripped = False
+        self.computed = 0
         self.reset()
 
     def reset(self) -> None:
@@ -54,8 +55,11 @@ class _ControllerNode(Node):
             del self.parts[msg.stamp_ns]
             self.sim_ns = msg.stamp_ns
             self.compute(slot)
-            for old in [s for s in self.parts if s < msg.stamp_ns - 100 * self.setup.period_ns]:
-                del self.parts[old]
+            self.computed += 1
+            if self.computed % 1000 == 0:                 # drop leftovers now and then
+                cut = msg.stamp_ns - 100 * self.setup.period_ns
+                for old in [s for s in self.parts if s < cut]:
+                    del self.parts[old]
 
     def tick(self) -> None:
         if self.session_state != "running" or self.tripped:
@@ -91,8 +95,11 @@ class BaseControllerNode(_ControllerNode):
         self.ctrl.reset()
 
     def compute(self, parts: dict) -> None:
-        cmd = self.ctrl.step(self.sim_ns, convert.base_reference(parts["base_ref"]),
-                             convert.base_measurement(parts["base_state"]))
+        ref, state = parts["base_ref"], parts["base_state"]
+        self.tracking_error_m = ((ref.pose_m_rad[0] - state.pose_m_rad[0]) ** 2
+                                 + (ref.pose_m_rad[1] - state.pose_m_rad[1]) ** 2) ** 0.5
+        cmd = self.ctrl.step(self.sim_ns, convert.base_reference(ref),
+                             convert.base_measurement(state))
         self.cmd_pub.put(lambda seq: convert.wheel_cmd_msg(self.sim_ns, seq, cmd))
 
 

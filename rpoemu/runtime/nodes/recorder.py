@@ -1,8 +1,9 @@
 """Recorder: every message under ``rpoemu/<rig>/**`` into MCAP, as-is, with its schema.
 
 log_time is the message's own stamp (the session clock), so two runs give the same log; a
-malformed message is written on a raw channel and counted. The file is flushed about every
-half second of wall time, so a crash loses at most that."""
+payload without a readable stamp goes to a raw ``#malformed`` channel and is counted (full
+validation is the consumers' job: they count what they cannot decode). The file is flushed
+about every half second of wall time, so a crash loses at most that."""
 
 from __future__ import annotations
 
@@ -47,8 +48,7 @@ class RecorderNode(Node):
                 return n
             t = self.keys.type_of(key)
             try:
-                head = _stamp.decode(data)
-                msgspec.json.decode(data, type=t) if t is not None else None
+                head = _stamp.decode(data)          # the consumers validate; we only need stamps
             except msgspec.DecodeError:
                 self.bad += 1
                 self.writer.write(key + "#malformed", None, data, 0, 0, self.bad)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import threading
 
 from rpoemu.runtime.clock import monotonic_ns
-from rpoemu.runtime.messages import BaseState, EStop, SessionEvent, SessionStatus
+from rpoemu.runtime.messages import EStop, Heartbeat, SessionEvent, SessionStatus
 from rpoemu.runtime.nodes.base import Node
 from rpoemu.runtime.setup import NODE_NAMES
 
@@ -30,11 +30,17 @@ class Supervisor(Node):
         self.bus.subscribe(self.keys.event, SessionEvent, self.inbox_sink("event"),
                            self._on_malformed)
         self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
-        self.bus.subscribe(self.keys.base_state, BaseState, self._on_progress)
+        self.tracking_err_m = 0.0
+        # progress from the 10 Hz heartbeats, not from every 1 kHz state
+        self.bus.subscribe(self.keys.heartbeat("*"), Heartbeat, self._on_progress)
         self.bus.watch_liveliness(self.keys.alive_all, self._on_alive)
 
-    def _on_progress(self, msg: BaseState) -> None:
-        self.sim_progress_ns = msg.stamp_ns
+    def _on_progress(self, msg: Heartbeat) -> None:
+        """Session time (the backend's) and the base tracking error (the base controller's)."""
+        if msg.node == "backend":
+            self.sim_progress_ns = max(self.sim_progress_ns, msg.stamp_ns)
+        elif msg.node == "base_controller":
+            self.tracking_err_m = msg.tracking_error_m
 
     def _on_alive(self, key: str, alive: bool) -> None:
         self.inbox.put(("alive", (key.rsplit("/", 1)[-1], alive)))

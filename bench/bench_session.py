@@ -1,0 +1,127 @@
+"""Benchmark the session: lockstep real-time factor (embedded mesh, shared session, separate
+processes), realtime 1 kHz loop jitter and deadline misses, bus round trip, recorder rate.
+
+Usage: .venv/bin/python bench/bench_session.py [--realtime-s 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import zenoh
+
+from rpoemu.runtime.analysis import summarize
+from rpoemu.runtime.bus import free_ports, zenoh_config
+from rpoemu.runtime.mcap_log import LogWriter
+from rpoemu.runtime.messages import BaseState
+from rpoemu.runtime.run import build_setup
+from rpoemu.runtime.session import run_embedded
+from rpoemu.runtime.setup import NODE_NAMES
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def args_for(out: Path, duration: float, realtime: bool = False) -> argparse.Namespace:
+    return argparse.Namespace(
+        rig=str(REPO / "examples/rig.toml"), session=str(REPO / "examples/session.toml"),
+        trajectory=str(REPO / "examples/flyaround.csv"), attitude=None, target=None,
+        format=None, duration=duration, out=str(out), realtime=realtime, backend="sim",
+        plant_rate=None)
+
+
+def lockstep(tmp: Path, shared: bool, duration: float = 20.0) -> float:
+    setup, _ = build_setup(args_for(tmp / "l.mcap", duration))
+    r = run_embedded(setup, shared_session=shared, progress=False)
+    return duration / summarize(r.mcap)["loop_wall_s"]
+
+
+def multiprocess(tmp: Path, duration: float = 20.0) -> float:
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    cli = [sys.executable, "-m", "rpoemu.cli"]
+    router = subprocess.Popen([*cli, "router", "--listen", ep], stdout=subprocess.PIPE)
+    router.stdout.readline()
+    out = tmp / "mp.mcap"
+    common = ["--connect", ep, "--duration", str(duration)]
+    procs = [subprocess.Popen([*cli, "node", n, str(REPO / "examples/flyaround.csv"), *common,
+                               *(["--out", str(out)] if n == "recorder" else [])],
+                              stdout=subprocess.DEVNULL) for n in NODE_NAMES]
+    for p in procs:
+        p.wait(timeout=600)
+    router.terminate()
+    router.wait()
+    return duration / summarize(out)["loop_wall_s"]
+
+
+def realtime(tmp: Path, seconds: float) -> dict:
+    setup, _ = build_setup(args_for(tmp / "rt.mcap", seconds, realtime=True))
+    s = summarize(run_embedded(setup, progress=False).mcap)
+    per = 100_000 / max(1, s["steps"])
+    return {"cycles": s["steps"], "p50_us": s["jitter_p50_us"], "p99_us": s["jitter_p99_us"],
+            "max_us": s["jitter_max_us"], "misses_per_100k": s["deadline_misses"] * per}
+
+
+def round_trip(n: int = 5000) -> tuple[float, float]:
+    p = free_ports(2)
+    a = zenoh.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{p[0]}"]))
+    b = zenoh.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{p[1]}"],
+                                connect=[f"tcp/127.0.0.1:{p[0]}"]))
+    time.sleep(0.5)
+    pong = b.declare_publisher("bench/pong")
+    b.declare_subscriber("bench/ping", lambda s: pong.put(s.payload.to_bytes()))
+    ch = a.declare_subscriber("bench/pong", zenoh.handlers.FifoChannel(16))
+    ping = a.declare_publisher("bench/ping")
+    time.sleep(0.5)
+    payload = b"x" * 400                                  # about a BaseState
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        ping.put(payload)
+        ch.recv()
+        ts.append(time.perf_counter() - t0)
+    a.close()
+    b.close()
+    ts.sort()
+    return ts[len(ts) // 2] * 1e6, ts[int(0.99 * len(ts))] * 1e6
+
+
+def recorder_rate(tmp: Path, n: int = 100_000) -> float:
+    msg = BaseState(stamp_ns=0, seq=0, pose_m_rad=[0.1] * 3, velocity_m_s_rad_s=[0.1] * 3,
+                    castor_angles_rad=[0.1] * 3, castor_rates_rad_s=[0.1] * 3,
+                    wheel_angles_rad=[0.1] * 6, wheel_speeds_rad_s=[0.1] * 6,
+                    motor_currents_A=[0.1] * 6, motor_voltages_V=[0.1] * 6)
+    import msgspec
+
+    data = msgspec.json.encode(msg)
+    w = LogWriter(tmp / "rate.mcap", {"bench": "1"})
+    t0 = time.perf_counter()
+    for i in range(n):
+        w.write("rpoemu/bench/base/state", BaseState, data, i, i, i)
+    w.close()
+    return n / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--realtime-s", type=float, default=20.0)
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        print(f"lockstep RTF, embedded mesh (own session per node): {lockstep(tmp, False):.2f}x")
+        print(f"lockstep RTF, embedded shared session: {lockstep(tmp, True):.2f}x")
+        print(f"lockstep RTF, separate processes via router: {multiprocess(tmp):.2f}x")
+        rt = realtime(tmp, a.realtime_s)
+        print(f"realtime 1 kHz, {rt['cycles']} cycles: lateness p50 {rt['p50_us']:.0f} us, "
+              f"p99 {rt['p99_us']:.0f} us, max {rt['max_us']:.0f} us; deadline misses "
+              f"{rt['misses_per_100k']:.0f} per 100k cycles")
+        med, p99 = round_trip()
+        print(f"bus round trip (two peers, 400 B): median {med:.0f} us, p99 {p99:.0f} us")
+        print(f"recorder: {recorder_rate(tmp):.0f} messages/s (BaseState JSON, ZSTD)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""Every registered backend meets the same contract (the back-to-back pattern)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rpoemu.errors import BackendNotAvailableError
+from rpoemu.runtime.backend import BACKENDS, Backend, backend_class
+from rpoemu.runtime.signals import LegMode, WheelMode
+
+
+@pytest.mark.parametrize("name", sorted(BACKENDS))
+def test_backend_contract(name, make_setup):
+    setup = make_setup()
+    with backend_class(name)(setup.rig, setup.plant_rate_Hz) as be:
+        assert isinstance(be, Backend)
+        s0 = be.start(*setup.initial_state())
+        assert s0.q_b.shape == (12,) and s0.q_m.shape == (6,) and s0.leg_forces_N.shape == (6,)
+        wheel, leg = be.safe_command()
+        assert wheel.mode in (WheelMode.VOLTAGE, WheelMode.DISABLED)
+        assert np.allclose(wheel.values, 0.0) and leg.mode == LegMode.LOCKED
+        s1 = be.step(wheel, leg)
+        assert np.all(np.isfinite(s1.q_b)) and np.all(np.isfinite(s1.q_m))
+        assert np.abs(s1.q_m - s0.q_m).max() < 1e-3          # holding: the plate barely moves
+
+
+def test_unknown_backend_lists_the_known_ones():
+    with pytest.raises(BackendNotAvailableError, match="known: sim"):
+        backend_class("ethercat")
+
+
+def test_importing_the_runtime_pulls_in_no_can_stack():
+    import subprocess
+    import sys
+
+    code = ("import sys, rpoemu.runtime.session, rpoemu.runtime.nodes.backend; "
+            "sys.exit(1 if {'can', 'canopen'} & set(sys.modules) else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
