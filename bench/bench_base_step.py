@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import time
 
 import msgspec
 import numpy as np
+from timing import per_step_us
 
 from rpoemu.plant_sim.base_plant import BasePlant
 from rpoemu.rig import RigConfig, default_rig_path, load_rig
@@ -25,17 +25,6 @@ from rpoemu.validation.base_scenarios import CONTROLLERS, TrackingCase, track
 def with_plant_rate(rig: RigConfig, hz: float) -> RigConfig:
     return msgspec.structs.replace(rig, simulation=msgspec.structs.replace(
         rig.simulation, plant_rate_Hz=hz))
-
-
-def per_step_us(fn, steps: int, repeat: int) -> float:
-    fn()
-    blocks = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        blocks.append((time.perf_counter() - t0) / steps * 1e6)
-    return statistics.median(blocks)
 
 
 def measure(rig: RigConfig, controller: str, repeat: int) -> dict[str, float]:

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import time
 
 import msgspec
 import numpy as np
+from timing import per_step_us
 
 from rpoemu.plant_sim.coupled_plant import CoupledPlant
 from rpoemu.rig import RigConfig, default_rig_path, load_rig
@@ -26,17 +26,6 @@ from rpoemu.runtime.signals import (
     PlatformMeasurement,
 )
 from rpoemu.validation.stewart_scenarios import StewartCase, plate_reference, run_stewart
-
-
-def per_step_us(fn, steps: int, repeat: int) -> float:
-    fn()
-    blocks = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        blocks.append((time.perf_counter() - t0) / steps * 1e6)
-    return statistics.median(blocks)
 
 
 def measure(rig: RigConfig, repeat: int) -> dict[str, float]:

@@ -143,6 +143,37 @@ def _cmd_rig_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _add_report_arguments(p: argparse.ArgumentParser, duration: float, duration_help: str,
+                          plots_help: str) -> None:
+    """What the validation commands share."""
+    p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    p.add_argument("--duration", type=float, default=duration,
+                   help=f"{duration_help} (default {duration:g})")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
+    p.add_argument("--plots", metavar="DIR", help=f"write {plots_help} into DIR")
+
+
+def _add_session_arguments(p: argparse.ArgumentParser) -> None:
+    """What ``run`` and ``node`` share: the files, the backend and the clock."""
+    p.add_argument("trajectory", help="CSV or CCSDS OEM file")
+    p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    p.add_argument("--session", default=None, help="session TOML (default "
+                   "examples/session.toml)")
+    p.add_argument("--attitude", metavar="FILE.aem")
+    p.add_argument("--target", metavar="FILE.oem")
+    p.add_argument("--format", choices=["csv", "oem"])
+    p.add_argument("--backend", default="sim", help="backend name (default sim)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace by the wall clock at the control rate (default: lockstep)")
+    p.add_argument("--plant-rate", type=float, default=None, metavar="HZ",
+                   help="sim backend integration rate (default: the session's [sim] or rig's)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="run only the first S seconds of the plan")
+    p.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
+                   "out/session.mcap)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rpoemu", description=__doc__)
     parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
@@ -170,24 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="the main job: preflight, then a full emulation session "
                          "on the bus, recorded to MCAP, with a tracking summary")
-    run.add_argument("trajectory", help="CSV or CCSDS OEM file")
-    run.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
-    run.add_argument("--session", default=None, help="session TOML (default "
-                     "examples/session.toml)")
-    run.add_argument("--attitude", metavar="FILE.aem")
-    run.add_argument("--target", metavar="FILE.oem")
-    run.add_argument("--format", choices=["csv", "oem"])
-    run.add_argument("--backend", default="sim", help="backend name (default sim)")
-    run.add_argument("--realtime", action="store_true",
-                     help="pace by the wall clock at the control rate (default: lockstep)")
+    _add_session_arguments(run)
     run.add_argument("--shared-session", action="store_true",
                      help="all nodes on one Zenoh session (faster; same keys and bytes)")
-    run.add_argument("--plant-rate", type=float, default=None, metavar="HZ",
-                     help="sim backend integration rate (default: the session's [sim] or rig's)")
-    run.add_argument("--duration", type=float, default=None, metavar="S",
-                     help="run only the first S seconds of the plan")
-    run.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
-                     "out/session.mcap)")
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
@@ -206,18 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     from rpoemu.runtime.setup import NODE_NAMES
 
     node.add_argument("name", choices=NODE_NAMES)
-    node.add_argument("trajectory", help="the session's trajectory (every node plans it alike)")
+    _add_session_arguments(node)
     node.add_argument("--connect", default="tcp/127.0.0.1:7447", help="router endpoint")
-    node.add_argument("--rig", default=str(default_rig_path()))
-    node.add_argument("--session", default=None)
-    node.add_argument("--attitude", metavar="FILE.aem")
-    node.add_argument("--target", metavar="FILE.oem")
-    node.add_argument("--format", choices=["csv", "oem"])
-    node.add_argument("--backend", default="sim")
-    node.add_argument("--realtime", action="store_true")
-    node.add_argument("--plant-rate", type=float, default=None, metavar="HZ")
-    node.add_argument("--duration", type=float, default=None, metavar="S")
-    node.add_argument("--out", default="out/session.mcap", help="recorder: MCAP path")
     node.set_defaults(func=_cmd_node)
 
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
@@ -231,24 +237,14 @@ def build_parser() -> argparse.ArgumentParser:
     base = val_sub.add_parser(
         "base", help="paper §2.4: free-motion energy/constraints and dynamic vs kinematic "
                      "tracking (exit 1 if a target is missed)")
-    base.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
-    base.add_argument("--duration", type=float, default=10.0,
-                      help="seconds per scenario (default 10)")
-    base.add_argument("--json", action="store_true", help="print one JSON object")
-    base.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
-    base.add_argument("--plots", metavar="DIR", help="write Figs 4-9 as PNG files into DIR")
+    _add_report_arguments(base, 10.0, "seconds per scenario", "Figs 4-9 as PNG files")
     base.set_defaults(func=_cmd_validate_base)
     stew = val_sub.add_parser(
         "stewart", help="paper §3.2: coupled base + platform tracking (Eqs. 39-40), energy, "
                         "formulation agreement, frequency/rate sweep "
                         "(exit 1 if a target is missed)")
-    stew.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
-    stew.add_argument("--duration", type=float, default=3.0,
-                      help="seconds of the Eq. 39-40 run (default 3)")
+    _add_report_arguments(stew, 3.0, "seconds of the Eq. 39-40 run", "Figs 10-12 and the sweep")
     stew.add_argument("--no-sweep", action="store_true", help="skip the frequency/rate sweep")
-    stew.add_argument("--json", action="store_true", help="print one JSON object")
-    stew.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
-    stew.add_argument("--plots", metavar="DIR", help="write Figs 10-12 and the sweep into DIR")
     stew.set_defaults(func=_cmd_validate_stewart)
     return parser
 

@@ -343,12 +343,11 @@ def _platform_checks(cfg: RigConfig) -> list[tuple[str, str]]:
     return problems
 
 
-def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
-    """Parse and validate a rig TOML text.
+def convert_toml(text: str, path: str, schema: type):
+    """TOML text -> a validated ``schema`` instance, errors as ConfigError(file, key, line).
 
-    :raises ~rpoemu.errors.ConfigError: on any syntax, schema or physical error
+    Shared by the rig and session files.
     """
-    path = str(path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -356,20 +355,27 @@ def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
         raise ConfigError(path, f"TOML syntax error: {err}",
                           line=int(m.group(1)) if m else None) from err
     try:
-        cfg = msgspec.convert(raw, RigConfig, strict=True)
+        return msgspec.convert(raw, schema, strict=True)
     except msgspec.ValidationError as err:
         m = _AT_RE.match(str(err))
         reason = m.group("reason") if m else str(err)
         key = _dotted(m.group("path") or "") if m else ""
-        unknown = re.match(r"Object contains unknown field `([^`]+)`", reason)
-        missing = re.match(r"Object missing required field `([^`]+)`", reason)
-        if unknown:
-            key = f"{key}.{unknown.group(1)}" if key else unknown.group(1)
-            reason = "unknown key"
-        elif missing:
-            key = f"{key}.{missing.group(1)}" if key else missing.group(1)
-            reason = "missing value"
+        for pattern, word in ((r"Object contains unknown field `([^`]+)`", "unknown key"),
+                              (r"Object missing required field `([^`]+)`", "missing value")):
+            found = re.match(pattern, reason)
+            if found:
+                key = f"{key}.{found.group(1)}" if key else found.group(1)
+                reason = word
         raise ConfigError(path, reason, key=key or None, line=_find_line(text, key)) from err
+
+
+def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
+    """Parse and validate a rig TOML text.
+
+    :raises ~rpoemu.errors.ConfigError: on any syntax, schema or physical error
+    """
+    path = str(path)
+    cfg = convert_toml(text, path, RigConfig)
     problems = _physical_checks(cfg)
     if problems:
         key, reason = problems[0]
@@ -377,17 +383,20 @@ def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
     return cfg
 
 
+def read_config_text(path: str | Path) -> str:
+    """:raises ~rpoemu.errors.ConfigError: if the file cannot be read"""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(str(path), f"cannot read: {err.strerror}") from err
+
+
 def load_rig(path: str | Path) -> RigConfig:
     """Load and validate a rig TOML file.
 
     :raises ~rpoemu.errors.ConfigError: if the file is missing, unreadable or invalid
     """
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(str(p), f"cannot read: {err.strerror}") from err
-    return parse_rig(text, p)
+    return parse_rig(read_config_text(path), path)
 
 
 def default_rig_path() -> Path:

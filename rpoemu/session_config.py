@@ -3,14 +3,13 @@ how it is split between base and platform. Validated like the rig file (file, ke
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Annotated
 
 import msgspec
 
 from rpoemu.errors import ConfigError
-from rpoemu.rig import _AT_RE, _dotted, _find_line, _Strict
+from rpoemu.rig import _find_line, _Strict, convert_toml, read_config_text
 
 Positive = Annotated[float, msgspec.Meta(gt=0)]
 Pair = Annotated[list[float], msgspec.Meta(min_length=2, max_length=2)]
@@ -69,21 +68,7 @@ class SessionConfig(_Strict):
 def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
     """:raises ~rpoemu.errors.ConfigError: on a syntax, schema or consistency error"""
     path = str(path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(path, f"TOML syntax error: {err}") from err
-    try:
-        cfg = msgspec.convert(raw, SessionConfig, strict=True)
-    except msgspec.ValidationError as err:
-        m = _AT_RE.match(str(err))
-        reason, key = (m.group("reason"), _dotted(m.group("path") or "")) if m else (str(err), "")
-        for pat, word in (("Object contains unknown field `", "unknown key"),
-                          ("Object missing required field `", "missing value")):
-            if reason.startswith(pat):
-                key = f"{key}.{reason[len(pat):].rstrip('`')}".lstrip(".")
-                reason = word
-        raise ConfigError(path, reason, key=key or None, line=_find_line(text, key)) from err
+    cfg = convert_toml(text, path, SessionConfig)
     axes = [a[1] for a in cfg.lab.axes]
     if sorted(axes) != ["N", "R", "T"]:
         raise ConfigError(path, "must name each of R, T, N once", key="lab.axes",
@@ -108,12 +93,7 @@ def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
 
 
 def load_session(path: str | Path) -> SessionConfig:
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(str(p), f"cannot read: {err.strerror}") from err
-    return parse_session(text, p)
+    return parse_session(read_config_text(path), path)
 
 
 def default_session_path() -> Path:

@@ -60,13 +60,7 @@ def matmul(A, B):
 @njit(cache=True)
 def matTmul(A, B):
     """A.T @ B by loops (small matrices)."""
-    out = np.zeros((A.shape[1], B.shape[1]))
-    for k in range(A.shape[0]):
-        for r in range(A.shape[1]):
-            a = A[k, r]
-            for c in range(B.shape[1]):
-                out[r, c] += a * B[k, c]
-    return out
+    return matmul(A.T, B)
 
 
 @njit(cache=True)
