@@ -11,13 +11,12 @@ same schema as ``[base]``); when absent, the controllers use the plant's values.
 from __future__ import annotations
 
 import math
-import re
-import tomllib
 from pathlib import Path
 from typing import Annotated
 
 import msgspec
 
+from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
 from rpoemu.errors import ConfigError
 
 Positive = Annotated[float, msgspec.Meta(gt=0)]
@@ -28,11 +27,7 @@ Gains3 = Annotated[list[Annotated[float, msgspec.Meta(ge=0)]], msgspec.Meta(min_
                                                                             max_length=3)]
 
 
-class _Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """Base for config tables: unknown keys are errors."""
-
-
-class Geometry(_Strict):
+class Geometry(Strict):
     """Base geometry in the paper's symbols (§2.1, Fig. 3)."""
 
     R_m: Positive
@@ -47,7 +42,7 @@ class Geometry(_Strict):
     """Pivot angles phi_i from b1 (Eq. 1)."""
 
 
-class Inertia(_Strict):
+class Inertia(Strict):
     """Masses and inertias of the 16 bodies: base, 3 castors, 6 shafts, 6 wheels."""
 
     base_mass_kg: Positive
@@ -66,7 +61,7 @@ class Inertia(_Strict):
     wheel_transverse_inertia_kgm2: Positive
 
 
-class VelocityPid(_Strict):
+class VelocityPid(Strict):
     """The SmartMotor's own servo (position-error PID, MV mode), in SI at the motor shaft."""
 
     kp_V_per_rad: NonNegative
@@ -78,7 +73,7 @@ class VelocityPid(_Strict):
     """Anti-windup clamp on the integral contribution (KL)."""
 
 
-class Motor(_Strict):
+class Motor(Strict):
     """Animatics SmartMotor SM2315DT with its gearhead."""
 
     torque_constant_Nm_per_A: Positive
@@ -98,7 +93,7 @@ class Motor(_Strict):
     velocity_pid: VelocityPid
 
 
-class Friction(_Strict):
+class Friction(Strict):
     """Disturbances of §3.2: bearing friction Eq. 41 and scrubbing torque Eq. 42."""
 
     enabled: bool
@@ -112,7 +107,7 @@ class Friction(_Strict):
     """tanh(Omega/eps) replaces sign(Omega) so the model stays smooth near rest."""
 
 
-class BaseParams(_Strict):
+class BaseParams(Strict):
     """Everything the base model needs: geometry, bodies, motors, friction."""
 
     geometry: Geometry
@@ -121,7 +116,7 @@ class BaseParams(_Strict):
     friction: Friction
 
 
-class DynamicGains(_Strict):
+class DynamicGains(Strict):
     """Eq. 25 gains, per output [x, y, psi]."""
 
     K1_per_s2: Gains3
@@ -129,19 +124,19 @@ class DynamicGains(_Strict):
     K3_per_s3: Gains3
 
 
-class KinematicGains(_Strict):
+class KinematicGains(Strict):
     """Kinematic law V_c = Ydot_r - K (Y - Y_r), per output [x, y, psi]."""
 
     K_per_s: Gains3
 
 
-class BaseController(_Strict):
+class BaseController(Strict):
     rate_Hz: Positive
     dynamic: DynamicGains
     kinematic: KinematicGains
 
 
-class Simulation(_Strict):
+class Simulation(Strict):
     plant_rate_Hz: Positive
     """Integration rate of the plant (a multiple of the control rate)."""
     baumgarte_alpha_per_s: NonNegative
@@ -155,7 +150,7 @@ Gains6 = Annotated[list[Annotated[float, msgspec.Meta(ge=0)]], msgspec.Meta(min_
                                                                             max_length=6)]
 
 
-class PlatformGeometry(_Strict):
+class PlatformGeometry(Strict):
     """Stewart platform joints and limits (paper §3.1)."""
 
     base_joints_m: Joints6
@@ -174,13 +169,13 @@ class PlatformGeometry(_Strict):
     """Smallest singular value of the leg Jacobian still considered away from singularity."""
 
 
-class TopPlate(_Strict):
+class TopPlate(Strict):
     mass_kg: Positive
     principal_inertia_kgm2: Annotated[list[Positive], msgspec.Meta(min_length=3, max_length=3)]
     """About the centre of mass, along the plate axes (Ixx, Iyy, Izz)."""
 
 
-class Leg(_Strict):
+class Leg(Strict):
     """Two bodies per leg. Spin convention: the leg does not spin about its own axis
     (omega_leg = n x n_dot), so only the transverse inertias enter."""
 
@@ -192,7 +187,7 @@ class Leg(_Strict):
     piston_com_from_top_joint_m: NonNegative
 
 
-class LegActuator(_Strict):
+class LegActuator(Strict):
     """Motor + gear + ball screw, current-controlled drive."""
 
     torque_constant_Nm_per_A: Positive
@@ -209,14 +204,14 @@ class LegActuator(_Strict):
     speed_limit_m_s: Positive
 
 
-class PlatformParams(_Strict):
+class PlatformParams(Strict):
     geometry: PlatformGeometry
     top_plate: TopPlate
     leg: Leg
     actuator: LegActuator
 
 
-class PlatformController(_Strict):
+class PlatformController(Strict):
     """Computed-torque tracking with an integral term, per q_m = [X, Y, Z, th1, th2, th3]."""
 
     rate_Hz: Positive
@@ -225,12 +220,12 @@ class PlatformController(_Strict):
     Ki_per_s3: Gains6
 
 
-class RigInfo(_Strict):
+class RigInfo(Strict):
     name: Annotated[str, msgspec.Meta(pattern=r"^[a-z0-9][a-z0-9_-]*$")]
     description: str = ""
 
 
-class RigConfig(_Strict):
+class RigConfig(Strict):
     rig: RigInfo
     base: BaseParams
     base_controller: BaseController
@@ -250,39 +245,6 @@ class RigConfig(_Strict):
     @property
     def controller_platform_model(self) -> PlatformParams | None:
         return self.platform_model if self.platform_model is not None else self.platform
-
-
-_AT_RE = re.compile(r"^(?P<reason>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
-
-
-def _dotted(path: str) -> str:
-    """Convert msgspec's ``.a.b[2]`` location to ``a.b[2]``."""
-    return path.lstrip(".")
-
-
-def _find_line(text: str, key: str) -> int | None:
-    """Best-effort line of a dotted key in a TOML text.
-
-    The key's own assignment if present, else the header of the deepest table that holds it
-    (for a missing key: the table it is missing from).
-    """
-    parts = [p for p in re.split(r"\.|\[\d+\]", key) if p]
-    if not parts:
-        return None
-    table: list[str] = []
-    best_len, best = 0, None
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.split("#", 1)[0].strip()
-        header = re.match(r"^\[+\s*([^\]]+?)\s*\]+$", line)
-        if header:
-            table = [t.strip() for t in header.group(1).split(".")]
-            if len(table) > best_len and parts[: len(table)] == table:
-                best_len, best = len(table), number
-            continue
-        assign = re.match(r"^([A-Za-z0-9_\-\.\"]+)\s*=", line)
-        if assign and table + assign.group(1).strip('"').split(".") == parts:
-            return number
-    return best
 
 
 def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
@@ -343,32 +305,6 @@ def _platform_checks(cfg: RigConfig) -> list[tuple[str, str]]:
     return problems
 
 
-def convert_toml(text: str, path: str, schema: type):
-    """TOML text -> a validated ``schema`` instance, errors as ConfigError(file, key, line).
-
-    Shared by the rig and session files.
-    """
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        m = re.search(r"line (\d+)", str(err))
-        raise ConfigError(path, f"TOML syntax error: {err}",
-                          line=int(m.group(1)) if m else None) from err
-    try:
-        return msgspec.convert(raw, schema, strict=True)
-    except msgspec.ValidationError as err:
-        m = _AT_RE.match(str(err))
-        reason = m.group("reason") if m else str(err)
-        key = _dotted(m.group("path") or "") if m else ""
-        for pattern, word in ((r"Object contains unknown field `([^`]+)`", "unknown key"),
-                              (r"Object missing required field `([^`]+)`", "missing value")):
-            found = re.match(pattern, reason)
-            if found:
-                key = f"{key}.{found.group(1)}" if key else found.group(1)
-                reason = word
-        raise ConfigError(path, reason, key=key or None, line=_find_line(text, key)) from err
-
-
 def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
     """Parse and validate a rig TOML text.
 
@@ -379,16 +315,8 @@ def parse_rig(text: str, path: str | Path = "<string>") -> RigConfig:
     problems = _physical_checks(cfg)
     if problems:
         key, reason = problems[0]
-        raise ConfigError(path, reason, key=key, line=_find_line(text, key))
+        raise ConfigError(path, reason, key=key, line=find_line(text, key))
     return cfg
-
-
-def read_config_text(path: str | Path) -> str:
-    """:raises ~rpoemu.errors.ConfigError: if the file cannot be read"""
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(str(path), f"cannot read: {err.strerror}") from err
 
 
 def load_rig(path: str | Path) -> RigConfig:

@@ -8,15 +8,15 @@ from typing import Annotated
 
 import msgspec
 
+from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
 from rpoemu.errors import ConfigError
-from rpoemu.rig import _find_line, _Strict, convert_toml, read_config_text
 
 Positive = Annotated[float, msgspec.Meta(gt=0)]
 Pair = Annotated[list[float], msgspec.Meta(min_length=2, max_length=2)]
 AXIS = r"^[+-](R|T|N)$"
 
 
-class Lab(_Strict):
+class Lab(Strict):
     """Similitude: lab length = distance_scale x orbit length, lab time = time_scale x orbit
     time; so velocities scale by distance_scale/time_scale and accelerations by
     distance_scale/time_scale^2, angles not at all, angular rates by 1/time_scale. Gravity on
@@ -34,7 +34,7 @@ class Lab(_Strict):
     """Floor area the base centre of mass may use (the base's footprint is added)."""
 
 
-class Split(_Strict):
+class Split(Strict):
     control_rate_Hz: Positive
     replan_rate_Hz: Positive
     """ruckig replans the base path at this rate and is sampled at the control rate."""
@@ -52,14 +52,14 @@ class Split(_Strict):
     """The leg Jacobian's smallest singular value is checked on every n-th sample."""
 
 
-class Sim(_Strict):
+class Sim(Strict):
     plant_rate_Hz: Positive
     """Integration rate of the simulated backend for this session (overrides the rig's). With
     the dynamic base controller (voltage held per period) the control rate is enough: the
     Eq. 39-40 run gives the same errors to 9 digits at 1 kHz and 8 kHz (docs/benchmarks.md)."""
 
 
-class SessionConfig(_Strict):
+class SessionConfig(Strict):
     lab: Lab
     split: Split
     sim: Sim | None = None
@@ -72,23 +72,23 @@ def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
     axes = [a[1] for a in cfg.lab.axes]
     if sorted(axes) != ["N", "R", "T"]:
         raise ConfigError(path, "must name each of R, T, N once", key="lab.axes",
-                          line=_find_line(text, "lab.axes"))
+                          line=find_line(text, "lab.axes"))
     import numpy as np
 
     from rpoemu.traj.lab_map import axis_matrix
 
     if np.linalg.det(axis_matrix(cfg.lab.axes)) < 0:
         raise ConfigError(path, "is left-handed (a mirror image); flip one sign",
-                          key="lab.axes", line=_find_line(text, "lab.axes"))
+                          key="lab.axes", line=find_line(text, "lab.axes"))
     for key in ("floor_x_m", "floor_y_m"):
         lo, hi = getattr(cfg.lab, key)
         if not lo < hi:
             raise ConfigError(path, "needs [min, max] with min < max", key=f"lab.{key}",
-                              line=_find_line(text, f"lab.{key}"))
+                              line=find_line(text, f"lab.{key}"))
     ratio = cfg.split.control_rate_Hz / cfg.split.replan_rate_Hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ConfigError(path, "control_rate_Hz must be an integer multiple of it",
-                          key="split.replan_rate_Hz", line=_find_line(text, "split.replan_rate_Hz"))
+                          key="split.replan_rate_Hz", line=find_line(text, "split.replan_rate_Hz"))
     return cfg
 
 

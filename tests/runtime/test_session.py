@@ -115,44 +115,30 @@ def test_controller_without_state_stops_the_session(make_setup):
 
 
 def test_estop_stops_the_backend_within_one_period(make_setup):
-    import zenoh
-
-    from rpoemu.runtime.bus import Bus, zenoh_config
+    """An operator's e-stop, published on the bus mid-run: the very next period brakes."""
+    from rpoemu.runtime import session as sess
+    from rpoemu.runtime.clock import sleep_s
     from rpoemu.runtime.messages import EStop
 
     setup = make_setup(duration=20.0)
-    results = {}
-
-    def press():
-        from rpoemu.runtime.clock import sleep_s
-
-        sleep_s(2.5)
-        # an outside operator's console: its own session, connected to the backend's peer
-        ep = results.setdefault("ep", None)
-        del ep
-
-    # run, and from a separate thread publish an e-stop over the supervisor's own bus
-    from rpoemu.runtime import session as sess
-
+    buses = {}
     original = sess.open_buses
 
-    def spy(shared):
-        buses, extra = original(shared)
-        results["bus"] = buses[0]
-        return buses, extra
+    def keep_buses(shared):
+        opened, extra = original(shared)
+        buses["supervisor"] = opened[0]
+        return opened, extra
 
-    def trigger():
-        from rpoemu.runtime.clock import sleep_s
-
-        while "bus" not in results:
+    def press_estop():
+        while "supervisor" not in buses:
             sleep_s(0.01)
         sleep_s(1.5)
-        pub = results["bus"].publisher(setup.keys.estop)
+        pub = buses["supervisor"].publisher(setup.keys.estop)
         pub.put(lambda seq: EStop(stamp_ns=0, seq=seq, source="test", reason="operator"))
 
-    sess.open_buses = spy
+    sess.open_buses = keep_buses
     try:
-        threading.Thread(target=trigger, daemon=True).start()
+        threading.Thread(target=press_estop, daemon=True).start()
         r = sess.run_embedded(setup, progress=False)
     finally:
         sess.open_buses = original
@@ -162,12 +148,10 @@ def test_estop_stops_the_backend_within_one_period(make_setup):
                        and m.kind == "estop")
     k = int(round(estop_event.stamp_ns / setup.period_ns))
     states = {lt: m for t, s, lt, d, m in log if s == "rpoemu.BaseState"}
-    after = states[(k + 1) * setup.period_ns]
-    assert np.allclose(after.motor_voltages_V, 0.0)            # braking from the next period
-    cmds = [m for t, s, lt, d, m in log if s == "rpoemu.WheelCommand"]
+    assert np.allclose(states[(k + 1) * setup.period_ns].motor_voltages_V, 0.0)   # next period
     assert max(states) < setup.steps * setup.period_ns         # it did not run to the end
-    assert cmds
-    del zenoh, Bus, zenoh_config
+    legs = [m for t, s, lt, d, m in log if s == "rpoemu.PlatformState" and lt > k * 1_000_000]
+    assert legs                                                 # states kept coming: braking
 
 
 def test_a_dead_node_faults_the_session(make_setup):
