@@ -44,7 +44,10 @@ def test_lockstep_is_deterministic_and_transport_independent(make_setup):
 
 
 def test_realtime_clock_reports_deadlines_and_jitter(make_setup):
+    """Pacing and its statistics. The watchdog is widened to 200 ms here: on a loaded 2-core
+    machine a scheduling hiccup can exceed 20 ms, and the watchdogs have their own tests."""
     setup = make_setup(duration=1.0, realtime=True)
+    setup.watchdog_periods = 200
     r = run_embedded(setup, progress=False)
     s = summarize(r.mcap)
     assert r.state == "done", r.reason
