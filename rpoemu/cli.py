@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+import msgspec
+
 from rpoemu import __version__
 from rpoemu.errors import InputError, RpoemuError
 from rpoemu.rig import default_rig_path, load_rig
@@ -136,6 +138,19 @@ def _cmd_gen(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_can_budget(args: argparse.Namespace) -> int:
+    from rpoemu.drivers.can_config import budgets
+
+    rig = load_rig(args.rig)
+    if rig.can is None:
+        raise InputError(args.rig, "has no [can] section", key="can")
+    cfg = rig.can if args.rate is None else msgspec.structs.replace(rig.can, rate_Hz=args.rate)
+    results = budgets(cfg)
+    for b in results:
+        print(b.explain())
+    return EXIT_OK if all(b.fits for b in results) else EXIT_CHECK_FAILED
+
+
 def _cmd_rig_check(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     print(f"{args.rig}: rig {rig.rig.name!r} is valid"
@@ -207,6 +222,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
+
+    can = sub.add_parser("can-budget", help="CAN bus time per cycle with worst-case bit "
+                         "stuffing, per bus (exit 1 if a bus is over its load limit)")
+    can.add_argument("--rig", default=str(default_rig_path()), help="rig TOML with [can]")
+    can.add_argument("--rate", type=float, default=None, help="cycle rate to check (default "
+                     "[can] rate_Hz)")
+    can.set_defaults(func=_cmd_can_budget)
 
     sch = sub.add_parser("schema", help="write the JSON Schema of every bus message")
     sch.add_argument("--out", default="schemas", help="directory (default schemas/)")

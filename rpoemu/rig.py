@@ -17,6 +17,8 @@ from typing import Annotated
 import msgspec
 
 from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
+from rpoemu.drivers.can_config import CanConfig
+from rpoemu.drivers.can_config import problems as can_problems
 from rpoemu.errors import ConfigError
 
 Positive = Annotated[float, msgspec.Meta(gt=0)]
@@ -236,6 +238,8 @@ class RigConfig(Strict):
     platform_controller: PlatformController | None = None
     platform_model: PlatformParams | None = None
     """The Stewart controller's model of the platform; the plant's values when absent."""
+    can: CanConfig | None = None
+    """Buses and drives of the CAN backend (not needed by the sim backend)."""
 
     @property
     def controller_base_model(self) -> BaseParams:
@@ -276,7 +280,7 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if abs(sr - round(sr)) > 1e-9 and abs(1 / sr - round(1 / sr)) > 1e-9:
             problems.append((f"{name}.motor.servo_rate_Hz",
                              "must divide or be a multiple of simulation.plant_rate_Hz"))
-    return problems + _platform_checks(cfg)
+    return problems + _platform_checks(cfg) + (can_problems(cfg.can) if cfg.can else [])
 
 
 def _platform_checks(cfg: RigConfig) -> list[tuple[str, str]]:
