@@ -21,6 +21,7 @@ class SimBackend(Backend):
             rig = msgspec.structs.replace(rig, simulation=msgspec.structs.replace(
                 rig.simulation, plant_rate_Hz=plant_rate_Hz))
         self.plant = CoupledPlant(rig)
+        self._leg_mode: LegMode | None = None
         # load the compiled kernels now, not in the first control period
         z = self.plant.pp.home_height_m
         self.plant.reset(np.zeros(12), np.zeros(3), np.array([0, 0, z, 0, 0, 0.0]), np.zeros(6))
@@ -32,15 +33,16 @@ class SimBackend(Backend):
                             s.qd_m, s.leg_lengths_m, s.leg_speeds_m_s, s.leg_forces_N, s.Q_d)
 
     def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
+        self._leg_mode = None
         return self._state(self.plant.reset(q_b, v_b, q_m, qd_m))
 
     def step(self, wheel: WheelCommand, leg: LegCommand) -> BackendState:
-        if leg.mode == LegMode.LOCKED and not np.any(self.plant.L_lock):
-            self.plant.lock_legs_here()
+        if leg.mode == LegMode.LOCKED and self._leg_mode != LegMode.LOCKED:
+            self.plant.lock_legs_here()           # brakes grip where the legs are now
+        self._leg_mode = leg.mode
         return self._state(self.plant.step(wheel.mode, wheel.values, leg.mode, leg.values))
 
     def safe_command(self) -> tuple[WheelCommand, LegCommand]:
         """Wheels shorted (0 V: back-EMF braking), legs on their brakes where they are."""
-        self.plant.lock_legs_here()
         return (WheelCommand(WheelMode.VOLTAGE, np.zeros(6)),
                 LegCommand(LegMode.LOCKED, np.full(6, BRAKE_STIFFNESS_N_PER_M)))

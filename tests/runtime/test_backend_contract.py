@@ -7,7 +7,7 @@ import pytest
 
 from rpoemu.errors import BackendNotAvailableError
 from rpoemu.runtime.backend import BACKENDS, Backend, backend_class
-from rpoemu.runtime.signals import LegMode, WheelMode
+from rpoemu.runtime.signals import LegCommand, LegMode, WheelMode
 
 
 @pytest.mark.parametrize("name", sorted(BACKENDS))
@@ -23,6 +23,25 @@ def test_backend_contract(name, make_setup):
         s1 = be.step(wheel, leg)
         assert np.all(np.isfinite(s1.q_b)) and np.all(np.isfinite(s1.q_m))
         assert np.abs(s1.q_m - s0.q_m).max() < 1e-3          # holding: the plate barely moves
+
+
+@pytest.mark.parametrize("name", sorted(BACKENDS))
+def test_locking_holds_the_legs_where_they_are_when_locked(name, make_setup):
+    """Brakes engaged mid-run grip at the current lengths, not at the start pose's."""
+    setup = make_setup()
+    with backend_class(name)(setup.rig, setup.plant_rate_Hz) as be:
+        s0 = be.start(*setup.initial_state())
+        wheel, _ = be.safe_command()
+        push = LegCommand(LegMode.CURRENT, np.full(6, 1.0))      # ~15 % more than the weight
+        for _ in range(100):
+            s = be.step(wheel, push)
+        moved = s.leg_lengths_m.copy()
+        assert np.abs(moved - s0.leg_lengths_m).max() > 1e-3
+        _, lock = be.safe_command()
+        for _ in range(200):
+            s = be.step(wheel, lock)
+        assert np.abs(s.leg_lengths_m - moved).max() < 2e-3           # rings about the lock
+        assert np.abs(s.leg_lengths_m - s0.leg_lengths_m).max() > 1e-3  # not pulled back
 
 
 def test_unknown_backend_lists_the_known_ones():
