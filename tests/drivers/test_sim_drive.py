@@ -93,15 +93,18 @@ def test_no_pdo_before_operational(rig):
         _frame(raw, 0x181, timeout=0.3)
 
 
-def test_rpdo_data_lands_in_the_object_dictionary_and_drives_the_state(rig):
+def test_rpdo_data_lands_in_the_object_dictionary(rig):
+    """RPDO1 carries the 2-byte target torque (the bus-budget layout; the controlword goes
+    by SDO)."""
     drive, _, _, raw = rig
     drive.node.nmt.state = "OPERATIONAL"
-    for cw in (0x06, 0x07, 0x0F):
-        raw.send(can.Message(arbitration_id=0x201, data=struct.pack("<Hh", cw, 291),
-                             is_extended_id=False))
-        time.sleep(0.05)
-    assert drive.get(0x6071) == 291
-    assert drive.state == "OPERATION ENABLED"
+    raw.send(can.Message(arbitration_id=0x201, data=struct.pack("<h", -291),
+                         is_extended_id=False))
+    end = time.monotonic() + 1.0
+    while drive.get(0x6071) != -291 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert drive.get(0x6071) == -291
+    assert drive.state == "SWITCH ON DISABLED"          # torque data never moves the state
 
 
 def test_fault_sends_emcy_and_reset_needs_a_rising_edge(rig):

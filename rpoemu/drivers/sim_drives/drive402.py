@@ -31,6 +31,7 @@ class SimDrive402:
             m.add_callback(self._on_rpdo)
         network.subscribe(0x80, self._on_sync)
         self._set(0x6041, statusword_of(self.state))
+        self.node.nmt.state = "PRE-OPERATIONAL"          # booted: waits for NMT start
 
     # -- object dictionary helpers
     def get(self, index: int, subindex: int = 0) -> int:
