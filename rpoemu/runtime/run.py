@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 from rpoemu import __version__
@@ -41,9 +42,9 @@ def session_metadata(args, out: Path) -> dict[str, str]:
 def truncate(plan: Plan, seconds: float) -> Plan:
     """The first ``seconds`` of a plan (for short runs and tests)."""
     n = min(plan.base.t_s.size, round(seconds / (plan.base.t_s[1] - plan.base.t_s[0])) + 1)
-    b = plan.base
-    lab = type(plan.lab)(plan.lab.t_s[:n], plan.lab.p_lab_m[:n], plan.lab.R_lab[:n])
-    return Plan(lab, type(b)(b.t_s[:n], b.pos[:n], b.vel[:n], b.acc[:n]),
+    b, lab = plan.base, plan.lab
+    return Plan(replace(lab, t_s=lab.t_s[:n], p_lab_m=lab.p_lab_m[:n], R_lab=lab.R_lab[:n]),
+                replace(b, t_s=b.t_s[:n], pos=b.pos[:n], vel=b.vel[:n], acc=b.acc[:n]),
                 plan.platform_pose[:n])
 
 
@@ -61,14 +62,10 @@ def build_setup(args):
         plan = truncate(plan, args.duration)
     out = Path(args.out)
     setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
-                         plant_rate_Hz=args.plant_rate or _sim_rate(session),
+                         plant_rate_Hz=args.plant_rate or (session.sim.plant_rate_Hz
+                                                           if session.sim else None),
                          metadata=session_metadata(args, out))
     return setup, report
-
-
-def _sim_rate(session) -> float | None:
-    sim = getattr(session, "sim", None)
-    return None if sim is None else sim.plant_rate_Hz
 
 
 def run_main(args) -> int:

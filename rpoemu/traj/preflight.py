@@ -8,7 +8,7 @@ joint angles, leg speeds and distance to singularity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -69,8 +69,7 @@ def make_plan(traj: RelativeTrajectory, session: SessionConfig) -> Plan:
     t_orbit = traj.states.t_s[0] + np.minimum(t_lab, (n - 1) * dt) / lab.time_scale
     r = sample_positions(traj.states, t_orbit)
     q = sample_attitude(traj.attitude, t_orbit)
-    poses = map_to_lab(lab, t_orbit - traj.states.t_s[0], r, q)
-    poses = type(poses)(t_lab, poses.p_lab_m, poses.R_lab)
+    poses = replace(map_to_lab(lab, t_orbit - traj.states.t_s[0], r, q), t_s=t_lab)
     target = base_targets(poses, split.base_smoothing_s, dt)
     base = plan_base(t_lab, target, split, held_from=n - 1)
     return Plan(poses, base, platform_poses(poses, base))
