@@ -96,3 +96,33 @@ def test_can_config_errors_name_the_key(tmp_path):
     assert info.value.key.startswith("can.drive[")
     with pytest.raises(ConfigError, match="used twice"):
         parse_rig(text.replace("node_id = 2\n", "node_id = 1\n", 1))
+
+
+def test_smartmotor_codec_bytes_and_si():
+    import struct
+
+    from rpoemu.drivers.drive_codecs import SmartMotorCodec
+    from rpoemu.errors import BackendInitError
+
+    c = SmartMotorCodec(SmartMotorUnits(gear_ratio=10, supply_voltage_V=48))
+    assert c.encode_target(12.0) == struct.pack("<h", round(12 / 48 * 32767))
+    assert c.encode_target(-99.0) == struct.pack("<h", -32767)            # saturates
+    fb = c.decode_feedback(struct.pack("<Hih", 0x0227, 40_000, -1500))
+    assert fb.statusword == 0x0227 and fb.current_A == -1.5
+    assert fb.wheel_angle_rad == pytest.approx(2 * math.pi)               # 10 motor turns
+    with pytest.raises(BackendInitError, match="4-byte target"):
+        SmartMotorCodec(SmartMotorUnits(), "profile_velocity")
+    with pytest.raises(BackendInitError, match="unknown"):
+        SmartMotorCodec(SmartMotorUnits(), "cyclic_torque")
+
+
+def test_leg_codec_bytes_and_si():
+    import struct
+
+    from rpoemu.drivers.drive_codecs import LegCodec
+
+    c = LegCodec(min_length_m=0.35, current_limit_A=20.0)
+    assert c.encode_target(1.234) == struct.pack("<h", 1234)
+    assert c.encode_target(50.0) == struct.pack("<h", 20000)              # drive limit
+    fb = c.decode_feedback(struct.pack("<Hih", 0x0227, 50_000, 250))
+    assert fb.leg_length_m == pytest.approx(0.40) and fb.current_A == 0.25
