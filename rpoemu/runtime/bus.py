@@ -103,6 +103,13 @@ class Bus:
         self._declared.append(self.session.declare_subscriber(key, cb))
         return dec
 
+    def channel_raw(self, key: str, capacity: int = 1_000_000):
+        """A Zenoh-side FIFO of every sample on ``key``: no Python callback per message; the
+        owner drains it with ``try_recv()`` (the recorder)."""
+        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+        self._declared.append(sub)
+        return sub
+
     def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]) -> None:
         """Every sample's key and bytes, undecoded (the recorder)."""
         self._declared.append(self.session.declare_subscriber(

@@ -7,8 +7,6 @@ about every half second of wall time, so a crash loses at most that."""
 
 from __future__ import annotations
 
-import queue
-
 import msgspec
 
 from rpoemu.runtime.clock import monotonic_ns
@@ -31,21 +29,20 @@ class RecorderNode(Node):
     name = "recorder"
 
     def declare(self) -> None:
-        self.raw: queue.SimpleQueue = queue.SimpleQueue()
         self.writer = LogWriter(self.setup.metadata["out"], self.setup.metadata)
         self.last_flush = monotonic_ns()
         self.last_message_ns = monotonic_ns()
         self.bad = 0
-        self.bus.subscribe_raw(self.keys.all, lambda k, d: self.raw.put((k, d)))
+        self.fifo = self.bus.channel_raw(self.keys.all)
 
     def drain(self) -> int:
         """Write what has arrived; returns how many non-heartbeat messages that was."""
         n = 0
         while True:
-            try:
-                key, data = self.raw.get_nowait()
-            except queue.Empty:
+            sample = self.fifo.try_recv()
+            if sample is None:
                 return n
+            key, data = str(sample.key_expr), sample.payload.to_bytes()
             t = self.keys.type_of(key)
             try:
                 head = _stamp.decode(data)          # the consumers validate; we only need stamps
