@@ -10,7 +10,7 @@ from pathlib import Path
 import msgspec
 
 from rpoemu import __version__
-from rpoemu.errors import InputError, RpoemuError
+from rpoemu.errors import InputError, NotArmedError, RpoemuError
 from rpoemu.rig import default_rig_path, load_rig
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -187,6 +187,14 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                    help="run only the first S seconds of the plan")
     p.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
                    "out/session.mcap)")
+    can = p.add_argument_group("CAN backend (--backend can)")
+    can.add_argument("--can-interface", metavar="NAME", help="put every bus of the rig's [can] "
+                     "on this python-can interface (e.g. virtual)")
+    can.add_argument("--arm", action="store_true", help="allow enabling drives on a real "
+                     "interface (asks for the rig name)")
+    can.add_argument("--can-fault", action="append", metavar="KIND:TARGET[@S]",
+                     help="fault drill on the virtual bus: emcy|heartbeat|sdo:DRIVE, "
+                     "buserror:BUS, noboot:DRIVE; at S seconds of session time")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -279,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         args.session = str(default_session_path())
     try:
         return args.func(args)
-    except InputError as err:
+    except (InputError, NotArmedError) as err:
         print(f"rpoemu: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except RpoemuError as err:

@@ -11,6 +11,7 @@
      |    +-- BackendInitError
      |    +-- BackendOperationError
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
+      +-- NotArmedError    hardware was asked to move without --arm and the rig name
 
 The CLI maps ConfigError and TrajectoryError to exit code 2 (bad input). Foreign exceptions
 are re-raised ``from`` the original so the cause stays visible.
@@ -76,3 +77,7 @@ class BackendOperationError(BackendError):
 
 class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)
     """Motion was stopped by a watchdog, an e-stop or a fault."""
+
+
+class NotArmedError(SafetyStop):
+    """Hardware drives were to be enabled without explicit arming (nothing was touched)."""

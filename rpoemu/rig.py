@@ -335,3 +335,13 @@ def default_rig_path() -> Path:
     """The example rig shipped with the repository (``examples/rig.toml``)."""
     here = Path(__file__).resolve().parent.parent / "examples" / "rig.toml"
     return here
+
+
+def at_control_rate(rig: RigConfig, rate_Hz: float) -> RigConfig:
+    """The rig with both controllers (and so the plant's period) at a session's control rate:
+    in a session the session's [split] control_rate_Hz is the one rate; the rig's own rates
+    serve ``rpoemu validate``."""
+    rep = msgspec.structs.replace
+    plat = rig.platform_controller
+    return rep(rig, base_controller=rep(rig.base_controller, rate_Hz=rate_Hz),
+               platform_controller=None if plat is None else rep(plat, rate_Hz=rate_Hz))

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import struct
 
+import msgspec
 import pytest
 
 from rpoemu.drivers.bus_budget import DriveTraffic, budget, frame_bits
@@ -96,33 +98,45 @@ def test_can_config_errors_name_the_key(tmp_path):
     assert info.value.key.startswith("can.drive[")
     with pytest.raises(ConfigError, match="used twice"):
         parse_rig(text.replace("node_id = 2\n", "node_id = 1\n", 1))
+    with pytest.raises(ConfigError, match="a leg drive has no mode 'profile_torque'") as info:
+        parse_rig(text.replace('mode = "cyclic_torque"', 'mode = "profile_torque"', 1))
+    assert info.value.key.endswith(".mode") and info.value.line is not None
+    with pytest.raises(ConfigError, match="no EDS file 'nope.eds'"):
+        parse_rig(text.replace('eds = "leg_actuator.eds"', 'eds = "nope.eds"', 1))
+    with pytest.raises(ConfigError, match="smartmotor 0 has two drives"):
+        parse_rig(text.replace("index = 1 ", "index = 0 ", 1))
 
 
-def test_smartmotor_codec_bytes_and_si():
-    import struct
-
+def test_smartmotor_codec_raw_values_and_si_in_every_mode():
     from rpoemu.drivers.drive_codecs import SmartMotorCodec
-    from rpoemu.errors import BackendInitError
+    from rpoemu.errors import ConfigError
 
-    c = SmartMotorCodec(SmartMotorUnits(gear_ratio=10, supply_voltage_V=48))
-    assert c.encode_target(12.0) == struct.pack("<h", round(12 / 48 * 32767))
-    assert c.encode_target(-99.0) == struct.pack("<h", -32767)            # saturates
-    fb = c.decode_feedback(struct.pack("<Hih", 0x0227, 40_000, -1500))
+    u = SmartMotorUnits(gear_ratio=10, supply_voltage_V=48)
+    c = SmartMotorCodec(u)
+    assert c.layout.rpdo_struct.pack(*c.target(12.0)) == struct.pack("<h", round(12 / 48 * 32767))
+    assert c.target(-99.0) == (-32767,)                                   # saturates
+    fb = c.feedback(c.layout.tpdo_struct.unpack(struct.pack("<Hih", 0x0227, 40_000, -1500)))
     assert fb.statusword == 0x0227 and fb.current_A == -1.5
-    assert fb.wheel_angle_rad == pytest.approx(2 * math.pi)               # 10 motor turns
-    with pytest.raises(BackendInitError, match="4-byte target"):
-        SmartMotorCodec(SmartMotorUnits(), "profile_velocity")
-    with pytest.raises(BackendInitError, match="unknown"):
-        SmartMotorCodec(SmartMotorUnits(), "cyclic_torque")
+    assert fb.position == pytest.approx(2 * math.pi)                      # 10 motor turns
+    assert c.si_target(c.target(12.0)[0]) == pytest.approx(12.0, abs=48 / 32767)
+    v = SmartMotorCodec(u, "profile_velocity")
+    assert v.layout.rpdo_struct.size == 4 and v.layout.rpdo[0].index == 0x60FF
+    # 1 rad/s at the wheel = 10/(2 pi) motor turns/s = 6366.2 counts/s = 0.7958 counts/sample
+    assert v.target(1.0) == (round(10 * 4000 / (2 * math.pi) / 8000 * 65536),)
+    assert v.si_target(v.target(1.0)[0]) == pytest.approx(1.0, rel=1e-4)
+    ip = SmartMotorCodec(u, "interpolated_position")
+    assert ip.layout.rpdo[0].mapping == 0x60C10120 and ip.target(math.pi) == (20_000,)
+    with pytest.raises(ConfigError, match="no mode 'cyclic_torque'"):
+        SmartMotorCodec(u, "cyclic_torque")
 
 
-def test_leg_codec_bytes_and_si():
-    import struct
-
+def test_leg_codec_raw_values_and_si(rig):
     from rpoemu.drivers.drive_codecs import LegCodec
 
-    c = LegCodec(min_length_m=0.35, current_limit_A=20.0)
-    assert c.encode_target(1.234) == struct.pack("<h", 1234)
-    assert c.encode_target(50.0) == struct.pack("<h", 20000)              # drive limit
-    fb = c.decode_feedback(struct.pack("<Hih", 0x0227, 50_000, 250))
-    assert fb.leg_length_m == pytest.approx(0.40) and fb.current_A == 0.25
+    act = msgspec.structs.replace(rig.platform.actuator, current_limit_A=20.0)
+    c = LegCodec(min_length_m=0.35, actuator=act)
+    assert c.target(1.234) == (1234,)
+    assert c.target(50.0) == (20000,)                                     # drive limit
+    fb = c.feedback((0x0227, 50_000, 250))
+    assert fb.position == pytest.approx(0.40) and fb.current_A == 0.25
+    assert c.raw_feedback(0.40, 0.25) == (50_000, 250)

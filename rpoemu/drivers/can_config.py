@@ -1,15 +1,22 @@
-"""Rig TOML ``[can]``: buses and drives of the hardware backend (typed, validated)."""
+"""Rig TOML ``[can]``: buses and drives of the hardware backend (typed, validated).
+
+A drive names its kind and CiA 402 mode; the cyclic PDO layout follows from those
+(:mod:`rpoemu.drivers.pdo_layout`), and so does the bus budget.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Literal
 
 import msgspec
 
 from rpoemu.config_io import Strict
 from rpoemu.drivers.bus_budget import BusBudget, DriveTraffic, budget
+from rpoemu.drivers.pdo_layout import LAYOUTS
 
-PayloadBytes = Annotated[int, msgspec.Meta(ge=0, le=8)]
+EDS_DIR = Path(__file__).resolve().parent / "eds"
+VIRTUAL = "virtual"
 
 
 class CanBus(Strict):
@@ -27,25 +34,49 @@ class CanDrive(Strict):
     node_id: Annotated[int, msgspec.Meta(ge=1, le=127)]
     kind: Literal["smartmotor", "leg"]
     eds: str
+    """A path, or the name of a file in rpoemu/drivers/eds/."""
     mode: Literal["profile_torque", "profile_velocity", "interpolated_position", "cyclic_torque"]
-    rpdo_bytes: list[PayloadBytes]
-    tpdo_bytes: list[PayloadBytes]
+    index: Annotated[int, msgspec.Meta(ge=0, le=5)]
+    """Which wheel motor (0..5, the model's order) or leg (0..5) this drive is."""
 
 
 class CanConfig(Strict):
     rate_Hz: Annotated[float, msgspec.Meta(gt=0)]
-    """Cycle (SYNC) rate of every bus."""
+    """Cycle (SYNC) rate of every bus; the session's control rate must equal it."""
     bus: list[CanBus]
     drive: list[CanDrive]
+    heartbeat_ms: Annotated[int, msgspec.Meta(ge=10, le=1000)] = 50
+    """Drive heartbeat period; three missed periods fault the session."""
+    encoder_counts_per_rev: Annotated[int, msgspec.Meta(gt=0)] = 4000
+    """SmartMotor encoder counts per motor turn (RES)."""
 
 
-def budgets(cfg: CanConfig) -> list[BusBudget]:
-    """One budget per bus at the configured cycle rate."""
+def eds_path(name: str) -> Path:
+    p = Path(name)
+    return p if p.is_absolute() or p.exists() else EDS_DIR / name
+
+
+def is_virtual(cfg: CanConfig) -> bool:
+    return all(b.interface == VIRTUAL for b in cfg.bus)
+
+
+def with_interface(cfg: CanConfig, interface: str) -> CanConfig:
+    """Every bus on ``interface`` (``--can-interface``); channels stay."""
+    return msgspec.structs.replace(cfg, bus=[msgspec.structs.replace(b, interface=interface)
+                                             for b in cfg.bus])
+
+
+def budgets(cfg: CanConfig, rate_Hz: float | None = None) -> list[BusBudget]:
+    """One budget per bus at ``rate_Hz`` (default: the configured cycle rate)."""
     out = []
     for b in cfg.bus:
-        drives = [DriveTraffic(d.name, tuple(d.rpdo_bytes), tuple(d.tpdo_bytes))
-                  for d in cfg.drive if d.bus == b.name]
-        out.append(budget(b.name, b.bitrate_bps, cfg.rate_Hz, drives, b.load_limit))
+        drives = []
+        for d in cfg.drive:
+            if d.bus == b.name:
+                lay = LAYOUTS[(d.kind, d.mode)]
+                drives.append(DriveTraffic(d.name, (lay.rpdo_struct.size,),
+                                           (lay.tpdo_struct.size,)))
+        out.append(budget(b.name, b.bitrate_bps, rate_Hz or cfg.rate_Hz, drives, b.load_limit))
     return out
 
 
@@ -53,12 +84,24 @@ def problems(cfg: CanConfig) -> list[tuple[str, str]]:
     """Consistency checks: (dotted key, reason)."""
     out = []
     names = [b.name for b in cfg.bus]
+    seen, roles = set(), set()
     for i, d in enumerate(cfg.drive):
+        key = f"can.drive[{i}]"
         if d.bus not in names:
-            out.append((f"can.drive[{i}].bus", f"no bus named {d.bus!r}"))
-    seen = set()
-    for i, d in enumerate(cfg.drive):
+            out.append((f"{key}.bus", f"no bus named {d.bus!r}"))
         if (d.bus, d.node_id) in seen:
-            out.append((f"can.drive[{i}].node_id", f"node id {d.node_id} used twice on {d.bus}"))
+            out.append((f"{key}.node_id", f"node id {d.node_id} used twice on {d.bus}"))
         seen.add((d.bus, d.node_id))
+        if (d.kind, d.index) in roles:
+            out.append((f"{key}.index", f"{d.kind} {d.index} has two drives"))
+        roles.add((d.kind, d.index))
+        if (d.kind, d.mode) not in LAYOUTS:
+            offered = sorted(m for k, m in LAYOUTS if k == d.kind)
+            out.append((f"{key}.mode", f"a {d.kind} drive has no mode {d.mode!r}; it offers "
+                                       f"{', '.join(offered)}"))
+        if not eds_path(d.eds).is_file():
+            out.append((f"{key}.eds", f"no EDS file {d.eds!r} (nor in {EDS_DIR})"))
+    wheel_modes = {d.mode for d in cfg.drive if d.kind == "smartmotor"}
+    if len(wheel_modes) > 1:
+        out.append(("can.drive", f"the wheel drives mix modes {sorted(wheel_modes)}"))
     return out

@@ -1,4 +1,5 @@
-"""CANopen master for one bus: boot, heartbeat, CiA 402 enable, and a lockstep cyclic exchange.
+"""CANopen master for one bus: boot, configuration (mode, PDO mapping over SDO), CiA 402 state
+changes, heartbeat consumer, EMCY and bus-error watch, and a lockstep cyclic exchange.
 
 Configuration uses canopen (SDO, NMT, EMCY); the cyclic path packs and unpacks PDO frames with
 precompiled structs on python-can directly, because canopen's per-variable PDO path costs
@@ -8,7 +9,7 @@ precompiled structs on python-can directly, because canopen's per-variable PDO p
 
 from __future__ import annotations
 
-import struct
+import logging
 import threading
 import time
 from dataclasses import dataclass
@@ -18,152 +19,249 @@ import canopen
 from canopen.sdo.exceptions import SdoError
 
 from rpoemu.drivers.cia402 import CONTROLWORD, state_of
+from rpoemu.drivers.pdo_layout import Entry, Layout
 from rpoemu.errors import BackendInitError, BackendOperationError
 
+logging.getLogger("canopen").setLevel(logging.ERROR)   # our errors say it, once
+
 DEVICE_TYPE_402 = 0x00020192 & 0xFFFF      # low word: profile 402
-RPDO = struct.Struct("<h")                  # target torque / force (2 bytes)
-TPDO = struct.Struct("<Hih")                # statusword, position, current (8 bytes)
+PDO_INVALID = 0x80000000
+SYNC_ID = 0x080
+# command -> the state a drive must report after it (CiA 402 transitions 2-4, 5, 11, 16)
+REACHES = {"shutdown": "READY TO SWITCH ON", "switch on": "SWITCHED ON",
+           "enable operation": "OPERATION ENABLED", "disable operation": "SWITCHED ON",
+           "quick stop": "QUICK STOP ACTIVE"}
 
 
 class DriveFaultError(BackendOperationError):
-    """A drive reported a fault (EMCY) or left OPERATION ENABLED."""
+    """A drive reported a fault (EMCY) or is not in the state it was put in."""
 
 
 class HeartbeatLostError(BackendOperationError):
     """A drive's heartbeat stopped."""
 
 
-@dataclass
-class Feedback:
-    statusword: int
-    position: int
-    current: int
+class CanBusError(BackendOperationError):
+    """The bus reported an error frame, or the interface failed."""
+
+
+@dataclass(frozen=True)
+class DriveSpec:
+    node_id: int
+    eds: str
+    layout: Layout
+    name: str = ""
+
+
+class _BusWatch(can.Listener):
+    """Error frames and interface failures, seen by the notifier thread."""
+
+    def __init__(self, faults: dict) -> None:
+        self.faults = faults
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame:
+            self.faults.setdefault(0, f"bus error frame (id 0x{msg.arbitration_id:X}, "
+                                      f"data {msg.data.hex(' ')})")
+
+    def on_error(self, exc: Exception) -> None:
+        self.faults.setdefault(0, f"bus receive failed: {exc}")
 
 
 class CanopenMaster:
     """One bus; drives by node id. ``close`` is idempotent."""
 
     SDO_TIMEOUT_S = 0.3
-    SYNC_ID = 0x080
 
-    def __init__(self, interface: str, channel: str, node_ids: list[int], eds: str,
-                 heartbeat_ms: int = 50) -> None:
+    def __init__(self, interface: str, channel: str, drives: list[DriveSpec],
+                 heartbeat_ms: int = 50, bitrate_bps: int | None = None, name: str = "") -> None:
+        self.name = name or channel
         self.network = canopen.Network()
+        kwargs = {} if bitrate_bps is None or interface == "virtual" else {"bitrate": bitrate_bps}
         try:
-            self.network.connect(interface=interface, channel=channel)
-        except (can.CanError, OSError) as err:
+            self.network.connect(interface=interface, channel=channel, **kwargs)
+        except (can.CanError, OSError, ValueError, ImportError) as err:
             raise BackendInitError(f"cannot open CAN {interface}:{channel}: {err}") from err
-        self.node_ids = list(node_ids)
+        self.specs = {d.node_id: d for d in drives}
+        self.node_ids = sorted(self.specs)
         self.heartbeat_ms = heartbeat_ms
         self.nodes: dict[int, canopen.RemoteNode] = {}
-        self.faults: dict[int, str] = {}
+        self.faults: dict[int, str] = {}           # node id (0: the bus) -> why
+        self.expected = dict.fromkeys(self.node_ids, "SWITCH ON DISABLED")
         self._last_beat: dict[int, float] = {}
-        self._feedback: dict[int, Feedback] = {}
+        self._feedback: dict[int, tuple] = {}
         self._got = threading.Condition()
+        self._rx = {0x180 + n: (n, self.specs[n].layout.tpdo_struct) for n in self.node_ids}
+        self._tx = {n: (0x200 + n, self.specs[n].layout.rpdo_struct) for n in self.node_ids}
+        self.network.notifier.add_listener(_BusWatch(self.faults))
         for nid in self.node_ids:
-            node = self.network.add_node(nid, eds)
+            node = self.network.add_node(nid, self.specs[nid].eds)
             node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
             node.emcy.add_callback(lambda err, nid=nid: self._on_emcy(nid, err))
             self.network.subscribe(0x700 + nid, lambda cid, data, ts, nid=nid:
                                    self._on_heartbeat(nid))
-            self.network.subscribe(0x180 + nid, lambda cid, data, ts, nid=nid:
-                                   self._on_tpdo(nid, data))
+            self.network.subscribe(0x180 + nid, self._on_tpdo)
             self.nodes[nid] = node
         self._closed = False
 
+    def label(self, nid: int) -> str:
+        name = self.specs[nid].name if nid in self.specs else ""
+        return f"{self.name} node {nid}" + (f" ({name})" if name else "")
+
     # -- callbacks (no blocking, no bus calls)
     def _on_emcy(self, nid: int, err) -> None:
-        self.faults[nid] = f"EMCY 0x{err.code:04X}"
+        self.faults.setdefault(nid, f"EMCY 0x{err.code:04X}")
 
     def _on_heartbeat(self, nid: int) -> None:
         self._last_beat[nid] = time.monotonic()
 
-    def _on_tpdo(self, nid: int, data: bytes) -> None:
-        if len(data) == TPDO.size:
+    def _on_tpdo(self, cob_id: int, data, timestamp) -> None:
+        nid, st = self._rx[cob_id]
+        if len(data) == st.size:
             with self._got:
-                self._feedback[nid] = Feedback(*TPDO.unpack(bytes(data)))
+                self._feedback[nid] = st.unpack(bytes(data))
                 self._got.notify_all()
 
     # -- configuration
-    def _sdo(self, nid: int, action: str, index: int, value: int | None = None) -> int:
+    def sdo(self, nid: int, index: int, subindex: int = 0, value: int | None = None) -> int:
+        """Read (``value`` None) or write one object; :raises BackendInitError: naming it"""
         try:
             var = self.nodes[nid].sdo[index]
+            if subindex or not isinstance(var, canopen.sdo.Variable):
+                var = var[subindex]
             if value is None:
                 return var.raw
             var.raw = value
             return value
         except SdoError as err:
-            raise BackendInitError(f"node {nid}: SDO {action} 0x{index:04X} failed: {err}") \
-                from err
+            what = "read" if value is None else f"write {value:#x} to"
+            raise BackendInitError(f"{self.label(nid)}: SDO {what} 0x{index:04X}:{subindex:02X} "
+                                   f"failed: {err}") from err
 
     def boot(self) -> None:
         """Identity check by SDO (a drive that does not answer did not boot), heartbeat on,
         then NMT OPERATIONAL for the bus."""
         for nid in self.node_ids:
-            dtype = self._sdo(nid, "read", 0x1000)
+            try:
+                dtype = self.sdo(nid, 0x1000)
+            except BackendInitError as err:
+                raise BackendInitError(f"{self.label(nid)} did not boot: {err}") from err
             if dtype & 0xFFFF != DEVICE_TYPE_402:
-                raise BackendInitError(f"node {nid}: device type 0x{dtype:08X} is not CiA 402")
-            self._sdo(nid, "write", 0x1017, self.heartbeat_ms)
+                raise BackendInitError(f"{self.label(nid)}: device type 0x{dtype:08X} is not "
+                                       "CiA 402")
+            self.sdo(nid, 0x1017, value=self.heartbeat_ms)
+
+    def configure(self) -> None:
+        """Mode of operation (0x6060, checked in 0x6061) and RPDO1/TPDO1 mapped per layout
+        (disable the PDO, clear, write the entries, count, SYNC transmission, enable)."""
+        for nid in self.node_ids:
+            lay = self.specs[nid].layout
+            self.sdo(nid, 0x6060, value=lay.mode_number)
+            shown = self.sdo(nid, 0x6061)
+            if shown != lay.mode_number:
+                raise BackendInitError(f"{self.label(nid)}: mode {lay.mode_number} set, the "
+                                       f"drive shows {shown}")
+            self._map(nid, 0x1400, 0x1600, 0x200 + nid, lay.rpdo)
+            self._map(nid, 0x1800, 0x1A00, 0x180 + nid, lay.tpdo)
+
+    def _map(self, nid: int, comm: int, mapping: int, cob_id: int,
+             entries: tuple[Entry, ...]) -> None:
+        self.sdo(nid, comm, 1, cob_id | PDO_INVALID)
+        self.sdo(nid, mapping, 0, 0)
+        for k, e in enumerate(entries, start=1):
+            self.sdo(nid, mapping, k, e.mapping)
+        self.sdo(nid, mapping, 0, len(entries))
+        self.sdo(nid, comm, 2, 1)                          # transmit / apply on every SYNC
+        self.sdo(nid, comm, 1, cob_id)
+
+    def start(self) -> None:
         self.network.nmt.state = "OPERATIONAL"
 
-    def enable(self) -> None:
-        """shutdown -> switch on -> enable operation on every drive, checked by statusword."""
-        for nid in self.node_ids:
-            for cmd, want in (("shutdown", "READY TO SWITCH ON"), ("switch on", "SWITCHED ON"),
-                              ("enable operation", "OPERATION ENABLED")):
-                self._sdo(nid, "write", 0x6040, CONTROLWORD[cmd])
-                got = state_of(self._sdo(nid, "read", 0x6041))
-                if got != want:
-                    raise BackendInitError(f"node {nid}: after {cmd!r} the drive is in {got}, "
-                                           f"not {want}")
+    def command(self, command: str, nids: list[int] | None = None) -> None:
+        """One CiA 402 command by SDO to each drive, checked by its statusword."""
+        for nid in self.node_ids if nids is None else nids:
+            self.sdo(nid, 0x6040, value=CONTROLWORD[command])
+            got = state_of(self.sdo(nid, 0x6041))
+            if got != REACHES[command]:
+                raise BackendInitError(f"{self.label(nid)}: after {command!r} the drive is in "
+                                       f"{got}, not {REACHES[command]}")
+            self.expected[nid] = got
 
-    def quick_stop_all(self) -> None:
-        """Quick stop through every drive's controlword; errors are collected, not raised."""
+    def enable(self, nids: list[int] | None = None) -> None:
+        """shutdown -> switch on -> enable operation (from QUICK STOP ACTIVE: enable only)."""
+        for nid in self.node_ids if nids is None else nids:
+            if self.expected[nid] == "QUICK STOP ACTIVE":
+                self.command("enable operation", [nid])
+                continue
+            for cmd in ("shutdown", "switch on", "enable operation"):
+                self.command(cmd, [nid])
+
+    def quick_stop_all(self) -> list[str]:
+        """Quick stop through every drive's controlword; failures are returned, not raised."""
+        failed = []
         for nid in self.node_ids:
             try:
                 self.nodes[nid].sdo[0x6040].raw = CONTROLWORD["quick stop"]
-            except SdoError as err:
-                self.faults.setdefault(nid, f"quick stop failed: {err}")
+                self.expected[nid] = "QUICK STOP ACTIVE"
+            except (SdoError, can.CanError) as err:
+                failed.append(f"{self.label(nid)}: quick stop failed: {err}")
+        return failed
 
     # -- cyclic exchange (lockstep): RPDOs, SYNC, then every TPDO
-    def cycle(self, targets: dict[int, int], timeout_s: float = 0.1) -> dict[int, Feedback]:
-        """:raises DriveFaultError: on an EMCY or a drive not reporting OPERATION ENABLED
-        :raises HeartbeatLostError: when a heartbeat is older than 3 periods
-        :raises BackendOperationError: when a TPDO does not come back in time"""
+    def send(self, targets: dict[int, tuple]) -> None:
+        """:raises CanBusError: when the interface refuses a frame"""
         self.check_health()
         with self._got:
             self._feedback.clear()
         bus = self.network.bus
-        for nid in self.node_ids:
-            bus.send(can.Message(arbitration_id=0x200 + nid, data=RPDO.pack(targets[nid]),
-                                 is_extended_id=False))
-        bus.send(can.Message(arbitration_id=self.SYNC_ID, data=b"", is_extended_id=False))
+        try:
+            for nid in self.node_ids:
+                cob, st = self._tx[nid]
+                bus.send(can.Message(arbitration_id=cob, data=st.pack(*targets[nid]),
+                                     is_extended_id=False))
+            bus.send(can.Message(arbitration_id=SYNC_ID, data=b"", is_extended_id=False))
+        except can.CanError as err:
+            raise CanBusError(f"{self.name}: send failed: {err}") from err
+
+    def receive(self, timeout_s: float = 0.1) -> dict[int, tuple]:
+        """Every drive's TPDO of this cycle, each checked against the state it was put in.
+        :raises DriveFaultError: on an EMCY or a drive in another state
+        :raises BackendOperationError: when a TPDO does not come back in time"""
         end = time.monotonic() + timeout_s
         with self._got:
             while len(self._feedback) < len(self.node_ids):
                 left = end - time.monotonic()
                 if left <= 0:
                     missing = sorted(set(self.node_ids) - set(self._feedback))
-                    raise BackendOperationError(f"no TPDO from node(s) {missing} within "
-                                                f"{timeout_s * 1e3:.0f} ms")
+                    self.check_health()
+                    raise BackendOperationError(
+                        f"{self.name}: no TPDO from node(s) {missing} within "
+                        f"{timeout_s * 1e3:.0f} ms")
                 self._got.wait(left)
             fb = dict(self._feedback)
-        for nid, f in fb.items():
-            if state_of(f.statusword) != "OPERATION ENABLED":
-                raise DriveFaultError(f"node {nid}: {state_of(f.statusword)} "
-                                 f"(statusword 0x{f.statusword:04X})")
+        self.check_health()
+        for nid, raw in fb.items():
+            if state_of(raw[0]) != self.expected[nid]:
+                raise DriveFaultError(f"{self.label(nid)}: {state_of(raw[0])} (statusword "
+                                      f"0x{raw[0]:04X}), expected {self.expected[nid]}")
         return fb
+
+    def cycle(self, targets: dict[int, tuple], timeout_s: float = 0.1) -> dict[int, tuple]:
+        self.send(targets)
+        return self.receive(timeout_s)
 
     def check_health(self) -> None:
         if self.faults:
             nid, why = next(iter(self.faults.items()))
-            raise DriveFaultError(f"node {nid}: {why}")
+            where = self.name if nid == 0 else self.label(nid)
+            cls = CanBusError if nid == 0 else DriveFaultError
+            raise cls(f"{where}: {why}")
         now = time.monotonic()
         for nid in self.node_ids:
             last = self._last_beat.get(nid)
             if last is not None and now - last > 3 * self.heartbeat_ms * 1e-3:
-                raise HeartbeatLostError(f"node {nid}: no heartbeat for "
-                                    f"{(now - last) * 1e3:.0f} ms")
+                raise HeartbeatLostError(f"{self.label(nid)}: no heartbeat for "
+                                         f"{(now - last) * 1e3:.0f} ms")
 
     def close(self) -> None:
         if not self._closed:

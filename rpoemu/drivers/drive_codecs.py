@@ -1,76 +1,85 @@
-"""Per-drive translation between SI and the cyclic PDO payloads (the layout of
-``examples/rig.toml`` [can]: one 2-byte RPDO target, one 8-byte TPDO statusword + position +
-current). Conversions go through :mod:`rpoemu.drivers.units` only.
+"""Per-drive translation between SI and the raw values of the cyclic PDOs (layouts in
+:mod:`rpoemu.drivers.pdo_layout`). Conversions go through :mod:`rpoemu.drivers.units` only.
 
-SmartMotor modes (CiA 402 numbers the motor reports in RMODE, notes §3): profile torque (4),
-which on these D-style motors is a PWM duty, so the target is a winding voltage; profile
-velocity (3) and interpolated position (7) need 4-byte targets and belong to a wider RPDO
-layout (``encode_target`` refuses them with the 2-byte one). Leg drives take a current in mA.
+SmartMotor modes: profile torque (4), which on these D-style motors is a PWM duty, so the
+target is a winding voltage carried as T counts in 0x6071; profile velocity (3), a wheel speed
+in VT units in 0x60FF; interpolated position (7), a wheel angle in encoder counts in 0x60C1:01.
+Leg drives (cyclic torque, 10) take their current in mA in 0x6071 (the leg EDS sets the rated
+current 0x6075 to 1000 mA, so per mille of it is mA) and report the position in um from the
+leg's minimum length.
 """
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
+from rpoemu.drivers.pdo_layout import Layout, layout_for
 from rpoemu.drivers.units import SmartMotorUnits
-from rpoemu.errors import BackendInitError
+from rpoemu.errors import ConfigError
+from rpoemu.rig import LegActuator, Motor
 
-TARGET = struct.Struct("<h")
-FEEDBACK = struct.Struct("<Hih")
-MODES = {"profile_torque": 4, "profile_velocity": 3, "interpolated_position": 7}
+
+def smartmotor_units(motor: Motor, counts_per_rev: int) -> SmartMotorUnits:
+    return SmartMotorUnits(counts_per_rev=counts_per_rev, sample_rate_Hz=motor.servo_rate_Hz,
+                           gear_ratio=motor.gear_ratio, supply_voltage_V=motor.supply_voltage_V,
+                           pwm_full_scale=motor.pwm_full_scale_counts)
 
 
 @dataclass(frozen=True)
-class WheelFeedback:
+class DriveFeedback:
     statusword: int
-    wheel_angle_rad: float
+    position: float          # wheel rad, or leg length m
     current_A: float
 
 
 class SmartMotorCodec:
-    """2-byte target: the MT duty as 0x6071 (T counts of +-32767); feedback: encoder counts and
-    current in mA."""
-
     def __init__(self, units: SmartMotorUnits, mode: str = "profile_torque") -> None:
-        if mode not in MODES:
-            raise BackendInitError(f"SmartMotor mode {mode!r} unknown; known: {sorted(MODES)}")
-        if mode != "profile_torque":
-            raise BackendInitError(f"mode {mode!r} needs a 4-byte target; the 2-byte RPDO "
-                                   "layout carries profile torque only")
+        self.layout: Layout = layout_for("smartmotor", mode)
         self.units = units
-        self.mode = mode
-        self.mode_number = MODES[mode]
+        self._target = {"profile_torque": units.t_from_volts,
+                        "profile_velocity": units.vt_from_wheel_rad_s,
+                        "interpolated_position": units.counts_from_wheel_rad}[mode]
 
-    def encode_target(self, volts: float) -> bytes:
-        return TARGET.pack(self.units.t_from_volts(volts))
+    def target(self, value: float) -> tuple[int]:
+        """Volts (torque mode), wheel rad/s (velocity) or wheel rad (position)."""
+        return (self._target(value),)
 
-    def decode_feedback(self, data: bytes) -> WheelFeedback:
-        status, counts, milliamps = FEEDBACK.unpack(data)
-        return WheelFeedback(status, self.units.wheel_rad_from_counts(counts), milliamps * 1e-3)
+    def feedback(self, raw: tuple[int, int, int]) -> DriveFeedback:
+        status, counts, milliamps = raw
+        return DriveFeedback(status, self.units.wheel_rad_from_counts(counts), milliamps * 1e-3)
 
+    # drive side (the simulated SmartMotor): the same conversions the other way
+    def si_target(self, raw: int) -> float:
+        u = self.units
+        return {"profile_torque": u.volts_from_t, "profile_velocity": u.wheel_rad_s_from_vt,
+                "interpolated_position": u.wheel_rad_from_counts}[self.layout.mode](raw)
 
-@dataclass(frozen=True)
-class LegFeedback:
-    statusword: int
-    leg_length_m: float
-    current_A: float
+    def raw_feedback(self, wheel_rad: float, current_A: float) -> tuple[int, int]:
+        """(0x6064 counts, 0x6078 mA)."""
+        return self.units.counts_from_wheel_rad(wheel_rad), round(current_A * 1e3)
 
 
 class LegCodec:
-    """2-byte target: the drive current in mA (+-32.767 A); feedback: position in um from the
-    leg's zero (its minimum length) and current in mA."""
+    """Current in mA (+-32.767 A); position in um from the leg's minimum length."""
 
-    def __init__(self, min_length_m: float, current_limit_A: float) -> None:
-        if current_limit_A > 32.767:
-            raise BackendInitError("leg current limit above the 2-byte mA range")
+    def __init__(self, min_length_m: float, actuator: LegActuator) -> None:
+        if actuator.current_limit_A > 32.767:
+            raise ConfigError("[platform.actuator]", "above the 2-byte mA range of 0x6071",
+                              key="current_limit_A")
+        self.layout: Layout = layout_for("leg", "cyclic_torque")
         self.min_length_m = min_length_m
-        self.limit_A = current_limit_A
+        self.limit_A = actuator.current_limit_A
 
-    def encode_target(self, current_A: float) -> bytes:
+    def target(self, current_A: float) -> tuple[int]:
         amps = max(-self.limit_A, min(self.limit_A, current_A))
-        return TARGET.pack(round(amps * 1e3))
+        return (round(amps * 1e3),)
 
-    def decode_feedback(self, data: bytes) -> LegFeedback:
-        status, micrometres, milliamps = FEEDBACK.unpack(data)
-        return LegFeedback(status, self.min_length_m + micrometres * 1e-6, milliamps * 1e-3)
+    def feedback(self, raw: tuple[int, int, int]) -> DriveFeedback:
+        status, micrometres, milliamps = raw
+        return DriveFeedback(status, self.min_length_m + micrometres * 1e-6, milliamps * 1e-3)
+
+    def si_target(self, raw: int) -> float:
+        return raw * 1e-3
+
+    def raw_feedback(self, length_m: float, current_A: float) -> tuple[int, int]:
+        return round((length_m - self.min_length_m) * 1e6), round(current_A * 1e3)

@@ -35,9 +35,18 @@ class BackendState:
 
 
 class Backend(ABC):
-    """Start at an initial state, then one ``step`` per control period."""
+    """``prepare`` (connect, configure; nothing moves), ``start`` at an initial state, then one
+    ``step`` per control period; ``emergency_stop`` on a fault, ``close`` at the end."""
 
     name = ""
+
+    @classmethod
+    def from_setup(cls, setup) -> Backend:
+        """Built from a :class:`~rpoemu.runtime.setup.SessionSetup` (its ``backend_options``)."""
+        return cls(setup.rig, setup.plant_rate_Hz)
+
+    def prepare(self) -> None:  # noqa: B027 (optional hook)
+        """Open buses, boot and configure drives. Nothing moves; may take a while."""
 
     @abstractmethod
     def start(self, q_b: np.ndarray, v_b: np.ndarray, q_m: np.ndarray, qd_m: np.ndarray
@@ -52,6 +61,11 @@ class Backend(ABC):
     def safe_command(self) -> tuple[WheelCommand, LegCommand]:
         """What to apply on a stop: wheels braking, legs holding."""
 
+    def emergency_stop(self) -> str:
+        """Stop every actuator now by the hardware's own means (a fault path; never raises).
+        Returns what was done, for the log."""
+        return ""
+
     def close(self) -> None:  # noqa: B027 (optional hook: nothing to release by default)
         """Release resources; idempotent."""
 
@@ -64,6 +78,7 @@ class Backend(ABC):
 
 BACKENDS: dict[str, tuple[str, str]] = {
     "sim": ("rpoemu.plant_sim.backend", "SimBackend"),
+    "can": ("rpoemu.drivers.can_backend", "CanBackend"),
 }
 
 

@@ -27,8 +27,10 @@ def run_router(listen: str) -> int:
 
 
 def run_node(args) -> int:
-    from rpoemu.runtime.run import build_setup
+    from rpoemu.rig import load_rig
+    from rpoemu.runtime.run import build_setup, confirm_arming
 
+    args.armed = args.name == "backend" and confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
     if not report.feasible:
         return 1

@@ -9,7 +9,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from rpoemu import __version__
-from rpoemu.rig import load_rig
+from rpoemu.config_io import find_line
+from rpoemu.drivers.can_config import budgets, is_virtual, with_interface
+from rpoemu.errors import ConfigError, NotArmedError
+from rpoemu.rig import RigConfig, at_control_rate, load_rig
 from rpoemu.session_config import load_session
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
@@ -52,8 +55,8 @@ def build_setup(args):
     """Everything up to the session: exits 2 on bad input, 1 on an infeasible plan."""
     from rpoemu.runtime.setup import SessionSetup
 
-    rig = load_rig(args.rig)
     session = load_session(args.session)
+    rig = at_control_rate(load_rig(args.rig), session.split.control_rate_Hz)
     traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
                            fmt=args.format)
     plan = make_plan(traj, session)
@@ -64,8 +67,63 @@ def build_setup(args):
     setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
                          plant_rate_Hz=args.plant_rate or (session.sim.plant_rate_Hz
                                                            if session.sim else None),
-                         metadata=session_metadata(args, out))
+                         metadata=session_metadata(args, out),
+                         backend_options=can_options(args, rig, out))
     return setup, report
+
+
+def can_options(args, rig: RigConfig, out: Path) -> dict:
+    """``--can-interface``, ``--arm`` and ``--can-fault`` for the CAN backend (else empty)."""
+    if args.backend != "can":
+        return {}
+    from rpoemu.drivers.sim_drives.virtual_rig import FaultDrill
+
+    if rig.can is None:
+        raise ConfigError(args.rig, "the CAN backend needs a [can] section", key="can")
+    rate = rig.base_controller.rate_Hz                  # = the session's, see at_control_rate
+    if abs(rate - rig.can.rate_Hz) > 1e-6:
+        raise ConfigError(args.session, f"control rate {rate:g} Hz, but the rig's can.rate_Hz "
+                          f"is {rig.can.rate_Hz:g} Hz: the CAN backend runs one SYNC per control "
+                          "period; make them equal", key="split.control_rate_Hz",
+                          line=find_line(Path(args.session).read_text(), "split.control_rate_Hz"))
+    return {"can_interface": getattr(args, "can_interface", None),
+            "armed": getattr(args, "armed", False),
+            "raw_log_prefix": str(out.with_suffix("")),
+            "drills": tuple(FaultDrill.parse(f) for f in getattr(args, "can_fault", None) or ())}
+
+
+def confirm_arming(args, rig: RigConfig, ask=input) -> bool:
+    """Hardware moves only after ``--arm`` and the rig name typed back; virtual buses need
+    neither. :raises NotArmedError: otherwise (before anything is opened)"""
+    if args.backend != "can" or rig.can is None:
+        return False
+    iface = getattr(args, "can_interface", None)
+    cfg = with_interface(rig.can, iface) if iface else rig.can
+    if is_virtual(cfg):
+        return False
+    real = ", ".join(sorted({f"{b.interface}:{b.channel}" for b in cfg.bus}))
+    if not getattr(args, "arm", False):
+        raise NotArmedError(f"backend can on real interfaces ({real}) needs --arm; nothing "
+                            "was touched")
+    try:
+        typed = ask(f"ARMING rig {rig.rig.name!r} on {real}: motors will move. Type the rig "
+                    "name to continue: ")
+    except EOFError:
+        typed = ""
+    if typed.strip() != rig.rig.name:
+        raise NotArmedError(f"the rig name typed back ({typed.strip()!r}) is not "
+                            f"{rig.rig.name!r}; nothing was touched")
+    return True
+
+
+def can_budget_ok(setup) -> bool:
+    """The bus budget at the session's control rate (= the SYNC rate); prints each bus."""
+    cfg = setup.rig.can
+    ok = True
+    for b in budgets(cfg, setup.session.split.control_rate_Hz):
+        print(f"preflight: {b.explain()}")
+        ok &= b.fits
+    return ok
 
 
 def run_main(args) -> int:
@@ -74,7 +132,11 @@ def run_main(args) -> int:
     from rpoemu.runtime.session import run_embedded
 
     backend_class(args.backend)
+    args.armed = confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
+    if args.backend == "can" and not can_budget_ok(setup):
+        print("preflight: the CAN bus budget does not fit; nothing moved")
+        return EXIT_CHECK_FAILED
     if not report.feasible:
         fv = report.first_violation
         print(f"preflight: INFEASIBLE, first violation at t = {fv['t_s']:.3f} s: "

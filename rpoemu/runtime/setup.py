@@ -31,6 +31,9 @@ class SessionSetup:
     stop_duration_s: float = 0.5
     """After an e-stop the backend keeps simulating this long, braking, then ends."""
     metadata: dict[str, str] = field(default_factory=dict)
+    backend_options: dict = field(default_factory=dict)
+    """Backend-specific: for "can" ``can_interface``, ``armed``, ``raw_log_prefix``,
+    ``drills``."""
 
     @property
     def keys(self) -> Keys:

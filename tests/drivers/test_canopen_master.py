@@ -5,14 +5,29 @@ from __future__ import annotations
 import itertools
 import time
 
+import can
 import canopen
 import pytest
 
-from rpoemu.drivers.canopen_master import CanopenMaster, DriveFaultError, HeartbeatLostError
+from rpoemu.drivers.canopen_master import (
+    CanopenMaster,
+    DriveFaultError,
+    DriveSpec,
+    HeartbeatLostError,
+)
+from rpoemu.drivers.pdo_layout import layout_for
 from rpoemu.drivers.sim_drives.drive402 import SMARTMOTOR_EDS, SimDrive402
 from rpoemu.errors import BackendInitError, BackendOperationError
 
 _channels = itertools.count()
+
+
+def _specs(nids, mode="profile_torque"):
+    return [DriveSpec(n, str(SMARTMOTOR_EDS), layout_for("smartmotor", mode)) for n in nids]
+
+
+def _zero(n=3):
+    return {i: (0,) for i in range(1, n + 1)}
 
 
 @pytest.fixture
@@ -22,8 +37,8 @@ def bus():
     slave.connect(interface="virtual", channel=ch)
     drives = {n: SimDrive402(slave, n) for n in (1, 2, 3)}
     for n, d in drives.items():
-        d.set_feedback(position_counts=1000 * n, current=7)
-    master = CanopenMaster("virtual", ch, [1, 2, 3], str(SMARTMOTOR_EDS), heartbeat_ms=20)
+        d.set_feedback(position=1000 * n, current=7)
+    master = CanopenMaster("virtual", ch, _specs([1, 2, 3]), heartbeat_ms=20)
     master.channel = ch
     yield master, drives
     master.close()
@@ -33,21 +48,22 @@ def bus():
 def test_boot_enable_and_one_cycle(bus):
     master, drives = bus
     master.boot()
+    master.configure()
+    master.start()
     time.sleep(0.05)
     assert all(d.node.nmt.state == "OPERATIONAL" for d in drives.values())
     master.enable()
     assert all(d.state == "OPERATION ENABLED" for d in drives.values())
-    fb = master.cycle({1: 100, 2: -200, 3: 300})
-    assert {n: (f.statusword, f.position, f.current) for n, f in fb.items()} == {
-        1: (0x0227, 1000, 7), 2: (0x0227, 2000, 7), 3: (0x0227, 3000, 7)}
+    fb = master.cycle({1: (100,), 2: (-200,), 3: (300,)})
+    assert fb == {1: (0x0227, 1000, 7), 2: (0x0227, 2000, 7), 3: (0x0227, 3000, 7)}
     assert [drives[n].get(0x6071) for n in (1, 2, 3)] == [100, -200, 300]   # RPDO -> OD
 
 
 def test_a_drive_that_does_not_boot_is_named(bus):
     master, _ = bus
-    ghost = CanopenMaster("virtual", master.channel, [9], str(SMARTMOTOR_EDS))
+    ghost = CanopenMaster("virtual", master.channel, _specs([9]))
     try:
-        with pytest.raises(BackendInitError, match="node 9: SDO read 0x1000 failed"):
+        with pytest.raises(BackendInitError, match="node 9 did not boot: .*SDO read 0x1000"):
             ghost.boot()
     finally:
         ghost.close()
@@ -56,12 +72,13 @@ def test_a_drive_that_does_not_boot_is_named(bus):
 def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(bus):
     master, drives = bus
     master.boot()
+    master.start()
     master.enable()
-    master.cycle({1: 0, 2: 0, 3: 0})
+    master.cycle(_zero())
     drives[2].fault(0x8110)
     time.sleep(0.05)
     with pytest.raises(DriveFaultError, match="node 2: EMCY 0x8110"):
-        master.cycle({1: 0, 2: 0, 3: 0})
+        master.cycle(_zero())
     master.quick_stop_all()
     assert drives[1].state == "QUICK STOP ACTIVE" and drives[3].state == "QUICK STOP ACTIVE"
     assert drives[2].state == "FAULT"
@@ -70,22 +87,24 @@ def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(bus):
 def test_heartbeat_loss_is_detected(bus):
     master, drives = bus
     master.boot()
+    master.start()
     master.enable()
     time.sleep(0.1)
     master.check_health()
     drives[3].node.nmt.stop_heartbeat()
     time.sleep(0.2)
     with pytest.raises(HeartbeatLostError, match="node 3: no heartbeat"):
-        master.cycle({1: 0, 2: 0, 3: 0})
+        master.cycle(_zero())
 
 
 def test_a_silent_drive_times_the_cycle_out(bus):
     master, drives = bus
     master.boot()
+    master.start()
     master.enable()
     drives[1].node.nmt.state = "PRE-OPERATIONAL"          # stops its PDOs
     with pytest.raises(BackendOperationError, match=r"no TPDO from node\(s\) \[1\]"):
-        master.cycle({1: 0, 2: 0, 3: 0}, timeout_s=0.05)
+        master.cycle(_zero(), timeout_s=0.05)
 
 
 def test_enable_refuses_a_drive_in_fault(bus):
@@ -94,3 +113,84 @@ def test_enable_refuses_a_drive_in_fault(bus):
     drives[2].fault(0x2310)
     with pytest.raises(BackendInitError, match="node 2: after 'shutdown' the drive is in FAULT"):
         master.enable()
+
+
+def _sdo_writes(raw: can.BusABC, nid: int) -> list[bytes]:
+    """Every SDO request to ``nid`` seen on the tap so far."""
+    out = []
+    end = time.monotonic() + 0.3                  # heartbeats keep coming: drain for a while
+    while time.monotonic() < end and (m := raw.recv(0.05)) is not None:
+        if m.arbitration_id == 0x600 + nid:
+            out.append(bytes(m.data))
+    return out
+
+
+def test_configure_maps_the_pdos_over_sdo_with_exact_frames_and_the_drive_follows():
+    """Remap node 1 to profile velocity: 0x6060 = 3 (shown in 0x6061), RPDO1 disabled, cleared,
+    0x60FF:00/32 mapped, counted, SYNC type, re-enabled; then a 4-byte RPDO lands in 0x60FF."""
+    ch = f"rpoemu-master-{next(_channels)}"
+    slave = canopen.Network()
+    slave.connect(interface="virtual", channel=ch)
+    drive = SimDrive402(slave, 1)
+    raw = can.Bus(interface="virtual", channel=ch)
+    master = CanopenMaster("virtual", ch, _specs([1], "profile_velocity"), heartbeat_ms=20)
+    try:
+        master.boot()
+        master.configure()
+        writes = _sdo_writes(raw, 1)
+        expect = [
+            "2f 60 60 00 03 00 00 00",          # 0x6060 = 3 (1 byte)
+            "23 00 14 01 01 02 00 80",          # 0x1400:01 = 0x80000201 (RPDO1 off)
+            "2f 00 16 00 00 00 00 00",          # 0x1600:00 = 0
+            "23 00 16 01 20 00 ff 60",          # 0x1600:01 = 0x60FF0020
+            "2f 00 16 00 01 00 00 00",          # 0x1600:00 = 1
+            "2f 00 14 02 01 00 00 00",          # 0x1400:02 = 1 (every SYNC)
+            "23 00 14 01 01 02 00 00",          # 0x1400:01 = 0x201 (on)
+        ]
+        got = [w.hex(" ") for w in writes if w[0] != 0x40]        # drop the reads
+        assert got[1:1 + len(expect)] == expect                    # after 0x1017
+        assert drive.mode == 3
+        master.start()
+        master.enable()
+        fb = master.cycle({1: (-123456,)})
+        assert drive.get(0x60FF) == -123456 and fb[1][0] == 0x0227
+    finally:
+        master.close()
+        raw.shutdown()
+        slave.disconnect()
+
+
+def test_a_mode_the_drive_does_not_offer_is_refused_by_the_drive(bus):
+    master, drives = bus
+    master.boot()
+    with pytest.raises(BackendInitError, match=r"SDO write 0xa to 0x6060:00 failed"):
+        master.sdo(1, 0x6060, value=10)                  # CST: not in the SmartMotor's 0x6502
+    assert drives[1].mode == 4
+
+
+def test_a_quick_stopped_drive_is_expected_in_quick_stop(bus):
+    master, drives = bus
+    master.boot()
+    master.start()
+    master.enable()
+    master.command("quick stop", [2])
+    fb = master.cycle(_zero())                           # no fault: node 2 is where we put it
+    assert fb[2][0] == 0x0207 and drives[2].state == "QUICK STOP ACTIVE"
+    master.enable([2])                                   # transition 16 back
+    assert drives[2].state == "OPERATION ENABLED"
+
+
+def test_an_error_frame_on_the_bus_faults_the_next_cycle(bus):
+    from rpoemu.drivers.canopen_master import CanBusError
+
+    master, _ = bus
+    master.boot()
+    master.start()
+    master.enable()
+    master.cycle(_zero())
+    with can.Bus(interface="virtual", channel=master.name) as raw:
+        raw.send(can.Message(arbitration_id=0x20000004, is_error_frame=True,
+                             is_extended_id=True, data=bytes(8)))
+    time.sleep(0.05)
+    with pytest.raises(CanBusError, match="bus error frame"):
+        master.cycle(_zero())

@@ -80,7 +80,7 @@ def test_sync_triggers_the_tpdo_with_exact_bytes(rig):
     drive.node.nmt.state = "OPERATIONAL"
     for cw in (0x06, 0x07, 0x0F):
         remote.sdo[0x6040].raw = cw
-    drive.set_feedback(position_counts=123456, velocity=0, current=-5)
+    drive.set_feedback(position=123456, current=-5)
     raw.send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))   # SYNC
     tpdo = _frame(raw, 0x181)
     assert bytes(tpdo.data) == struct.pack("<HiH", 0x0227, 123456, 0xFFFB)

@@ -1,4 +1,13 @@
-"""One simulated CiA 402 drive on a canopen ``Network`` (a LocalNode underneath)."""
+"""One simulated CiA 402 drive on a canopen ``Network`` (a LocalNode underneath).
+
+LocalNode gives the SDO server, the heartbeat producer (0x1017) and EMCY. This class adds what a
+drive does and LocalNode does not: the controlword state machine, the mode of operation
+(0x6060 -> 0x6061 when 0x6502 offers it), RPDOs written into the object dictionary, and on SYNC
+the synchronous TPDOs. The PDO layout is compiled from the object dictionary's own
+communication and mapping records (0x1400/0x1600, 0x1800/0x1A00), so a master that remaps them
+over SDO changes what the drive sends. The cyclic path reads and writes the data store
+directly: canopen's per-variable PDO path costs ~75 us per frame (library notes §3).
+"""
 
 from __future__ import annotations
 
@@ -6,48 +15,69 @@ from collections.abc import Callable
 from pathlib import Path
 
 import canopen
+from canopen.sdo.exceptions import SdoAbortedError
 
 from rpoemu.drivers.cia402 import next_state, statusword_of
 
 EDS_DIR = Path(__file__).resolve().parent.parent / "eds"
 SMARTMOTOR_EDS = EDS_DIR / "smartmotor.eds"
+LEG_EDS = EDS_DIR / "leg_actuator.eds"
+PDO_INVALID = 0x80000000
+PDO_RECORDS = range(0x1400, 0x1C00)
+MODE_BIT = {3: 2, 4: 3, 7: 6, 10: 9}           # 0x6502 bit of each mode we simulate
+ABORT_VALUE_RANGE = 0x06090030
 
 
 class SimDrive402:
-    """A drive slave: heartbeat (0x1017), SDO server and EMCY from LocalNode; here the
-    controlword state machine, RPDO data into the object dictionary, and on every SYNC a
-    ``motion`` step followed by the TPDOs with synchronous transmission types (1..240)."""
+    """A drive slave. ``motion(drive)`` runs on every SYNC before the TPDOs go out, unless
+    ``own_sync`` is False: then the owner calls :meth:`transmit_tpdos` itself (the virtual rig
+    advances the plant once for all drives of all buses first)."""
 
     def __init__(self, network: canopen.Network, node_id: int, eds: Path = SMARTMOTOR_EDS,
-                 motion: Callable[[SimDrive402], None] | None = None) -> None:
+                 motion: Callable[[SimDrive402], None] | None = None,
+                 own_sync: bool = True) -> None:
+        self.network = network
         self.node = network.create_node(node_id, str(eds))
         self.motion = motion
         self.state = "SWITCH ON DISABLED"
         self._controlword = 0
+        self._store = self.node.data_store
+        self._rpdos: dict[int, list[tuple[int, int, int]]] = {}
+        self._tpdos: list[tuple[int, list[tuple[int, int, int]]]] = []
         self.node.add_write_callback(self._on_write)
-        self.node.tpdo.read(from_od=True)
-        self.node.rpdo.read(from_od=True)
-        for m in self.node.rpdo.map.values():
-            m.add_callback(self._on_rpdo)
-        network.subscribe(0x80, self._on_sync)
+        self._compile_pdos()
+        if own_sync:
+            network.subscribe(0x80, self._on_sync)
         self._set(0x6041, statusword_of(self.state))
         self.node.nmt.state = "PRE-OPERATIONAL"          # booted: waits for NMT start
 
     # -- object dictionary helpers
     def get(self, index: int, subindex: int = 0) -> int:
         var = self.node.object_dictionary[index]
+        if subindex or not isinstance(var, canopen.objectdictionary.ODVariable):
+            var = var[subindex]
         return var.decode_raw(self.node.get_data(index, subindex))
 
     def _set(self, index: int, value: int, subindex: int = 0) -> None:
         var = self.node.object_dictionary[index]
-        self.node.set_data(index, subindex, var.encode_raw(value), check_writable=False)
+        if not isinstance(var, canopen.objectdictionary.ODVariable):
+            var = var[subindex]
+        self._store.setdefault(index, {})[subindex] = var.encode_raw(value)
 
-    def set_feedback(self, position_counts: int, velocity: int = 0, current: int = 0) -> None:
-        self._set(0x6064, position_counts)
-        self._set(0x606C, velocity)
+    def set_feedback(self, position: int, current: int = 0, velocity: int = 0) -> None:
+        self._set(0x6064, position)
         self._set(0x6078, current)
+        self._set(0x606C, velocity)
 
-    # -- behaviour
+    @property
+    def operational(self) -> bool:
+        return self.node.nmt.state == "OPERATIONAL"
+
+    @property
+    def mode(self) -> int:
+        return self.get(0x6061)
+
+    # -- configuration written by the master
     def _on_write(self, index, subindex, od, data) -> None:
         if index == 0x6040:
             cw = od.decode_raw(data)
@@ -56,26 +86,74 @@ class SimDrive402:
             if new != self.state:
                 self.state = new
                 self._set(0x6041, statusword_of(new))
+        elif index == 0x6060:
+            mode = od.decode_raw(data)
+            if mode not in MODE_BIT or not self.get(0x6502) >> MODE_BIT[mode] & 1:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            self._set(0x6061, mode)
+        elif index in PDO_RECORDS:
+            self._store.setdefault(index, {})[subindex] = bytes(data)   # before the compile
+            self._compile_pdos()
 
-    def _on_rpdo(self, pdo_map) -> None:
-        if self.node.nmt.state != "OPERATIONAL":          # PDOs count only when operational
+    def _entries(self, map_index: int) -> list[tuple[int, int, int]]:
+        return [(v >> 16, (v >> 8) & 0xFF, (v & 0xFF) // 8)
+                for v in (self.get(map_index, s) for s in range(1, self.get(map_index, 0) + 1))]
+
+    def _compile_pdos(self) -> None:
+        """(Re)build the cyclic layout from 0x1400.. / 0x1800.. as the object dictionary has it."""
+        od = self.node.object_dictionary
+        for cob in self._rpdos:
+            self.network.unsubscribe(cob, self._on_rpdo)
+        self._rpdos, self._tpdos = {}, []
+        for n in range(4):
+            if 0x1400 + n in od:
+                cob = self.get(0x1400 + n, 1)
+                if not cob & PDO_INVALID:
+                    self._rpdos[cob & 0x7FF] = self._entries(0x1600 + n)
+            if 0x1800 + n in od:
+                cob = self.get(0x1800 + n, 1)
+                if not cob & PDO_INVALID and 1 <= self.get(0x1800 + n, 2) <= 240:
+                    self._tpdos.append((cob & 0x7FF, self._entries(0x1A00 + n)))
+        for cob in self._rpdos:
+            self.network.subscribe(cob, self._on_rpdo)
+
+    # -- cyclic behaviour
+    def _on_rpdo(self, can_id, data, timestamp) -> None:
+        if not self.operational:                          # PDOs count only when operational
             return
-        for var in pdo_map:
-            self.node.set_data(var.index, var.subindex, var.get_data(), check_writable=False)
+        at = 0
+        for index, sub, size in self._rpdos.get(can_id, ()):
+            self._store.setdefault(index, {})[sub] = bytes(data[at:at + size])
+            at += size
 
     def _on_sync(self, can_id, data, timestamp) -> None:
-        if self.node.nmt.state != "OPERATIONAL":
-            return
-        if self.motion is not None:
-            self.motion(self)
-        for m in self.node.tpdo.map.values():
-            if m.enabled and m.trans_type is not None and 1 <= m.trans_type <= 240:
-                for var in m:
-                    var.set_data(self.node.get_data(var.index, var.subindex))
-                m.transmit()
+        if self.operational:
+            if self.motion is not None:
+                self.motion(self)
+            self.transmit_tpdos()
 
+    def transmit_tpdos(self) -> None:
+        if not self.operational:
+            return
+        get = self.node.get_data
+        for cob, entries in self._tpdos:
+            payload = b"".join(get(i, s)[:n] for i, s, n in entries)
+            self.network.send_message(cob, payload)
+
+    def target(self, index: int, subindex: int = 0) -> int:
+        return self.get(index, subindex)
+
+    # -- faults (injected by tests and fault drills)
     def fault(self, code: int, register: int = 0x01) -> None:
         """Enter FAULT and send an EMCY (the drive's own reaction is immediate here)."""
         self.state = "FAULT"
         self._set(0x6041, statusword_of("FAULT"))
         self.node.emcy.send(code, register)
+
+    def silence_sdo(self) -> None:
+        """The SDO server stops answering (the drive keeps its heartbeat and PDOs)."""
+        self.network.unsubscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
+
+    def stop_heartbeat(self) -> None:
+        self.node.nmt.stop_heartbeat()
+

@@ -26,6 +26,7 @@ from rpoemu.runtime.signals import WheelCommand as WheelSignal
 
 class BackendNode(Node):
     name = "backend"
+    token_when_ready = True
 
     def declare(self) -> None:
         self.base_pub = self.bus.publisher(self.keys.base_state)
@@ -34,8 +35,7 @@ class BackendNode(Node):
                               ("leg", self.keys.platform_cmd, LegCommand),
                               ("estop", self.keys.estop, EStop)):
             self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
-        cls = backend_class(self.setup.backend)
-        self.backend = cls(self.setup.rig, self.setup.plant_rate_Hz)
+        self.backend = backend_class(self.setup.backend).from_setup(self.setup)
         self.stats = {"steps": 0, "missed_command_periods": 0, "deadline_misses": 0,
                       "watchdog_trips": 0, "late_ns": []}
 
@@ -52,9 +52,12 @@ class BackendNode(Node):
 
     def _main(self) -> None:
         try:
+            self.backend.prepare()
+            self._ready()
             self._run()
         except Exception as err:  # noqa: BLE001 - fault the session, never the process
-            self.event("fault", f"{type(err).__name__}: {err}")
+            done = self.backend.emergency_stop()
+            self.event("fault", f"{type(err).__name__}: {err}" + (f" -> {done}" if done else ""))
         finally:
             self.backend.close()
 

@@ -20,6 +20,9 @@ class Node:
     poll_s = 0.05
     """How often ``tick`` runs at the latest."""
     direct = False
+    token_when_ready = False
+    """Declare the liveliness token from the node's thread once ready (``_ready``), not at
+    construction: the backend's hardware bring-up comes first."""
     """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
     a thread hand-off per message on the control path (the controllers)."""
 
@@ -40,7 +43,11 @@ class Node:
         self.tracking_error_m = 0.0
         bus.subscribe(self.keys.status, SessionStatus, self._on_status, self._on_malformed)
         self.declare()
-        bus.liveliness_token(self.keys.alive(self.name))
+        if not self.token_when_ready:
+            self._ready()
+
+    def _ready(self) -> None:
+        self.bus.liveliness_token(self.keys.alive(self.name))
 
     # -- to override
     def declare(self) -> None:

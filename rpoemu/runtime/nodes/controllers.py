@@ -23,6 +23,8 @@ from rpoemu.runtime.signals import BaseMeasurement, PlatformMeasurement
 from rpoemu.runtime.signals import BaseReference as BaseRef
 from rpoemu.runtime.signals import PlatformReference as PlateRef
 
+FIRST_STATE_GRACE_S = 2.0
+
 
 class _ControllerNode(Node):
     needs: tuple[str, ...] = ()
@@ -65,6 +67,8 @@ class _ControllerNode(Node):
         if self.session_state != "running" or self.tripped:
             return
         limit = self.setup.watchdog_periods * self.setup.wait_s * 1e9
+        if not self.computed:                 # hardware may enable its drives first
+            limit = max(limit, FIRST_STATE_GRACE_S * 1e9)
         if monotonic_ns() - self.last_state_ns > limit:
             self.tripped = True
             reason = f"no state for {self.setup.watchdog_periods} periods"

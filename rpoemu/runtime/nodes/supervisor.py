@@ -85,7 +85,8 @@ class Supervisor(Node):
             elif msg.kind == "stopped":
                 self.stats = msg.text
                 self.fault(self.reason or "stopped", send_estop=False)
-            elif msg.kind in FAULT_EVENTS and self.state in ("armed", "running", "stopping"):
+            elif msg.kind in FAULT_EVENTS and self.state in ("idle", "armed", "running",
+                                                             "stopping"):
                 if msg.kind != "estop":
                     self.fault(f"{msg.node}: {msg.kind}: {msg.text}")
 
@@ -95,6 +96,8 @@ class Supervisor(Node):
 
         t0 = monotonic_ns()
         while not self.all_alive():
+            if self.state == "faulted":                    # e.g. the backend's bring-up failed
+                return False
             if monotonic_ns() - t0 > timeout_s * 1e9:
                 missing = sorted(set(NODE_NAMES) - self.alive - {self.name})
                 self.fault(f"nodes did not come up: {', '.join(missing)}")

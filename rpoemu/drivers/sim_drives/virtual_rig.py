@@ -1,0 +1,179 @@
+"""The drive side of a virtual CAN backend: one simulated CiA 402 drive per wheel motor and
+leg on the rig's buses (python-can virtual channels), moved by the plant simulation.
+
+On a SYNC each bus's handler waits at a barrier until every bus has seen its SYNC; the
+barrier's action then advances the plant one control period with the targets the drives hold
+(latched from the RPDOs that came before the SYNC), and each drive answers with TPDOs carrying
+the state at the end of that period: the same contract as the sim backend, so lockstep runs
+compare one to one. Drive states map onto the plant as a real drive behaves:
+OPERATION ENABLED follows the target; QUICK STOP ACTIVE brakes (wheels shorted, legs on their
+brakes); any other state opens the wheel windings and sets the leg brakes. The plant takes one
+mode per group, so a group with mixed states brakes as a whole (it lasts until the session
+quick-stops every drive, a cycle or two).
+
+Faults for drills and tests (``FaultDrill``): an EMCY, a heartbeat that stops, an SDO server
+that goes silent, an error frame on a bus, a drive that never boots.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import can
+import canopen
+import numpy as np
+
+from rpoemu.drivers.can_config import CanConfig, eds_path
+from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec
+from rpoemu.drivers.sim_drives.drive402 import SimDrive402
+from rpoemu.errors import ConfigError
+from rpoemu.plant_sim.backend import SimBackend
+from rpoemu.runtime.backend import BackendState
+from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+
+FAULT_KINDS = ("emcy", "heartbeat", "sdo", "buserror", "noboot")
+EMCY_OVERCURRENT = 0x2310
+ENABLED, QUICK_STOP = "OPERATION ENABLED", "QUICK STOP ACTIVE"
+
+
+@dataclass(frozen=True)
+class FaultDrill:
+    kind: str
+    target: str          # a drive name, or a bus name for "buserror"
+    at_s: float = 0.0
+
+    @classmethod
+    def parse(cls, text: str) -> FaultDrill:
+        """``KIND:TARGET[@SECONDS]``, e.g. ``emcy:wheel3@0.5``."""
+        head, _, at = text.partition("@")
+        kind, _, target = head.partition(":")
+        if kind not in FAULT_KINDS or not target:
+            raise ConfigError("--can-fault", f"{text!r}: expected KIND:TARGET[@SECONDS] with "
+                              f"KIND one of {', '.join(FAULT_KINDS)}")
+        try:
+            return cls(kind, target, float(at) if at else 0.0)
+        except ValueError:
+            raise ConfigError("--can-fault", f"{text!r}: {at!r} is not a time in s") from None
+
+
+class VirtualRig:
+    def __init__(self, plant: SimBackend, cfg: CanConfig, codecs: dict[str, object],
+                 period_s: float, drills: tuple[FaultDrill, ...] = ()) -> None:
+        self.plant = plant
+        self.cfg = cfg
+        self.period_s = period_s
+        self.drills = list(drills)
+        names = {d.name for d in cfg.drive} | {b.name for b in cfg.bus}
+        for f in self.drills:
+            if f.target not in names:
+                raise ConfigError("--can-fault", f"{f.kind}:{f.target}: no drive or bus of "
+                                  "that name")
+        absent = {f.target for f in self.drills if f.kind == "noboot"}
+        self.networks: dict[str, canopen.Network] = {}
+        self.by_bus: dict[str, list[SimDrive402]] = {}
+        self.wheels: list[tuple[SimDrive402, SmartMotorCodec] | None] = [None] * 6
+        self.legs: list[tuple[SimDrive402, LegCodec] | None] = [None] * 6
+        self.named: dict[str, SimDrive402] = {}
+        for b in cfg.bus:
+            net = canopen.Network()
+            net.connect(interface="virtual", channel=b.channel)
+            net.subscribe(0x80, lambda cid, data, ts, bus=b.name: self._on_sync(bus))
+            self.networks[b.name] = net
+            self.by_bus[b.name] = []
+        for d in cfg.drive:
+            if d.name in absent:
+                continue
+            drive = SimDrive402(self.networks[d.bus], d.node_id, eds_path(d.eds), own_sync=False)
+            self.by_bus[d.bus].append(drive)
+            self.named[d.name] = drive
+            group = self.wheels if d.kind == "smartmotor" else self.legs
+            group[d.index] = (drive, codecs[d.name])
+        self.barrier = threading.Barrier(len(cfg.bus), action=self._advance, timeout=2.0)
+        self.cycle = 0
+        self.state: BackendState | None = None
+        self._fire(0.0)
+
+    # -- the plant behind the drives
+    def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
+        self.state = self.plant.start(q_b, v_b, q_m, qd_m)
+        self._publish_feedback(self.state, legs_driven=False)
+        return self.state
+
+    def _on_sync(self, bus: str) -> None:
+        try:
+            self.barrier.wait()
+        except threading.BrokenBarrierError:
+            return                                   # closing, or the other bus never synced
+        for drive in self.by_bus[bus]:
+            drive.transmit_tpdos()
+
+    def _advance(self) -> None:
+        wheel, leg = self._commands()
+        self.state = self.plant.step(wheel, leg)
+        self._publish_feedback(self.state, legs_driven=leg.mode == LegMode.CURRENT)
+        self.cycle += 1
+        self._fire(self.cycle * self.period_s)
+
+    def _commands(self) -> tuple[WheelCommand, LegCommand]:
+        wheels = [w for w in self.wheels if w is not None]
+        states = [d.state for d, _ in wheels]
+        values = np.zeros(6)
+        if len(wheels) == 6 and all(s == ENABLED for s in states):
+            mode = {4: WheelMode.VOLTAGE, 3: WheelMode.VELOCITY,
+                    7: WheelMode.VELOCITY}[wheels[0][0].mode]
+            for i, (d, c) in enumerate(wheels):
+                entry = c.layout.rpdo[0]
+                values[i] = c.si_target(d.target(entry.index, entry.subindex))
+                if d.mode == 7:                          # IP: reach the set point in one period
+                    values[i] = (values[i] - self.state.q_b[6 + i]) / self.period_s
+        elif any(s in (ENABLED, QUICK_STOP) for s in states):
+            mode = WheelMode.VOLTAGE                     # braking: shorted windings
+            if wheels[0][0].mode == 4:
+                for i, (d, c) in enumerate(wheels):
+                    if d.state == ENABLED:
+                        values[i] = c.si_target(d.target(0x6071))
+        else:
+            mode = WheelMode.DISABLED
+        legs = [g for g in self.legs if g is not None]
+        if len(legs) == 6 and all(d.state == ENABLED for d, _ in legs):
+            leg = LegCommand(LegMode.CURRENT, np.array([c.si_target(d.target(0x6071))
+                                                        for d, c in legs]))
+        else:
+            leg = self.plant.safe_command()[1]           # brakes
+        return WheelCommand(mode, values), leg
+
+    def _publish_feedback(self, s: BackendState, legs_driven: bool) -> None:
+        force_per_A = self.plant.plant.pp.act[0]
+        for i, w in enumerate(self.wheels):
+            if w is not None:
+                w[0].set_feedback(*w[1].raw_feedback(s.q_b[6 + i], s.currents_A[i]))
+        for i, g in enumerate(self.legs):
+            if g is not None:
+                amps = s.leg_forces_N[i] / force_per_A if legs_driven else 0.0
+                g[0].set_feedback(*g[1].raw_feedback(s.leg_lengths_m[i], amps))
+
+    # -- fault drills
+    def _fire(self, t_s: float) -> None:
+        due = [f for f in self.drills if f.at_s <= t_s + 1e-12 and f.kind != "noboot"]
+        for f in due:
+            self.drills.remove(f)
+            if f.kind == "buserror":
+                self.networks[f.target].bus.send(can.Message(
+                    arbitration_id=0x20000080, is_error_frame=True, is_extended_id=True,
+                    data=bytes(8)))
+            elif f.target in self.named:
+                d = self.named[f.target]
+                if f.kind == "emcy":
+                    d.fault(EMCY_OVERCURRENT)
+                elif f.kind == "heartbeat":
+                    d.stop_heartbeat()
+                else:
+                    d.silence_sdo()
+
+    def close(self) -> None:
+        self.barrier.abort()
+        for d in self.named.values():
+            d.stop_heartbeat()
+        for net in self.networks.values():
+            net.disconnect()

@@ -1,0 +1,202 @@
+"""The CAN backend in a full session: real CANopen frames on python-can's virtual buses, to
+simulated CiA 402 drives moved by the plant; compared with the sim backend, frame by frame
+from the candump log, and under every injected fault."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import can
+import numpy as np
+import pytest
+
+from rpoemu.cli import main
+from rpoemu.runtime.mcap_log import read_log
+from tests.runtime.conftest import PHYSICS, REPO
+
+SESSION_CAN = REPO / "examples" / "session_can.toml"
+RATE_HZ = 500
+QUICK_STOP = bytes([0x2B, 0x40, 0x60, 0x00, 0x02, 0x00, 0x00, 0x00])
+
+
+def _run(tmp_path, name, *extra, duration=1.0):
+    out = tmp_path / f"{name}.mcap"
+    code = main(["run", str(REPO / "examples" / "flyaround.csv"), "--session", str(SESSION_CAN),
+                 "--duration", str(duration), "--out", str(out), "--no-progress", *extra])
+    return code, out
+
+
+def _states(path):
+    out = {}
+    for _, schema, _, _, msg in read_log(path):
+        if schema in ("rpoemu.BaseState", "rpoemu.PlatformState"):
+            out.setdefault(schema, {})[msg.stamp_ns] = msg
+    return out
+
+
+def _on_grid(x):
+    """Integers of the drive's unit, and so not the plant's floats passed through."""
+    assert np.abs(x - np.round(x)).max() < 1e-6, x
+
+
+def _rig():
+    from rpoemu.rig import load_rig
+
+    return load_rig(REPO / "examples" / "rig.toml")
+
+
+def _frames(path):
+    return list(can.LogReader(str(path)))
+
+
+def _events(path):
+    return [m for _, s, _, _, m in read_log(path) if s == "rpoemu.SessionEvent"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("can")
+    sim = _run(tmp, "sim", "--backend", "sim")
+    can1 = _run(tmp, "can1", "--backend", "can", "--can-interface", "virtual")
+    can2 = _run(tmp, "can2", "--backend", "can")
+    return {"sim": sim, "can1": can1, "can2": can2}
+
+
+def test_can_run_tracks_like_the_sim_run_within_the_drive_quantisation(runs):
+    assert all(code == 0 for code, _ in runs.values())
+    sim, can_ = _states(runs["sim"][1]), _states(runs["can1"][1])
+    base_s, base_c = sim["rpoemu.BaseState"], can_["rpoemu.BaseState"]
+    assert sorted(base_s) == sorted(base_c) and len(base_c) == RATE_HZ + 1
+    d_pose = max(np.abs(np.subtract(base_c[t].pose_m_rad, base_s[t].pose_m_rad)).max()
+                 for t in base_c)
+    assert d_pose < 1e-5                                   # 10 um over the run
+    # what the drives measure is on the drives' grids (counts, mA, um) and close to the sim's
+    rig = _rig()
+    counts_per_rad = rig.can.encoder_counts_per_rev * rig.base.motor.gear_ratio / (2 * np.pi)
+    lmin = rig.platform.geometry.leg_min_length_m
+    for t_ns in base_c:
+        c, s = base_c[t_ns], base_s[t_ns]
+        _on_grid(np.array(c.wheel_angles_rad) * counts_per_rad)
+        _on_grid(np.array(c.motor_currents_A) * 1e3)
+        assert np.abs(np.subtract(c.wheel_angles_rad, s.wheel_angles_rad)).max() < 1e-4
+        assert np.abs(np.subtract(c.motor_currents_A, s.motor_currents_A)).max() < 5e-3
+    plate_s, plate_c = sim["rpoemu.PlatformState"], can_["rpoemu.PlatformState"]
+    for t_ns in plate_c:
+        _on_grid((np.array(plate_c[t_ns].leg_lengths_m) - lmin) * 1e6)
+        assert np.abs(np.subtract(plate_c[t_ns].leg_lengths_m,
+                                  plate_s[t_ns].leg_lengths_m)).max() < 1e-6
+    assert max(np.abs(np.subtract(plate_c[t].pose_m_rad, plate_s[t].pose_m_rad)).max()
+               for t in plate_c) < 1e-6
+
+
+def test_can_lockstep_is_deterministic(runs):
+    def physics(path):
+        return sorted((t, lt, d) for t, s, lt, d, _ in read_log(path) if s in PHYSICS)
+    assert physics(runs["can1"][1]) == physics(runs["can2"][1])
+
+
+def test_every_frame_is_recorded_and_the_rpdos_carry_the_logged_commands(runs):
+    out = runs["can1"][1]
+    # heartbeats (0x701..) come from the drives' own timers and may fall anywhere
+    base, plate = ([m for m in _frames(out.with_name(f"can1.can-{b}.log"))
+                    if not 0x700 < m.arbitration_id < 0x780] for b in ("base", "platform"))
+    for frames in (base, plate):
+        ids = [m.arbitration_id for m in frames]
+        first_sdo = {n: next(bytes(m.data) for m in frames if m.arbitration_id == 0x600 + n)
+                     for n in range(1, 7)}
+        assert set(first_sdo.values()) == {bytes([0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0])}  # 0x1000
+        assert ids.count(0x080) == RATE_HZ                 # one SYNC per control period
+        syncs = [i for i, a in enumerate(ids) if a == 0x080]
+        for i in syncs:                                    # six RPDOs, then the SYNC
+            assert sorted(ids[i - 6:i]) == [0x201, 0x202, 0x203, 0x204, 0x205, 0x206]
+        tail = frames[syncs[-1]:]
+        for n in range(1, 7):                              # the end: quick stop to every drive
+            assert any(m.arbitration_id == 0x600 + n and bytes(m.data) == QUICK_STOP
+                       for m in tail)
+    # cycle k's RPDO to wheel i is the logged command of stamp k in T counts
+    cmds = {m.stamp_ns: m for _, s, _, _, m in read_log(out) if s == "rpoemu.WheelCommand"}
+    ids = [m.arbitration_id for m in base]
+    syncs = [i for i, a in enumerate(ids) if a == 0x080]
+    for k in (10, 250, RATE_HZ - 1):
+        volts = cmds[k * round(1e9 / RATE_HZ)].values
+        sent = {base[j].arbitration_id - 0x201: int.from_bytes(base[j].data, "little",
+                                                               signed=True)
+                for j in range(syncs[k] - 6, syncs[k])}
+        want = {i: max(-32767, min(32767, round(v / 48.0 * 32767))) for i, v in
+                enumerate(volts)}
+        assert sent == want
+
+
+@pytest.mark.parametrize(("drill", "text"), [
+    ("emcy:wheel3@0.4", r"DriveFaultError: base node 3 \(wheel3\): EMCY 0x2310"),
+    ("heartbeat:leg2@0.4", r"HeartbeatLostError: platform node 2 \(leg2\): no heartbeat"),
+    ("buserror:platform@0.4", "CanBusError: platform: bus error frame"),
+    ("sdo:wheel2@0", r"base node 2 \(wheel2\) did not boot: .*SDO read 0x1000:00 failed"),
+    ("noboot:leg4", r"platform node 4 \(leg4\) did not boot"),
+])
+def test_each_fault_faults_the_session_quick_stops_every_drive_and_is_logged(
+        tmp_path, capsys, drill, text):
+    import re
+
+    code, out = _run(tmp_path, "f", "--backend", "can", "--can-fault", drill, duration=1.5)
+    printed = capsys.readouterr().out
+    assert code == 1 and "session faulted" in printed and re.search(text, printed)
+    faults = [e for e in _events(out) if e.kind == "fault"]
+    assert len(faults) == 1 and re.search(text, faults[0].text)
+    assert "quick stop sent to 12 drives" in faults[0].text
+    if "@0.4" in drill:                                    # caught within a few periods
+        assert 0.4e9 - 2e9 / RATE_HZ <= faults[0].stamp_ns <= 0.4e9 + 0.2e9
+    for bus in ("base", "platform"):
+        frames = _frames(out.with_name(f"f.can-{bus}.log"))
+        stopped = {m.arbitration_id - 0x600 for m in frames
+                   if 0x601 <= m.arbitration_id <= 0x67F and bytes(m.data) == QUICK_STOP}
+        assert stopped == set(range(1, 7))
+
+
+def _cli(*args, stdin=""):
+    return subprocess.run([sys.executable, "-m", "rpoemu.cli", *map(str, args)], input=stdin,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_real_interfaces_need_arm_and_the_rig_name_and_touch_nothing_otherwise(tmp_path):
+    out = tmp_path / "armed.mcap"
+    common = ("run", REPO / "examples" / "flyaround.csv", "--session", SESSION_CAN,
+              "--backend", "can", "--can-interface", "socketcan", "--duration", 0.1,
+              "--out", out, "--no-progress")
+    r = _cli(*common)
+    assert r.returncode == 2 and "needs --arm; nothing was touched" in r.stderr
+    r = _cli(*common, "--arm", stdin="other-rig\n")
+    assert r.returncode == 2 and "('other-rig') is not 'tamu-asoc'" in r.stderr
+    assert not list(tmp_path.iterdir())                    # no log, no raw frames: untouched
+    r = _cli(*common, "--arm", stdin="tamu-asoc\n")        # armed: gets as far as the hardware
+    assert r.returncode == 1 and "needs a metrology source" in r.stdout
+
+
+def test_the_backend_itself_refuses_an_unarmed_real_interface(rig):
+    from rpoemu.drivers.can_backend import CanBackend
+    from rpoemu.errors import NotArmedError
+
+    with pytest.raises(NotArmedError, match="without --arm"):
+        CanBackend(rig, interface="pcan")
+
+
+def test_the_bus_budget_refuses_a_rate_that_does_not_fit_before_anything_moves(tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
+        "[can]\nrate_Hz = 500.0", "[can]\nrate_Hz = 1000.0", 1))
+    out = tmp_path / "b.mcap"
+    r = _cli("run", REPO / "examples" / "flyaround.csv", "--rig", rig, "--backend", "can",
+             "--duration", 0.1, "--out", out, "--no-progress")
+    assert r.returncode == 1
+    assert "load 132% at 1000 Hz (limit 70%): too much. Highest rate that fits: 532 Hz" in r.stdout
+    assert "nothing moved" in r.stdout and not out.exists()
+
+
+def test_session_and_can_rates_must_agree(tmp_path):
+    r = _cli("run", REPO / "examples" / "flyaround.csv", "--backend", "can", "--duration", 0.1,
+             "--out", tmp_path / "r.mcap")
+    assert r.returncode == 2
+    assert "session.toml" in r.stderr and "`split.control_rate_Hz`" in r.stderr
+    assert "can.rate_Hz is 500 Hz" in r.stderr
+
