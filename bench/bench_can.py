@@ -65,7 +65,7 @@ def make_backend(tmp: Path) -> tuple[CanBackend, object]:
 
 def loop(be: CanBackend, cycles: int, pacer: Pacer | None) -> dict:
     wheel = WheelCommand(WheelMode.VOLTAGE, np.full(6, 0.5))
-    leg = LegCommand(LegMode.CURRENT, np.full(6, 0.87))      # about the weight: hovers
+    leg = LegCommand(LegMode.LOCKED, np.zeros(6))            # on brakes; frames are the same
     be.step(wheel, leg)
     tids = master_tids(be)
     c0, w0 = thread_cpu_s(), time.perf_counter()

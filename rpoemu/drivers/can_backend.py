@@ -24,7 +24,12 @@ from rpoemu.drivers.canopen_master import CanopenMaster, DriveSpec, HeartbeatLos
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec, smartmotor_units
 from rpoemu.drivers.pdo_layout import layout_for
 from rpoemu.drivers.raw_log import RawFrameLog
-from rpoemu.errors import BackendNotAvailableError, ConfigError, NotArmedError
+from rpoemu.errors import (
+    BackendNotAvailableError,
+    BackendOperationError,
+    ConfigError,
+    NotArmedError,
+)
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.backend import Backend, BackendState
 from rpoemu.runtime.clock import sleep_s
@@ -151,7 +156,14 @@ class CanBackend(Backend):
                 self._volts[d.index] = c.si_target(raw[0]) if driving else 0.0
         for bus, m in self.masters.items():
             m.send(targets[bus])
-        fb = {bus: m.receive() for bus, m in self.masters.items()}
+        try:
+            fb = {bus: m.receive() for bus, m in self.masters.items()}
+        except BackendOperationError as err:
+            if self.sim.error is not None:
+                raise BackendOperationError(f"the simulated plant behind the drives failed: "
+                                            f"{type(self.sim.error).__name__}: {self.sim.error}"
+                                            ) from self.sim.error
+            raise err
         return self._state(fb)
 
     def _set_modes(self, wheel: WheelCommand, leg: LegCommand) -> None:

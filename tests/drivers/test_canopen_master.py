@@ -45,6 +45,16 @@ def bus():
     slave.disconnect()
 
 
+@pytest.fixture
+def enabled(bus):
+    """Booted, NMT operational, every drive OPERATION ENABLED."""
+    master, drives = bus
+    master.boot()
+    master.start()
+    master.enable()
+    return master, drives
+
+
 def test_boot_enable_and_one_cycle(bus):
     master, drives = bus
     master.boot()
@@ -69,11 +79,8 @@ def test_a_drive_that_does_not_boot_is_named(bus):
         ghost.close()
 
 
-def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(bus):
-    master, drives = bus
-    master.boot()
-    master.start()
-    master.enable()
+def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(enabled):
+    master, drives = enabled
     master.cycle(_zero())
     drives[2].fault(0x8110)
     time.sleep(0.05)
@@ -84,11 +91,8 @@ def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(bus):
     assert drives[2].state == "FAULT"
 
 
-def test_heartbeat_loss_is_detected(bus):
-    master, drives = bus
-    master.boot()
-    master.start()
-    master.enable()
+def test_heartbeat_loss_is_detected(enabled):
+    master, drives = enabled
     time.sleep(0.1)
     master.check_health()
     drives[3].node.nmt.stop_heartbeat()
@@ -97,11 +101,8 @@ def test_heartbeat_loss_is_detected(bus):
         master.cycle(_zero())
 
 
-def test_a_silent_drive_times_the_cycle_out(bus):
-    master, drives = bus
-    master.boot()
-    master.start()
-    master.enable()
+def test_a_silent_drive_times_the_cycle_out(enabled):
+    master, drives = enabled
     drives[1].node.nmt.state = "PRE-OPERATIONAL"          # stops its PDOs
     with pytest.raises(BackendOperationError, match=r"no TPDO from node\(s\) \[1\]"):
         master.cycle(_zero(), timeout_s=0.05)
@@ -168,11 +169,8 @@ def test_a_mode_the_drive_does_not_offer_is_refused_by_the_drive(bus):
     assert drives[1].mode == 4
 
 
-def test_a_quick_stopped_drive_is_expected_in_quick_stop(bus):
-    master, drives = bus
-    master.boot()
-    master.start()
-    master.enable()
+def test_a_quick_stopped_drive_is_expected_in_quick_stop(enabled):
+    master, drives = enabled
     master.command("quick stop", [2])
     fb = master.cycle(_zero())                           # no fault: node 2 is where we put it
     assert fb[2][0] == 0x0207 and drives[2].state == "QUICK STOP ACTIVE"
@@ -180,13 +178,10 @@ def test_a_quick_stopped_drive_is_expected_in_quick_stop(bus):
     assert drives[2].state == "OPERATION ENABLED"
 
 
-def test_an_error_frame_on_the_bus_faults_the_next_cycle(bus):
+def test_an_error_frame_on_the_bus_faults_the_next_cycle(enabled):
     from rpoemu.drivers.canopen_master import CanBusError
 
-    master, _ = bus
-    master.boot()
-    master.start()
-    master.enable()
+    master, _ = enabled
     master.cycle(_zero())
     with can.Bus(interface="virtual", channel=master.name) as raw:
         raw.send(can.Message(arbitration_id=0x20000004, is_error_frame=True,

@@ -92,6 +92,8 @@ class VirtualRig:
         self.barrier = threading.Barrier(len(cfg.bus), action=self._advance, timeout=2.0)
         self.cycle = 0
         self.state: BackendState | None = None
+        self.error: Exception | None = None
+        """Why the plant behind the drives stopped (the drives then stop answering SYNC)."""
         self._fire(0.0)
 
     # -- the plant behind the drives
@@ -109,8 +111,12 @@ class VirtualRig:
             drive.transmit_tpdos()
 
     def _advance(self) -> None:
-        wheel, leg = self._commands()
-        self.state = self.plant.step(wheel, leg)
+        try:
+            wheel, leg = self._commands()
+            self.state = self.plant.step(wheel, leg)
+        except Exception as err:  # noqa: BLE001 - reported by the backend, not the notifier
+            self.error = err
+            raise
         self._publish_feedback(self.state, legs_driven=leg.mode == LegMode.CURRENT)
         self.cycle += 1
         self._fire(self.cycle * self.period_s)
