@@ -194,7 +194,7 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                      "interface (asks for the rig name)")
     can.add_argument("--can-fault", action="append", metavar="KIND:TARGET[@S]",
                      help="fault drill on the virtual bus: emcy|heartbeat|sdo:DRIVE, "
-                     "buserror:BUS, noboot:DRIVE; at S seconds of session time")
+                     "buserror:BUS, noboot|stalefault:DRIVE; at S seconds of session time")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -76,6 +76,7 @@ class CanBackend(Backend):
         self._wheel_driving = self._legs_driving = False
         self._volts = np.zeros(6)
         self.metrology: BackendState | None = None
+        self.notices: list[str] = []
 
     @classmethod
     def from_setup(cls, setup) -> CanBackend:
@@ -106,6 +107,7 @@ class CanBackend(Backend):
                                                  self.cfg.heartbeat_ms, b.bitrate_bps, b.name)
         for m in self.masters.values():
             m.boot()
+            self.notices += m.reset_faults_at_boot()
             m.configure()
             m.start()
         self._await_heartbeats()

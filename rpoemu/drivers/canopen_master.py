@@ -187,6 +187,27 @@ class CanopenMaster:
                                        f"{got}, not {REACHES[command]}")
             self.expected[nid] = got
 
+    def fault_reset(self, nid: int) -> None:
+        """CiA 402 transition 15: a rising edge of controlword bit 7 (0x00 then 0x80);
+        :raises BackendInitError: if the drive stays in FAULT (its cause persists)"""
+        self.sdo(nid, 0x6040, value=0x00)
+        self.sdo(nid, 0x6040, value=CONTROLWORD["fault reset"])
+        got = state_of(self.sdo(nid, 0x6041))
+        if got != "SWITCH ON DISABLED":
+            raise BackendInitError(f"{self.label(nid)}: still {got} after a fault reset")
+        self.faults.pop(nid, None)
+        self.expected[nid] = got
+
+    def reset_faults_at_boot(self) -> list[str]:
+        """Drives that report FAULT before this session enabled anything (a fault left from
+        before) get one fault reset; returns what was reset, for the log."""
+        done = []
+        for nid in self.node_ids:
+            if state_of(self.sdo(nid, 0x6041)) == "FAULT":
+                self.fault_reset(nid)
+                done.append(f"{self.label(nid)}: fault from before the session reset")
+        return done
+
     def enable(self, nids: list[int] | None = None) -> None:
         """shutdown -> switch on -> enable operation (from QUICK STOP ACTIVE: enable only)."""
         for nid in self.node_ids if nids is None else nids:

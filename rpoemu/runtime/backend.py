@@ -39,6 +39,8 @@ class Backend(ABC):
     ``step`` per control period; ``emergency_stop`` on a fault, ``close`` at the end."""
 
     name = ""
+    notices: list[str] | tuple[str, ...] = ()
+    """Things ``prepare`` did that belong in the log (e.g. a fault reset at boot)."""
 
     @classmethod
     def from_setup(cls, setup) -> Backend:

@@ -10,7 +10,13 @@ import can
 import canopen
 import pytest
 
-from rpoemu.drivers.cia402 import CONTROLWORD, next_state, state_of, statusword_of
+from rpoemu.drivers.cia402 import (
+    CONTROLWORD,
+    TRANSITIONS,
+    next_state,
+    state_of,
+    statusword_of,
+)
 from rpoemu.drivers.sim_drives.drive402 import SMARTMOTOR_EDS, SimDrive402
 
 _channels = itertools.count()
@@ -115,3 +121,35 @@ def test_fault_sends_emcy_and_reset_needs_a_rising_edge(rig):
     assert remote.sdo[0x6041].raw == 0x0208
     remote.sdo[0x6040].raw = 0x80
     assert remote.sdo[0x6041].raw == 0x0240
+
+
+PATH_TO = {"SWITCH ON DISABLED": (), "READY TO SWITCH ON": ("shutdown",),
+           "SWITCHED ON": ("shutdown", "switch on"),
+           "OPERATION ENABLED": ("shutdown", "switch on", "enable operation"),
+           "QUICK STOP ACTIVE": ("shutdown", "switch on", "enable operation", "quick stop")}
+
+
+@pytest.mark.parametrize(("start", "command"), sorted(TRANSITIONS))
+def test_every_cia402_transition_over_sdo(rig, start, command):
+    """Each row of the table, driven by a real SDO write of the controlword and read back from
+    the statusword the drive reports."""
+    drive, remote, _, _ = rig
+    if start == "FAULT":
+        drive.fault(0x2310)
+    for step in PATH_TO.get(start, ()):
+        remote.sdo[0x6040].raw = CONTROLWORD[step]
+    assert state_of(remote.sdo[0x6041].raw) == start
+    remote.sdo[0x6040].raw = CONTROLWORD[command]
+    assert state_of(remote.sdo[0x6041].raw) == TRANSITIONS[(start, command)]
+
+
+def test_mode_of_operation_follows_what_the_drive_offers(rig):
+    from canopen.sdo.exceptions import SdoAbortedError
+
+    drive, remote, _, _ = rig
+    for mode in (3, 7, 4):                          # pv, ip, tq: in 0x6502 = 0x4D
+        remote.sdo[0x6060].raw = mode
+        assert remote.sdo[0x6061].raw == mode
+    with pytest.raises(SdoAbortedError, match="0x06090030"):
+        remote.sdo[0x6060].raw = 10                 # cyclic torque: not a SmartMotor mode
+    assert remote.sdo[0x6061].raw == 4

@@ -154,6 +154,18 @@ def test_each_fault_faults_the_session_quick_stops_every_drive_and_is_logged(
         assert stopped == set(range(1, 7))
 
 
+def test_a_fault_left_from_before_is_reset_at_boot_and_logged(tmp_path, capsys):
+    code, out = _run(tmp_path, "stale", "--backend", "can", "--can-fault", "stalefault:wheel4",
+                     duration=0.2)
+    assert code == 0 and "session done" in capsys.readouterr().out
+    notices = [e.text for e in _events(out) if e.kind == "notice"]
+    assert notices == ["base node 4 (wheel4): fault from before the session reset"]
+    sdo = [bytes(m.data) for m in _frames(out.with_name("stale.can-base.log"))
+           if m.arbitration_id == 0x604 and m.data[0] == 0x2B and m.data[1:3] == b"\x40\x60"]
+    assert sdo[:2] == [bytes([0x2B, 0x40, 0x60, 0, 0x00, 0, 0, 0]),   # bit 7 low, then high:
+                       bytes([0x2B, 0x40, 0x60, 0, 0x80, 0, 0, 0])]   # the rising edge
+
+
 def _cli(*args, stdin=""):
     return subprocess.run([sys.executable, "-m", "rpoemu.cli", *map(str, args)], input=stdin,
                           capture_output=True, text=True, timeout=120)

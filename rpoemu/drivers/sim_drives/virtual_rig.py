@@ -12,7 +12,8 @@ mode per group, so a group with mixed states brakes as a whole (it lasts until t
 quick-stops every drive, a cycle or two).
 
 Faults for drills and tests (``FaultDrill``): an EMCY, a heartbeat that stops, an SDO server
-that goes silent, an error frame on a bus, a drive that never boots.
+that goes silent, an error frame on a bus, a drive that never boots, and a drive still in FAULT
+from before the session (``stalefault``: the master resets it at boot and logs it).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from rpoemu.plant_sim.backend import SimBackend
 from rpoemu.runtime.backend import BackendState
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
-FAULT_KINDS = ("emcy", "heartbeat", "sdo", "buserror", "noboot")
+FAULT_KINDS = ("emcy", "heartbeat", "sdo", "buserror", "noboot", "stalefault")
 EMCY_OVERCURRENT = 0x2310
 ENABLED, QUICK_STOP = "OPERATION ENABLED", "QUICK STOP ACTIVE"
 
@@ -170,7 +171,7 @@ class VirtualRig:
                     data=bytes(8)))
             elif f.target in self.named:
                 d = self.named[f.target]
-                if f.kind == "emcy":
+                if f.kind in ("emcy", "stalefault"):
                     d.fault(EMCY_OVERCURRENT)
                 elif f.kind == "heartbeat":
                     d.stop_heartbeat()

@@ -53,6 +53,8 @@ class BackendNode(Node):
     def _main(self) -> None:
         try:
             self.backend.prepare()
+            for text in self.backend.notices:
+                self.event("notice", text)
             self._ready()
             self._run()
         except Exception as err:  # noqa: BLE001 - fault the session, never the process
