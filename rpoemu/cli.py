@@ -192,6 +192,10 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                      "on this python-can interface (e.g. virtual)")
     can.add_argument("--arm", action="store_true", help="allow enabling drives on a real "
                      "interface (asks for the rig name)")
+    can.add_argument("--metrology", choices=["plant", "encoders"], help="where the base and "
+                     "plate pose come from: the plant behind virtual drives (default on a "
+                     "virtual bus) or wheel odometry + leg forward kinematics (default on "
+                     "real interfaces)")
     can.add_argument("--can-fault", action="append", metavar="KIND:TARGET[@S]",
                      help="fault drill on the virtual bus: emcy|heartbeat|sdo:DRIVE, "
                      "buserror:BUS, noboot|stalefault:DRIVE; at S seconds of session time")

@@ -3,10 +3,11 @@ its state from the drives' TPDOs.
 
 What the drives measure comes over CAN: wheel angles (encoder counts), motor and leg currents
 (mA), leg lengths (um). What no drive measures, the base pose and castor angles, the plate
-pose, the rates and the interface wrench, comes from a metrology source: on a virtual bus the
-plant simulation behind the simulated drives (a perfect motion-capture stand-in); a real rig
-needs a real one, which is not built yet, so a real interface stops after arming with
-``BackendNotAvailableError``. Wheel voltages are the duty the drives were told (torque mode).
+pose and the rates, comes from a metrology source (:mod:`rpoemu.drivers.metrology`): on a
+virtual bus by default the plant behind the simulated drives (a perfect motion-capture
+stand-in), or ``encoders`` (wheel odometry + leg forward kinematics), the default on a real
+interface. Wheel voltages are the duty the drives were told (torque mode); the interface wrench
+Q_d is known only from the plant (zeros otherwise).
 
 Mode changes go by SDO, never in the cyclic path: wheels DISABLED -> "disable operation"
 (power stage off, windings open); legs LOCKED -> "quick stop" (brakes); back to driving ->
@@ -22,14 +23,15 @@ import numpy as np
 from rpoemu.drivers.can_config import eds_path, is_virtual, with_interface
 from rpoemu.drivers.canopen_master import CanopenMaster, DriveSpec, HeartbeatLostError
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec, smartmotor_units
+from rpoemu.drivers.metrology import METROLOGY, EncoderMetrology, Metrology, PlantMetrology
 from rpoemu.drivers.pdo_layout import layout_for
 from rpoemu.drivers.raw_log import RawFrameLog
 from rpoemu.errors import (
-    BackendNotAvailableError,
     BackendOperationError,
     ConfigError,
     NotArmedError,
 )
+from rpoemu.model.stewart_dynamics import pack_platform
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.backend import Backend, BackendState
 from rpoemu.runtime.clock import sleep_s
@@ -44,7 +46,7 @@ class CanBackend(Backend):
     def __init__(self, rig: RigConfig, plant_rate_Hz: float | None = None, *,
                  control_rate_Hz: float | None = None, interface: str | None = None,
                  armed: bool = False, raw_log_prefix: str | None = None,
-                 drills: tuple = ()) -> None:
+                 drills: tuple = (), metrology: str | None = None) -> None:
         if rig.can is None or rig.platform is None:
             raise ConfigError("rig", "the CAN backend needs [can] and [platform]", key="can")
         cfg = with_interface(rig.can, interface) if interface else rig.can
@@ -59,6 +61,11 @@ class CanBackend(Backend):
                                 "--arm and the rig name typed back; nothing was touched")
         if drills and not self.virtual:
             raise ConfigError("--can-fault", "fault drills run on the virtual bus only")
+        self.metrology_name = metrology or ("plant" if self.virtual else "encoders")
+        if self.metrology_name not in METROLOGY or (self.metrology_name == "plant"
+                                                    and not self.virtual):
+            raise ConfigError("--metrology", f"{self.metrology_name!r}: use encoders"
+                              + (" or plant (virtual buses only)" if self.virtual else ""))
         self.rig, self.cfg, self.drills = rig, cfg, tuple(drills)
         self.plant_rate_Hz = plant_rate_Hz
         self.period_s = 1.0 / cfg.rate_Hz
@@ -69,13 +76,13 @@ class CanBackend(Backend):
                        else LegCodec(g.leg_min_length_m, rig.platform.actuator) for d in cfg.drive}
         modes = {d.mode for d in cfg.drive if d.kind == "smartmotor"}
         self.wheel_mode = MODE_OF.get(next(iter(modes), ""), WheelMode.VELOCITY)
-        self.force_per_A = None
+        self.force_per_A = float(pack_platform(rig.platform).act[0])
         self.masters: dict[str, CanopenMaster] = {}
         self.sim = None
         self.raw: RawFrameLog | None = None
         self._wheel_driving = self._legs_driving = False
         self._volts = np.zeros(6)
-        self.metrology: BackendState | None = None
+        self.metro: Metrology | None = None
         self.notices: list[str] = []
 
     @classmethod
@@ -84,22 +91,21 @@ class CanBackend(Backend):
         return cls(setup.rig, setup.plant_rate_Hz,
                    control_rate_Hz=setup.session.split.control_rate_Hz,
                    interface=o.get("can_interface"), armed=o.get("armed", False),
-                   raw_log_prefix=o.get("raw_log_prefix"), drills=o.get("drills", ()))
+                   raw_log_prefix=o.get("raw_log_prefix"), drills=o.get("drills", ()),
+                   metrology=o.get("metrology"))
 
     # -- bring-up: buses, drives, configuration; nothing moves yet
     def prepare(self) -> None:
-        if not self.virtual:
-            raise BackendNotAvailableError(
-                "armed, but a real rig needs a metrology source for the base and plate pose, "
-                "and none is implemented yet (docs/architecture.md); drives were not enabled")
-        from rpoemu.drivers.sim_drives.virtual_rig import VirtualRig
-        from rpoemu.plant_sim.backend import SimBackend
-
-        plant = SimBackend(self.rig, self.plant_rate_Hz)
-        self.force_per_A = float(plant.plant.pp.act[0])
         if self.raw_log_prefix:
             self.raw = RawFrameLog(self.cfg.bus, Path(self.raw_log_prefix))
-        self.sim = VirtualRig(plant, self.cfg, self.codecs, self.period_s, self.drills)
+        if self.virtual:
+            from rpoemu.drivers.sim_drives.virtual_rig import VirtualRig
+            from rpoemu.plant_sim.backend import SimBackend
+
+            self.sim = VirtualRig(SimBackend(self.rig, self.plant_rate_Hz), self.cfg,
+                                  self.codecs, self.period_s, self.drills)
+        self.metro = PlantMetrology(self.sim) if self.metrology_name == "plant" else \
+            EncoderMetrology(self.rig, self.period_s)
         for b in self.cfg.bus:
             specs = [DriveSpec(d.node_id, str(eds_path(d.eds)), layout_for(d.kind, d.mode), d.name)
                      for d in self.cfg.drive if d.bus == b.name]
@@ -136,14 +142,16 @@ class CanBackend(Backend):
     def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
         if not self.masters:
             self.prepare()
-        self.sim.start(q_b, v_b, q_m, qd_m)
+        if self.sim is not None:
+            self.sim.start(q_b, v_b, q_m, qd_m)
         self._command("leg", "enable")
         self._command("leg", "quick stop")            # legs on their brakes until driven
         self._command("smartmotor", "enable")
         self._wheel_driving = True
         # the first state as the drives report it, read by SDO (no SYNC yet: nothing moves)
-        return self._state({bus: {n: (m.sdo(n, 0x6041), m.sdo(n, 0x6064), m.sdo(n, 0x6078))
-                                  for n in m.node_ids} for bus, m in self.masters.items()})
+        fb = {bus: {n: (m.sdo(n, 0x6041), m.sdo(n, 0x6064), m.sdo(n, 0x6078))
+                    for n in m.node_ids} for bus, m in self.masters.items()}
+        return self._state(fb, start=(q_b, q_m))
 
     # -- one control period
     def step(self, wheel: WheelCommand, leg: LegCommand) -> BackendState:
@@ -161,7 +169,7 @@ class CanBackend(Backend):
         try:
             fb = {bus: m.receive() for bus, m in self.masters.items()}
         except BackendOperationError as err:
-            if self.sim.error is not None:
+            if self.sim is not None and self.sim.error is not None:
                 raise BackendOperationError(f"the simulated plant behind the drives failed: "
                                             f"{type(self.sim.error).__name__}: {self.sim.error}"
                                             ) from self.sim.error
@@ -181,19 +189,25 @@ class CanBackend(Backend):
             self._command("leg", "enable" if drive_legs else "quick stop")
             self._legs_driving = drive_legs
 
-    def _state(self, fb: dict[str, dict[int, tuple]]) -> BackendState:
-        m = self.metrology = self.sim.state
-        q_b, currents = m.q_b.copy(), np.zeros(6)
+    def _state(self, fb: dict[str, dict[int, tuple]], start=None) -> BackendState:
+        wheel, currents = np.zeros(6), np.zeros(6)
         lengths, leg_amps = np.zeros(6), np.zeros(6)
         for d in self.cfg.drive:
             f = self.codecs[d.name].feedback(fb[d.bus][d.node_id])
             if d.kind == "smartmotor":
-                q_b[6 + d.index], currents[d.index] = f.position, f.current_A
+                wheel[d.index], currents[d.index] = f.position, f.current_A
             else:
                 lengths[d.index], leg_amps[d.index] = f.position, f.current_A
-        volts = self._volts.copy() if self.wheel_mode == WheelMode.VOLTAGE else m.volts_V
-        return BackendState(q_b, m.qd_b, currents, volts, m.q_m, m.qd_m, lengths,
-                            m.leg_speeds_m_s, leg_amps * self.force_per_A, m.Q_d)
+        p = self.metro.update(wheel, lengths) if start is None else \
+            self.metro.reset(start[0], start[1], wheel, lengths)
+        plant = self.sim.state if self.sim is not None else None
+        if self.wheel_mode == WheelMode.VOLTAGE or plant is None:
+            volts = self._volts.copy()            # the duty the drives were told (0 if unknown)
+        else:
+            volts = plant.volts_V
+        Q_d = plant.Q_d if plant is not None and self.metrology_name == "plant" else np.zeros(3)
+        return BackendState(p.q_b, p.qd_b, currents, volts, p.q_m, p.qd_m, lengths,
+                            p.leg_speeds_m_s, leg_amps * self.force_per_A, Q_d)
 
     def safe_command(self) -> tuple[WheelCommand, LegCommand]:
         """Wheels: zero duty (shorted windings brake) or zero speed; legs on their brakes."""

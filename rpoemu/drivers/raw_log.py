@@ -23,17 +23,18 @@ class RawFrameLog:
     def __init__(self, buses, prefix: Path) -> None:
         self.paths: dict[str, Path] = {}
         self._taps: list[tuple[can.BusABC, can.Notifier, can.Listener]] = []
-        try:
-            for b in buses:
+        for b in buses:
+            try:
                 path = raw_log_path(prefix, b.name)
                 path.parent.mkdir(parents=True, exist_ok=True)
                 tap = can.Bus(interface=b.interface, channel=b.channel)
                 writer = can.CanutilsLogWriter(path, channel=b.name)
                 self._taps.append((tap, can.Notifier(tap, [writer], timeout=0.1), writer))
                 self.paths[b.name] = path
-        except (can.CanError, OSError) as err:
-            self.close()
-            raise BackendInitError(f"cannot record raw CAN frames: {err}") from err
+            except (can.CanError, OSError, ValueError, ImportError) as err:
+                self.close()
+                raise BackendInitError(f"cannot open CAN {b.interface}:{b.channel} (raw frame "
+                                       f"tap): {err}") from err
 
     def close(self) -> None:
         for tap, notifier, writer in self._taps:

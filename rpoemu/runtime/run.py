@@ -89,6 +89,7 @@ def can_options(args, rig: RigConfig, out: Path) -> dict:
     return {"can_interface": getattr(args, "can_interface", None),
             "armed": getattr(args, "armed", False),
             "raw_log_prefix": str(out.with_suffix("")),
+            "metrology": getattr(args, "metrology", None),
             "drills": tuple(FaultDrill.parse(f) for f in getattr(args, "can_fault", None) or ())}
 
 

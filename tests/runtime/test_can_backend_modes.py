@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rpoemu.runtime.backend import backend_class
-from rpoemu.runtime.signals import WheelCommand, WheelMode
+from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 from tests.runtime.conftest import REPO
 
 
@@ -29,3 +29,26 @@ def test_profile_velocity_over_can_moves_the_base_like_the_sim_backend(tmp_path,
     # (six speed targets over-constrain three DOF: the servos fight, as in the paper; the point
     # here is that 0x60FF in VT units reaches them the same as the sim's float targets)
     assert np.abs(can.qd_b[6:] - sim.qd_b[6:]).max() < 1e-3
+
+
+def test_encoder_metrology_follows_the_plant_from_drive_readings_alone(make_setup):
+    """Odometry of the wheel counts (Eqs. 17-18) and forward kinematics of the leg lengths
+    against the truth of the plant behind the virtual drives: the base drives 9 cm and turns
+    0.37 rad in 2 s; the plate is pushed up, then braked."""
+    setup = make_setup(backend="can", session=str(REPO / "examples" / "session_can.toml"),
+                       plant_rate=None, metrology="encoders")
+    wheel = WheelCommand(WheelMode.VOLTAGE, np.array([3.0, 3.5, -2.0, -2.5, 1.0, 1.2]))
+    push = LegCommand(LegMode.CURRENT, np.full(6, 0.95))
+    with backend_class("can").from_setup(setup) as be:
+        q_b0 = be.start(*setup.initial_state()).q_b
+        err_b, err_m = [], []
+        for k in range(1000):
+            s = be.step(wheel, push if k < 100 else be.safe_command()[1])
+            truth = be.sim.state
+            err_b.append(np.abs(s.q_b[:6] - truth.q_b[:6]))
+            err_m.append(np.abs(s.q_m - truth.q_m))
+    assert np.hypot(*truth.q_b[:2] - q_b0[:2]) > 0.05 and abs(truth.q_b[2] - q_b0[2]) > 0.3
+    err_b, err_m = np.max(err_b, axis=0), np.max(err_m, axis=0)
+    assert err_b[:2].max() < 2e-5 and err_b[2] < 5e-5          # m, rad: no drift to speak of
+    assert err_b[3:].max() < 5e-4                                # castor angles, rad
+    assert err_m[:3].max() < 2e-5 and err_m[3:].max() < 5e-5     # plate: um-level legs

@@ -145,8 +145,12 @@ def test_each_fault_faults_the_session_quick_stops_every_drive_and_is_logged(
     faults = [e for e in _events(out) if e.kind == "fault"]
     assert len(faults) == 1 and re.search(text, faults[0].text)
     assert "quick stop sent to 12 drives" in faults[0].text
-    if "@0.4" in drill:                                    # caught within a few periods
-        assert 0.4e9 - 2e9 / RATE_HZ <= faults[0].stamp_ns <= 0.4e9 + 0.2e9
+    if drill.startswith(("emcy", "buserror")):           # caught in the cycle it happens
+        assert 0.4e9 - 2e9 / RATE_HZ <= faults[0].stamp_ns <= 0.4e9 + 2e9 / RATE_HZ
+    if drill.startswith("heartbeat"):                     # three 50 ms periods of wall time
+        assert faults[0].stamp_ns >= 0.4e9 - 2e9 / RATE_HZ
+        silent_ms = int(re.search(r"no heartbeat for (\d+) ms", faults[0].text).group(1))
+        assert 150 <= silent_ms < 400
     for bus in ("base", "platform"):
         frames = _frames(out.with_name(f"f.can-{bus}.log"))
         stopped = {m.arbitration_id - 0x600 for m in frames
@@ -182,7 +186,7 @@ def test_real_interfaces_need_arm_and_the_rig_name_and_touch_nothing_otherwise(t
     assert r.returncode == 2 and "('other-rig') is not 'tamu-asoc'" in r.stderr
     assert not list(tmp_path.iterdir())                    # no log, no raw frames: untouched
     r = _cli(*common, "--arm", stdin="tamu-asoc\n")        # armed: gets as far as the hardware
-    assert r.returncode == 1 and "needs a metrology source" in r.stdout
+    assert r.returncode == 1 and "cannot open CAN socketcan:rpoemu-base" in r.stdout
 
 
 def test_the_backend_itself_refuses_an_unarmed_real_interface(rig):
