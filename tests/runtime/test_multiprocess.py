@@ -22,15 +22,19 @@ def _cli(*args):
     return [sys.executable, "-m", "rpoemu.cli", *map(str, args)]
 
 
-def _start_session(tmp_path, duration: float, out):
+def _start_session(tmp_path, duration: float, out, backend: str = "sim"):
     endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
     procs = {"router": subprocess.Popen(_cli("router", "--listen", endpoint),
                                         stdout=subprocess.PIPE, text=True)}
     assert "listening" in procs["router"].stdout.readline()
-    common = ["--connect", endpoint, "--duration", duration, "--plant-rate", 1000,
-              "--rig", REPO / "examples/rig.toml", "--session", REPO / "examples/session.toml"]
+    session = "session.toml" if backend == "sim" else "session_can.toml"
+    common = ["--connect", endpoint, "--duration", duration, "--backend", backend,
+              "--rig", REPO / "examples/rig.toml", "--session", REPO / "examples" / session]
+    if backend == "sim":
+        common += ["--plant-rate", 1000]
     for name in NODE_NAMES:
-        extra = ["--out", out] if name == "recorder" else []
+        # the recorder writes the MCAP, a CAN backend its raw frames beside it
+        extra = ["--out", out] if name in ("recorder", "backend") else []
         procs[name] = subprocess.Popen(
             _cli("node", name, REPO / "examples/flyaround.csv", *common, *extra),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -62,6 +66,20 @@ def test_separate_processes_log_the_same_messages_as_one(tmp_path, make_setup):
     sup = _finish(_start_session(tmp_path, 1.5, out))
     assert "session done" in sup, sup
     assert physics_messages(out) == physics_messages(one.mcap)
+
+
+def test_the_can_backend_runs_as_its_own_process_with_the_same_messages(tmp_path, make_setup):
+    """The deployment with the CAN bus on its own machine: the backend process owns the
+    master and the (virtual) drives; the rest reaches it through the router."""
+    setup = make_setup("one.mcap", backend="can", plant_rate=None,
+                       session=str(REPO / "examples" / "session_can.toml"), duration=1.0)
+    one = run_embedded(setup, progress=False)
+    assert one.state == "done"
+    out = tmp_path / "many.mcap"
+    sup = _finish(_start_session(tmp_path, 1.0, out, backend="can"))
+    assert "session done" in sup, sup
+    assert physics_messages(out) == physics_messages(one.mcap)
+    assert (tmp_path / "many.can-base.log").stat().st_size > 0
 
 
 def test_a_killed_recorder_loses_at_most_about_a_second(tmp_path):
