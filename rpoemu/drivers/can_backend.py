@@ -37,7 +37,10 @@ from rpoemu.runtime.backend import Backend, BackendState
 from rpoemu.runtime.clock import sleep_s
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
-MODE_OF = {"profile_torque": WheelMode.VOLTAGE, "profile_velocity": WheelMode.VELOCITY}
+# the session's wheel command mode each SmartMotor mode carries; interpolated position streams
+# the commanded wheel speeds as set points (integrated here once per period)
+MODE_OF = {"profile_torque": WheelMode.VOLTAGE, "profile_velocity": WheelMode.VELOCITY,
+           "interpolated_position": WheelMode.VELOCITY}
 
 
 class CanBackend(Backend):
@@ -82,6 +85,9 @@ class CanBackend(Backend):
         self.raw: RawFrameLog | None = None
         self._wheel_driving = self._legs_driving = False
         self._volts = np.zeros(6)
+        self._ip = {d.index for d in cfg.drive if d.mode == "interpolated_position"}
+        self._setpoint_rad = np.zeros(6)
+        self._wheel_rad = np.zeros(6)
         self.metro: Metrology | None = None
         self.notices: list[str] = []
 
@@ -161,8 +167,14 @@ class CanBackend(Backend):
             c = self.codecs[d.name]
             v = (wheel.values if d.kind == "smartmotor" else leg.values)[d.index]
             driving = self._wheel_driving if d.kind == "smartmotor" else self._legs_driving
-            targets[d.bus][d.node_id] = raw = c.target(float(v) if driving else 0.0)
-            if d.kind == "smartmotor":
+            v = float(v) if driving else 0.0
+            if d.kind == "smartmotor" and d.index in self._ip:
+                i = d.index
+                self._setpoint_rad[i] = (self._setpoint_rad[i] + v * self.period_s if driving
+                                         else self._wheel_rad[i])
+                v = self._setpoint_rad[i]
+            targets[d.bus][d.node_id] = raw = c.target(v)
+            if d.kind == "smartmotor" and self.wheel_mode == WheelMode.VOLTAGE:
                 self._volts[d.index] = c.si_target(raw[0]) if driving else 0.0
         for bus, m in self.masters.items():
             m.send(targets[bus])
@@ -200,6 +212,9 @@ class CanBackend(Backend):
                 lengths[d.index], leg_amps[d.index] = f.position, f.current_A
         p = self.metro.update(wheel, lengths) if start is None else \
             self.metro.reset(start[0], start[1], wheel, lengths)
+        self._wheel_rad = wheel
+        if start is not None:
+            self._setpoint_rad = wheel.copy()
         plant = self.sim.state if self.sim is not None else None
         if self.wheel_mode == WheelMode.VOLTAGE or plant is None:
             volts = self._volts.copy()            # the duty the drives were told (0 if unknown)

@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rpoemu.runtime.backend import backend_class
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 from tests.runtime.conftest import REPO
 
+TOL_IP = 2e-5         # set points quantised to whole encoder counts
 
-def test_profile_velocity_over_can_moves_the_base_like_the_sim_backend(tmp_path, make_setup):
+
+@pytest.mark.parametrize(("mode", "pose_tol"), [("profile_velocity", 1e-6),
+                                               ("interpolated_position", TOL_IP)])
+def test_wheel_speeds_over_can_move_the_base_like_the_sim_backend(tmp_path, make_setup, mode,
+                                                                  pose_tol):
+    """Profile velocity sends the speeds (0x60FF, VT units); interpolated position streams
+    their integral as set points (0x60C1:01, counts) that the drive reaches each period."""
     rig = tmp_path / "pv.toml"
     rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
-        'mode = "profile_torque"', 'mode = "profile_velocity"'))
+        'mode = "profile_torque"', f'mode = "{mode}"'))
     session = str(REPO / "examples" / "session_can.toml")
     wheel = WheelCommand(WheelMode.VELOCITY, np.array([0.8, 0.8, -0.4, -0.4, 0.2, 0.2]))
     runs = {}
@@ -28,7 +36,7 @@ def test_profile_velocity_over_can_moves_the_base_like_the_sim_backend(tmp_path,
     assert np.abs(can.q_b[:6] - sim.q_b[:6]).max() < 1e-6              # pose and castors
     # (six speed targets over-constrain three DOF: the servos fight, as in the paper; the point
     # here is that 0x60FF in VT units reaches them the same as the sim's float targets)
-    assert np.abs(can.qd_b[6:] - sim.qd_b[6:]).max() < 1e-3
+    assert np.abs(can.qd_b[6:] - sim.qd_b[6:]).max() < 1e3 * pose_tol
 
 
 def test_encoder_metrology_follows_the_plant_from_drive_readings_alone(make_setup):

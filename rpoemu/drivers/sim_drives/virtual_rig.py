@@ -100,6 +100,7 @@ class VirtualRig:
     # -- the plant behind the drives
     def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
         self.state = self.plant.start(q_b, v_b, q_m, qd_m)
+        self._ip_prev = self._encoder_angles()
         self._publish_feedback(self.state, legs_driven=False)
         return self.state
 
@@ -123,32 +124,44 @@ class VirtualRig:
         self._fire(self.cycle * self.period_s)
 
     def _commands(self) -> tuple[WheelCommand, LegCommand]:
-        wheels = [w for w in self.wheels if w is not None]
-        states = [d.state for d, _ in wheels]
-        values = np.zeros(6)
-        if len(wheels) == 6 and all(s == ENABLED for s in states):
-            mode = {4: WheelMode.VOLTAGE, 3: WheelMode.VELOCITY,
-                    7: WheelMode.VELOCITY}[wheels[0][0].mode]
-            for i, (d, c) in enumerate(wheels):
-                entry = c.layout.rpdo[0]
-                values[i] = c.si_target(d.target(entry.index, entry.subindex))
-                if d.mode == 7:                          # IP: reach the set point in one period
-                    values[i] = (values[i] - self.state.q_b[6 + i]) / self.period_s
-        elif any(s in (ENABLED, QUICK_STOP) for s in states):
-            mode = WheelMode.VOLTAGE                     # braking: shorted windings
-            if wheels[0][0].mode == 4:
-                for i, (d, c) in enumerate(wheels):
-                    if d.state == ENABLED:
-                        values[i] = c.si_target(d.target(0x6071))
-        else:
-            mode = WheelMode.DISABLED
         legs = [g for g in self.legs if g is not None]
         if len(legs) == 6 and all(d.state == ENABLED for d, _ in legs):
             leg = LegCommand(LegMode.CURRENT, np.array([c.si_target(d.target(0x6071))
                                                         for d, c in legs]))
         else:
             leg = self.plant.safe_command()[1]           # brakes
-        return WheelCommand(mode, values), leg
+        return self._wheel_command(), leg
+
+    def _wheel_command(self) -> WheelCommand:
+        wheels = [w for w in self.wheels if w is not None]
+        states = [d.state for d, _ in wheels]
+        values = np.zeros(6)
+        if len(wheels) == 6 and all(s == ENABLED for s in states):
+            for i, (d, c) in enumerate(wheels):
+                entry = c.layout.rpdo[0]
+                values[i] = c.si_target(d.target(entry.index, entry.subindex))
+                if d.mode == 7:           # IP: the servo's target moves linearly between points
+                    values[i], self._ip_prev[i] = \
+                        (values[i] - self._ip_prev[i]) / self.period_s, values[i]
+            return WheelCommand(WheelMode.VOLTAGE if wheels[0][0].mode == 4 else
+                                WheelMode.VELOCITY, values)
+        self._ip_prev = self._encoder_angles()            # set points restart from here
+        if any(s in (ENABLED, QUICK_STOP) for s in states):
+            if wheels[0][0].mode == 4:                    # braking: shorted windings
+                for i, (d, c) in enumerate(wheels):
+                    if d.state == ENABLED:
+                        values[i] = c.si_target(d.target(0x6071))
+            return WheelCommand(WheelMode.VOLTAGE, values)
+        return WheelCommand(WheelMode.DISABLED, values)
+
+    def _encoder_angles(self) -> np.ndarray:
+        """Wheel angles as the encoders have them (whole counts)."""
+        out = np.zeros(6)
+        for i, w in enumerate(self.wheels):
+            if w is not None and self.state is not None:
+                counts, _ = w[1].raw_feedback(self.state.q_b[6 + i], 0.0)
+                out[i] = w[1].units.wheel_rad_from_counts(counts)
+        return out
 
     def _publish_feedback(self, s: BackendState, legs_driven: bool) -> None:
         force_per_A = self.plant.plant.pp.act[0]
