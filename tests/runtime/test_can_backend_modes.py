@@ -33,7 +33,7 @@ def test_wheel_speeds_over_can_move_the_base_like_the_sim_backend(tmp_path, make
                           for _ in range(250)]                         # 0.5 s
     sim, can = runs["sim"][-1], runs["can"][-1]
     assert np.hypot(*sim.q_b[:2] - runs["sim"][0].q_b[:2]) > 5e-3      # it really moved
-    assert np.abs(can.q_b[:6] - sim.q_b[:6]).max() < 1e-6              # pose and castors
+    assert np.abs(can.q_b[:6] - sim.q_b[:6]).max() < pose_tol          # pose and castors
     # (six speed targets over-constrain three DOF: the servos fight, as in the paper; the point
     # here is that 0x60FF in VT units reaches them the same as the sim's float targets)
     assert np.abs(can.qd_b[6:] - sim.qd_b[6:]).max() < 1e3 * pose_tol
