@@ -9,6 +9,9 @@ stand-in), or ``encoders`` (wheel odometry + leg forward kinematics), the defaul
 interface. Wheel voltages are the duty the drives were told (torque mode); the interface wrench
 Q_d is known only from the plant (zeros otherwise).
 
+Wheel modes: profile torque carries the dynamic controller's voltages; profile velocity the
+wheel speeds; interpolated position their integral, one set point per period.
+
 Mode changes go by SDO, never in the cyclic path: wheels DISABLED -> "disable operation"
 (power stage off, windings open); legs LOCKED -> "quick stop" (brakes); back to driving ->
 "enable operation". A fault quick-stops every drive on every bus (``emergency_stop``).
