@@ -52,7 +52,8 @@ class CanBackend(Backend):
     def __init__(self, rig: RigConfig, plant_rate_Hz: float | None = None, *,
                  control_rate_Hz: float | None = None, interface: str | None = None,
                  armed: bool = False, raw_log_prefix: str | None = None,
-                 drills: tuple = (), metrology: str | None = None) -> None:
+                 drills: tuple = (), metrology: str | None = None,
+                 lockstep: bool = True) -> None:
         if rig.can is None or rig.platform is None:
             raise ConfigError("rig", "the CAN backend needs [can] and [platform]", key="can")
         cfg = with_interface(rig.can, interface) if interface else rig.can
@@ -75,6 +76,9 @@ class CanBackend(Backend):
         self.rig, self.cfg, self.drills = rig, cfg, tuple(drills)
         self.plant_rate_Hz = plant_rate_Hz
         self.period_s = 1.0 / cfg.rate_Hz
+        # how long a cycle may wait for its TPDOs: generous in lockstep (the plant runs inside
+        # the cycle); ten periods in realtime, where the drives hold the last target meanwhile
+        self.tpdo_timeout_s = 0.1 if lockstep else 10 * self.period_s
         self.raw_log_prefix = raw_log_prefix
         units = smartmotor_units(rig.base.motor, cfg.encoder_counts_per_rev)
         g = rig.platform.geometry
@@ -101,7 +105,7 @@ class CanBackend(Backend):
                    control_rate_Hz=setup.session.split.control_rate_Hz,
                    interface=o.get("can_interface"), armed=o.get("armed", False),
                    raw_log_prefix=o.get("raw_log_prefix"), drills=o.get("drills", ()),
-                   metrology=o.get("metrology"))
+                   metrology=o.get("metrology"), lockstep=setup.lockstep)
 
     # -- bring-up: buses, drives, configuration; nothing moves yet
     def prepare(self) -> None:
@@ -182,7 +186,7 @@ class CanBackend(Backend):
         for bus, m in self.masters.items():
             m.send(targets[bus])
         try:
-            fb = {bus: m.receive() for bus, m in self.masters.items()}
+            fb = {bus: m.receive(self.tpdo_timeout_s) for bus, m in self.masters.items()}
         except BackendOperationError as err:
             if self.sim is not None and self.sim.error is not None:
                 raise BackendOperationError(f"the simulated plant behind the drives failed: "
