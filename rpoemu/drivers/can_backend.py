@@ -12,15 +12,20 @@ Q_d is known only from the plant (zeros otherwise).
 Wheel modes: profile torque carries the dynamic controller's voltages; profile velocity the
 wheel speeds; interpolated position their integral, one set point per period.
 
-Mode changes go by SDO, never in the cyclic path: wheels DISABLED -> "disable operation"
-(power stage off, windings open); legs LOCKED -> "quick stop" (brakes); back to driving ->
-"enable operation". A fault quick-stops every drive on every bus (``emergency_stop``).
+Mode changes go by SDO (a few SDO round trips inside the period that asks for one, so that
+period runs long; they happen only on a watchdog, a brake or a stop): wheels DISABLED ->
+"disable operation" (power stage off, windings open); legs LOCKED -> "disable operation"
+(SWITCHED ON: brakes on); back to driving -> "enable operation". Before anything is enabled,
+the targets left in the drives are zeroed by SDO; legs wait SWITCHED ON until driven. A fault,
+and the end of every session, quick-stops every drive on every bus (``emergency_stop``, which
+reports how many confirmed).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import can
 import numpy as np
 
 from rpoemu.drivers.can_config import eds_path, is_virtual, with_interface
@@ -40,6 +45,9 @@ from rpoemu.runtime.backend import Backend, BackendState
 from rpoemu.runtime.clock import sleep_s
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
+# Timing: the virtual drives answer SYNC k with the state at the end of period k (the sim
+# backend's contract). Real synchronous TPDOs sample at the SYNC, so on hardware the state
+# reported is one period older than in the simulation.
 # the session's wheel command mode each SmartMotor mode carries; interpolated position streams
 # the commanded wheel speeds as set points (integrated here once per period)
 MODE_OF = {"profile_torque": WheelMode.VOLTAGE, "profile_velocity": WheelMode.VELOCITY,
@@ -78,7 +86,7 @@ class CanBackend(Backend):
         self.period_s = 1.0 / cfg.rate_Hz
         # how long a cycle may wait for its TPDOs: generous in lockstep (the plant runs inside
         # the cycle); ten periods in realtime, where the drives hold the last target meanwhile
-        self.tpdo_timeout_s = 0.1 if lockstep else 10 * self.period_s
+        self.tpdo_timeout_s = 0.1 if lockstep else max(10 * self.period_s, 0.05)
         self.raw_log_prefix = raw_log_prefix
         units = smartmotor_units(rig.base.motor, cfg.encoder_counts_per_rev)
         g = rig.platform.geometry
@@ -96,6 +104,7 @@ class CanBackend(Backend):
         self._setpoint_rad = np.zeros(6)
         self._wheel_rad = np.zeros(6)
         self.metro: Metrology | None = None
+        self._stopped = False
         self.notices: list[str] = []
 
     @classmethod
@@ -109,8 +118,6 @@ class CanBackend(Backend):
 
     # -- bring-up: buses, drives, configuration; nothing moves yet
     def prepare(self) -> None:
-        if self.raw_log_prefix:
-            self.raw = RawFrameLog(self.cfg.bus, Path(self.raw_log_prefix))
         if self.virtual:
             from rpoemu.drivers.sim_drives.virtual_rig import VirtualRig
             from rpoemu.plant_sim.backend import SimBackend
@@ -119,15 +126,20 @@ class CanBackend(Backend):
                                   self.codecs, self.period_s, self.drills)
         self.metro = PlantMetrology(self.sim) if self.metrology_name == "plant" else \
             EncoderMetrology(self.rig, self.period_s)
+        if self.raw_log_prefix:
+            self.raw = RawFrameLog(Path(self.raw_log_prefix))
         for b in self.cfg.bus:
             specs = [DriveSpec(d.node_id, str(eds_path(d.eds)), layout_for(d.kind, d.mode), d.name)
                      for d in self.cfg.drive if d.bus == b.name]
-            self.masters[b.name] = CanopenMaster(b.interface, b.channel, specs,
-                                                 self.cfg.heartbeat_ms, b.bitrate_bps, b.name)
+            m = CanopenMaster(b.interface, b.channel, specs, self.cfg.heartbeat_ms,
+                              b.bitrate_bps, b.name)
+            self.masters[b.name] = m
+            if self.raw is not None:
+                self.raw.attach(b.name, m.network)
         for m in self.masters.values():
             m.boot()
             self.notices += m.reset_faults_at_boot()
-            m.configure()
+            m.configure(self.period_s)
             m.start()
         self._await_heartbeats()
 
@@ -145,20 +157,31 @@ class CanBackend(Backend):
                 for b in self.masters}
 
     def _command(self, kind: str, command: str) -> None:
+        """``enable`` (driving), ``ready`` (switched on: power stage off, brakes on) or one
+        CiA 402 command, to every drive of a kind."""
         for bus, nids in self._drives(kind).items():
             if nids:
-                if command == "enable":
-                    self.masters[bus].enable(nids)
+                if command in ("enable", "ready"):
+                    self.masters[bus].enable(nids, "OPERATION ENABLED" if command == "enable"
+                                             else "SWITCHED ON")
                 else:
                     self.masters[bus].command(command, nids)
+
+    def _zero_targets(self) -> None:
+        """Targets left in the drives from before (a torque, a speed, an old set point) are
+        overwritten by SDO before anything is enabled; IP set points start where the wheel is."""
+        for d in self.cfg.drive:
+            m, e = self.masters[d.bus], self.codecs[d.name].layout.rpdo[0]
+            value = m.sdo(d.node_id, 0x6064) if d.mode == "interpolated_position" else 0
+            m.sdo(d.node_id, e.index, e.subindex, value)
 
     def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
         if not self.masters:
             self.prepare()
         if self.sim is not None:
             self.sim.start(q_b, v_b, q_m, qd_m)
-        self._command("leg", "enable")
-        self._command("leg", "quick stop")            # legs on their brakes until driven
+        self._zero_targets()
+        self._command("leg", "ready")                 # legs on their brakes until driven
         self._command("smartmotor", "enable")
         self._wheel_driving = True
         # the first state as the drives report it, read by SDO (no SYNC yet: nothing moves)
@@ -183,6 +206,8 @@ class CanBackend(Backend):
             targets[d.bus][d.node_id] = raw = c.target(v)
             if d.kind == "smartmotor" and self.wheel_mode == WheelMode.VOLTAGE:
                 self._volts[d.index] = c.si_target(raw[0]) if driving else 0.0
+        for m in self.masters.values():         # every bus healthy before any bus moves
+            m.check_health()
         for bus, m in self.masters.items():
             m.send(targets[bus])
         try:
@@ -205,7 +230,7 @@ class CanBackend(Backend):
             self._wheel_driving = drive_wheels
         drive_legs = leg.mode == LegMode.CURRENT
         if drive_legs != self._legs_driving:
-            self._command("leg", "enable" if drive_legs else "quick stop")
+            self._command("leg", "enable" if drive_legs else "disable operation")
             self._legs_driving = drive_legs
 
     def _state(self, fb: dict[str, dict[int, tuple]], start=None) -> BackendState:
@@ -237,21 +262,32 @@ class CanBackend(Backend):
                 LegCommand(LegMode.LOCKED, np.zeros(6)))
 
     def emergency_stop(self) -> str:
+        """Quick stop to every drive on every bus; says how many confirmed it (an SDO
+        download is confirmed by the drive's response) and which did not."""
         if not self.masters:
             return ""                             # nothing was opened, nothing can move
+        if self.sim is not None:
+            self.sim.release()                    # no simulated drive waits for a SYNC now
+        self._stopped = True
         failed = [f for m in self.masters.values() for f in m.quick_stop_all()]
         n = sum(len(m.node_ids) for m in self.masters.values())
-        return f"quick stop sent to {n} drives" + (f"; {'; '.join(failed)}" if failed else "")
+        return (f"quick stop confirmed by {n - len(failed)} of {n} drives"
+                + (f"; FAILED: {'; '.join(failed)}" if failed else ""))
 
     def close(self) -> None:
-        if self.masters:
-            self.emergency_stop()                 # leave every drive stopped, brakes on
-        for m in self.masters.values():
-            m.close()
-        self.masters = {}
-        if self.sim is not None:
-            self.sim.close()
-            self.sim = None
-        if self.raw is not None:
-            self.raw.close()
-            self.raw = None
+        try:
+            if self.masters and not self._stopped:
+                self.emergency_stop()             # leave every drive stopped, brakes on
+        finally:
+            for m in self.masters.values():
+                try:
+                    m.close()
+                except (can.CanError, OSError) as err:
+                    self.notices.append(f"{m.name}: close failed: {err}")
+            self.masters = {}
+            if self.sim is not None:
+                self.sim.close()
+                self.sim = None
+            if self.raw is not None:
+                self.raw.close()
+                self.raw = None

@@ -27,6 +27,10 @@ logging.getLogger("canopen").setLevel(logging.ERROR)   # our errors say it, once
 DEVICE_TYPE_402 = 0x00020192 & 0xFFFF      # low word: profile 402
 PDO_INVALID = 0x80000000
 SYNC_ID = 0x080
+MASTER_ID = 0x7F            # the master's own heartbeat: 0x77F, watched by every drive (0x1016)
+ABORT_QUICK_STOP = 3        # 0x6007: a drive that loses the master quick-stops itself
+QUICK_STOP_STAYS = 6        # 0x605A: ramp down, then stay in QUICK STOP ACTIVE (a hold)
+IP_ENABLE = 0x10            # controlword bit 4 in interpolated position: follow the set points
 # command -> the state a drive must report after it (CiA 402 transitions 2-4, 5, 11, 16)
 REACHES = {"shutdown": "READY TO SWITCH ON", "switch on": "SWITCHED ON",
            "enable operation": "OPERATION ENABLED", "disable operation": "SWITCHED ON",
@@ -64,9 +68,6 @@ class _BusWatch(can.Listener):
             self.faults.setdefault(0, f"bus error frame (id 0x{msg.arbitration_id:X}, "
                                       f"data {msg.data.hex(' ')})")
 
-    def on_error(self, exc: Exception) -> None:
-        self.faults.setdefault(0, f"bus receive failed: {exc}")
-
 
 class CanopenMaster:
     """One bus; drives by node id. ``close`` is idempotent."""
@@ -93,16 +94,22 @@ class CanopenMaster:
         self._got = threading.Condition()
         self._rx = {0x180 + n: (n, self.specs[n].layout.tpdo_struct) for n in self.node_ids}
         self._tx = {n: (0x200 + n, self.specs[n].layout.rpdo_struct) for n in self.node_ids}
-        self.network.notifier.add_listener(_BusWatch(self.faults))
-        for nid in self.node_ids:
-            node = self.network.add_node(nid, self.specs[nid].eds)
-            node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
-            node.emcy.add_callback(lambda err, nid=nid: self._on_emcy(nid, err))
-            self.network.subscribe(0x700 + nid, lambda cid, data, ts, nid=nid:
-                                   self._on_heartbeat(nid))
-            self.network.subscribe(0x180 + nid, self._on_tpdo)
-            self.nodes[nid] = node
+        self._heartbeat_task = None
         self._closed = False
+        self.network.notifier.add_listener(_BusWatch(self.faults))
+        try:
+            for nid in self.node_ids:
+                node = self.network.add_node(nid, self.specs[nid].eds)
+                node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+                node.emcy.add_callback(lambda err, nid=nid: self._on_emcy(nid, err))
+                self.network.subscribe(0x700 + nid, lambda cid, data, ts, nid=nid:
+                                       self._on_heartbeat(nid))
+                self.network.subscribe(0x180 + nid, self._on_tpdo)
+                self.nodes[nid] = node
+        except (OSError, ValueError, KeyError) as err:
+            self.close()
+            raise BackendInitError(f"{self.name}: cannot load the EDS of node {nid}: {err}") \
+                from err
 
     def label(self, nid: int) -> str:
         name = self.specs[nid].name if nid in self.specs else ""
@@ -110,7 +117,8 @@ class CanopenMaster:
 
     # -- callbacks (no blocking, no bus calls)
     def _on_emcy(self, nid: int, err) -> None:
-        self.faults.setdefault(nid, f"EMCY 0x{err.code:04X}")
+        if err.code & 0xFF00:                     # 0x00xx is "error reset / no error"
+            self.faults.setdefault(nid, f"EMCY 0x{err.code:04X}")
 
     def _on_heartbeat(self, nid: int) -> None:
         self._last_beat[nid] = time.monotonic()
@@ -139,8 +147,12 @@ class CanopenMaster:
                                    f"failed: {err}") from err
 
     def boot(self) -> None:
-        """Identity check by SDO (a drive that does not answer did not boot), heartbeat on,
-        then NMT OPERATIONAL for the bus."""
+        """NMT pre-operational; per drive: identity by SDO (a drive that does not answer did
+        not boot), its heartbeat (0x1017), its watch on ours (0x1016, reaction 0x6007: quick
+        stop), and its CiA 402 state read back: anything left enabled is switched off."""
+        self.network.nmt.state = "PRE-OPERATIONAL"
+        self._heartbeat_task = self.network.send_periodic(0x700 + MASTER_ID, bytes([0x05]),
+                                                          self.heartbeat_ms * 1e-3)
         for nid in self.node_ids:
             try:
                 dtype = self.sdo(nid, 0x1000)
@@ -150,10 +162,18 @@ class CanopenMaster:
                 raise BackendInitError(f"{self.label(nid)}: device type 0x{dtype:08X} is not "
                                        "CiA 402")
             self.sdo(nid, 0x1017, value=self.heartbeat_ms)
+            self.sdo(nid, 0x1016, 1, MASTER_ID << 16 | 3 * self.heartbeat_ms)
+            self.sdo(nid, 0x6007, value=ABORT_QUICK_STOP)
+            state = state_of(self.sdo(nid, 0x6041))
+            if state not in ("SWITCH ON DISABLED", "FAULT"):
+                self.sdo(nid, 0x6040, value=CONTROLWORD["disable voltage"])
+                state = state_of(self.sdo(nid, 0x6041))
+            self.expected[nid] = state
 
-    def configure(self) -> None:
-        """Mode of operation (0x6060, checked in 0x6061) and RPDO1/TPDO1 mapped per layout
-        (disable the PDO, clear, write the entries, count, SYNC transmission, enable)."""
+    def configure(self, period_s: float | None = None) -> None:
+        """Mode of operation (0x6060, checked in 0x6061), quick stop as a hold (0x605A), the
+        interpolation period (0x60C2, IP mode) and RPDO1/TPDO1 mapped per layout (disable the
+        PDO, clear, write the entries, count, SYNC transmission, enable)."""
         for nid in self.node_ids:
             lay = self.specs[nid].layout
             self.sdo(nid, 0x6060, value=lay.mode_number)
@@ -161,6 +181,10 @@ class CanopenMaster:
             if shown != lay.mode_number:
                 raise BackendInitError(f"{self.label(nid)}: mode {lay.mode_number} set, the "
                                        f"drive shows {shown}")
+            self.sdo(nid, 0x605A, value=QUICK_STOP_STAYS)
+            if lay.mode == "interpolated_position" and period_s is not None:
+                self.sdo(nid, 0x60C2, 1, round(period_s * 1e3))
+                self.sdo(nid, 0x60C2, 2, -3)               # ms
             self._map(nid, 0x1400, 0x1600, 0x200 + nid, lay.rpdo)
             self._map(nid, 0x1800, 0x1A00, 0x180 + nid, lay.tpdo)
 
@@ -180,7 +204,11 @@ class CanopenMaster:
     def command(self, command: str, nids: list[int] | None = None) -> None:
         """One CiA 402 command by SDO to each drive, checked by its statusword."""
         for nid in self.node_ids if nids is None else nids:
-            self.sdo(nid, 0x6040, value=CONTROLWORD[command])
+            cw = CONTROLWORD[command]
+            if command == "enable operation" and \
+                    self.specs[nid].layout.mode == "interpolated_position":
+                cw |= IP_ENABLE
+            self.sdo(nid, 0x6040, value=cw)
             got = state_of(self.sdo(nid, 0x6041))
             if got != REACHES[command]:
                 raise BackendInitError(f"{self.label(nid)}: after {command!r} the drive is in "
@@ -208,13 +236,18 @@ class CanopenMaster:
                 done.append(f"{self.label(nid)}: fault from before the session reset")
         return done
 
-    def enable(self, nids: list[int] | None = None) -> None:
-        """shutdown -> switch on -> enable operation (from QUICK STOP ACTIVE: enable only)."""
+    def enable(self, nids: list[int] | None = None, to: str = "OPERATION ENABLED") -> None:
+        """The commands from each drive's present state up to ``to`` (SWITCHED ON: power
+        stage ready, brakes still on; OPERATION ENABLED: driving)."""
+        path = ("shutdown", "switch on", "enable operation")
+        start = {"SWITCH ON DISABLED": 0, "READY TO SWITCH ON": 1, "SWITCHED ON": 2,
+                 "QUICK STOP ACTIVE": 2, "OPERATION ENABLED": 3}
+        stop = {"SWITCHED ON": 2, "OPERATION ENABLED": 3}[to]
         for nid in self.node_ids if nids is None else nids:
-            if self.expected[nid] == "QUICK STOP ACTIVE":
-                self.command("enable operation", [nid])
-                continue
-            for cmd in ("shutdown", "switch on", "enable operation"):
+            here = self.expected[nid]
+            if here not in start:
+                raise BackendInitError(f"{self.label(nid)}: cannot enable from {here}")
+            for cmd in path[start[here]:stop]:
                 self.command(cmd, [nid])
 
     def quick_stop_all(self) -> list[str]:
@@ -272,6 +305,10 @@ class CanopenMaster:
         return self.receive(timeout_s)
 
     def check_health(self) -> None:
+        try:
+            self.network.check()                  # the notifier's own receive errors
+        except (can.CanError, OSError) as err:
+            raise CanBusError(f"{self.name}: receive failed: {err}") from err
         if self.faults:
             nid, why = next(iter(self.faults.items()))
             where = self.name if nid == 0 else self.label(nid)
@@ -284,7 +321,14 @@ class CanopenMaster:
                 raise HeartbeatLostError(f"{self.label(nid)}: no heartbeat for "
                                          f"{(now - last) * 1e3:.0f} ms")
 
+    def stop_heartbeat(self) -> None:
+        """Stop producing the master heartbeat (the drives' 0x1016 watch then trips)."""
+        if self._heartbeat_task is not None:
+            self._heartbeat_task.stop()
+            self._heartbeat_task = None
+
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            self.stop_heartbeat()
             self.network.disconnect()

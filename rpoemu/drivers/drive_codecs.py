@@ -4,9 +4,10 @@
 SmartMotor modes: profile torque (4), which on these D-style motors is a PWM duty, so the
 target is a winding voltage carried as T counts in 0x6071; profile velocity (3), a wheel speed
 in VT units in 0x60FF; interpolated position (7), a wheel angle in encoder counts in 0x60C1:01.
-Leg drives (cyclic torque, 10) take their current in mA in 0x6071 (the leg EDS sets the rated
-current 0x6075 to 1000 mA, so per mille of it is mA) and report the position in um from the
-leg's minimum length.
+Leg drives (cyclic torque, 10) take their current in mA in 0x6071 and report the position in um
+from the leg's minimum length. Standard CiA 402 scales 0x6071 in per mille of 0x6076 rated
+torque; our leg drive's EDS states the mA scaling instead (a property of the leg drive to be
+configured, like the SmartMotor's T counts in units.py).
 """
 
 from __future__ import annotations

@@ -1,44 +1,66 @@
 """Every CAN frame of a session, in candump log format beside the MCAP file.
 
-One passive tap per bus: a second interface handle on the same channel sees the frames of the
-master and of every drive (python-can's virtual bus delivers to every other handle; a
-SocketCAN socket sees the others' frames with loopback on, its default). The files read back
-with ``can.LogReader`` and with can-utils (``canplayer``, ``log2asc``).
+Logged by the master itself: what its interface receives (its notifier) and what it sends (its
+bus's ``send``, wrapped). The master is the only sender besides the drives, so that is every
+frame on the bus, on any interface, without a second handle on the channel (which pcan or kvaser
+would refuse, or open at another bitrate). The files read back with ``can.LogReader`` and with
+can-utils (``canplayer``, ``log2asc``).
 """
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 
 import can
-
-from rpoemu.errors import BackendInitError
 
 
 def raw_log_path(prefix: Path, bus: str) -> Path:
     return prefix.with_name(f"{prefix.name}.can-{bus}.log")
 
 
+class _LockedWriter(can.Listener):
+    """One file, written from the notifier thread and the sending thread."""
+
+    def __init__(self, path: Path, channel: str) -> None:
+        self._writer = can.CanutilsLogWriter(path, channel=channel)
+        self._lock = threading.Lock()
+
+    def on_message_received(self, msg: can.Message) -> None:
+        with self._lock:
+            self._writer.on_message_received(msg)
+
+    def stop(self) -> None:
+        with self._lock:
+            self._writer.stop()
+
+
 class RawFrameLog:
-    def __init__(self, buses, prefix: Path) -> None:
+    def __init__(self, prefix: Path) -> None:
+        self.prefix = prefix
         self.paths: dict[str, Path] = {}
-        self._taps: list[tuple[can.BusABC, can.Notifier, can.Listener]] = []
-        for b in buses:
-            try:
-                path = raw_log_path(prefix, b.name)
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tap = can.Bus(interface=b.interface, channel=b.channel)
-                writer = can.CanutilsLogWriter(path, channel=b.name)
-                self._taps.append((tap, can.Notifier(tap, [writer], timeout=0.1), writer))
-                self.paths[b.name] = path
-            except (can.CanError, OSError, ValueError, ImportError) as err:
-                self.close()
-                raise BackendInitError(f"cannot open CAN {b.interface}:{b.channel} (raw frame "
-                                       f"tap): {err}") from err
+        self._writers: list[_LockedWriter] = []
+
+    def attach(self, bus_name: str, network) -> None:
+        """Log every frame ``network`` (a connected canopen Network) receives or sends."""
+        path = raw_log_path(self.prefix, bus_name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        writer = _LockedWriter(path, bus_name)
+        self._writers.append(writer)
+        self.paths[bus_name] = path
+        network.notifier.add_listener(writer)
+        bus = network.bus
+        send = bus.send
+
+        def logged_send(msg: can.Message, timeout: float | None = None) -> None:
+            send(msg, timeout)
+            msg.timestamp, msg.is_rx = time.time(), False
+            writer.on_message_received(msg)
+
+        bus.send = logged_send
 
     def close(self) -> None:
-        for tap, notifier, writer in self._taps:
-            notifier.stop()
-            writer.stop()
-            tap.shutdown()
-        self._taps = []
+        for w in self._writers:
+            w.stop()
+        self._writers = []

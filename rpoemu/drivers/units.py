@@ -2,9 +2,13 @@
 
 Class 5 SmartMotor (Dev. Guide): encoder resolution RES counts per motor turn (4000 in the
 guide's example), servo sample rate PID2 = 8 kHz; velocity VT = counts/sample x 65536; torque
-mode T = +-32767 = +-100 % PWM of the supply (a voltage, not a regulated torque). CiA 402
-0x6071 target torque is in per mille of 0x6076 rated torque; here it carries the PWM duty the
-same way (1000 = 100 %).
+mode T = +-32767 = +-100 % PWM of the supply (a voltage, not a regulated torque).
+
+CiA 402 defines 0x6071 target torque in per mille of 0x6076 rated torque. Our SmartMotor EDS
+carries the MT command T itself in 0x6071 (+-32767 = +-100 % PWM: a 1.5 mV step at 48 V, where
+per mille would be 48 mV): an assumption about the motor's CANopen mapping, to be checked
+against the vendor's object dictionary before the first run on hardware (``permille_from_volts``
+is the standard scaling if it must be used instead).
 """
 
 from __future__ import annotations

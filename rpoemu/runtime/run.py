@@ -86,6 +86,12 @@ def can_options(args, rig: RigConfig, out: Path) -> dict:
                           f"is {rig.can.rate_Hz:g} Hz: the CAN backend runs one SYNC per control "
                           "period; make them equal", key="split.control_rate_Hz",
                           line=find_line(Path(args.session).read_text(), "split.control_rate_Hz"))
+    modes = sorted({d.mode for d in rig.can.drive if d.kind == "smartmotor"})
+    if modes != ["profile_torque"]:
+        raise ConfigError(args.rig, f"the session's base controller commands winding voltages "
+                          f"(profile_torque); the wheel drives are in {', '.join(modes)} "
+                          "(those modes serve velocity commands through the backend API)",
+                          key="can.drive.mode")
     return {"can_interface": getattr(args, "can_interface", None),
             "armed": getattr(args, "armed", False),
             "raw_log_prefix": str(out.with_suffix("")),

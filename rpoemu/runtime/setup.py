@@ -33,7 +33,7 @@ class SessionSetup:
     metadata: dict[str, str] = field(default_factory=dict)
     backend_options: dict = field(default_factory=dict)
     """Backend-specific: for "can" ``can_interface``, ``armed``, ``raw_log_prefix``,
-    ``drills``."""
+    ``drills``, ``metrology``."""
 
     @property
     def keys(self) -> Keys:

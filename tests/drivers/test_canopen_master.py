@@ -38,7 +38,7 @@ def bus():
     drives = {n: SimDrive402(slave, n) for n in (1, 2, 3)}
     for n, d in drives.items():
         d.set_feedback(position=1000 * n, current=7)
-    master = CanopenMaster("virtual", ch, _specs([1, 2, 3]), heartbeat_ms=20)
+    master = CanopenMaster("virtual", ch, _specs([1, 2, 3]), heartbeat_ms=100)
     master.channel = ch
     yield master, drives
     master.close()
@@ -96,7 +96,7 @@ def test_heartbeat_loss_is_detected(enabled):
     time.sleep(0.1)
     master.check_health()
     drives[3].node.nmt.stop_heartbeat()
-    time.sleep(0.2)
+    time.sleep(0.45)                                      # > 3 x 100 ms
     with pytest.raises(HeartbeatLostError, match="node 3: no heartbeat"):
         master.cycle(_zero())
 
@@ -134,13 +134,17 @@ def test_configure_maps_the_pdos_over_sdo_with_exact_frames_and_the_drive_follow
     slave.connect(interface="virtual", channel=ch)
     drive = SimDrive402(slave, 1)
     raw = can.Bus(interface="virtual", channel=ch)
-    master = CanopenMaster("virtual", ch, _specs([1], "profile_velocity"), heartbeat_ms=20)
+    master = CanopenMaster("virtual", ch, _specs([1], "profile_velocity"), heartbeat_ms=100)
     try:
         master.boot()
         master.configure()
         writes = _sdo_writes(raw, 1)
         expect = [
-            "2f 60 60 00 03 00 00 00",          # 0x6060 = 3 (1 byte)
+            "2b 17 10 00 64 00 00 00",          # boot: 0x1017 = 100 ms heartbeat
+            "23 16 10 01 2c 01 7f 00",          # 0x1016:01: watch node 0x7F, 300 ms
+            "2b 07 60 00 03 00 00 00",          # 0x6007 = 3: quick stop if the master is lost
+            "2f 60 60 00 03 00 00 00",          # configure: 0x6060 = 3 (1 byte)
+            "2b 5a 60 00 06 00 00 00",          # 0x605A = 6: quick stop holds
             "23 00 14 01 01 02 00 80",          # 0x1400:01 = 0x80000201 (RPDO1 off)
             "2f 00 16 00 00 00 00 00",          # 0x1600:00 = 0
             "23 00 16 01 20 00 ff 60",          # 0x1600:01 = 0x60FF0020
@@ -149,7 +153,7 @@ def test_configure_maps_the_pdos_over_sdo_with_exact_frames_and_the_drive_follow
             "23 00 14 01 01 02 00 00",          # 0x1400:01 = 0x201 (on)
         ]
         got = [w.hex(" ") for w in writes if w[0] != 0x40]        # drop the reads
-        assert got[1:1 + len(expect)] == expect                    # after 0x1017
+        assert got[:len(expect)] == expect
         assert drive.mode == 3
         master.start()
         master.enable()
@@ -189,3 +193,38 @@ def test_an_error_frame_on_the_bus_faults_the_next_cycle(enabled):
     time.sleep(0.05)
     with pytest.raises(CanBusError, match="bus error frame"):
         master.cycle(_zero())
+
+
+def test_drives_quick_stop_themselves_when_the_master_heartbeat_stops(enabled):
+    """0x1016 (consumer: the master's 0x77F, 3 periods) and 0x6007 = 3, set at boot: a master
+    that dies or hangs leaves no drive driving."""
+    master, drives = enabled
+    with can.Bus(interface="virtual", channel=master.name) as raw:
+        master.stop_heartbeat()
+        time.sleep(0.6)
+        emcy = set()
+        while (m := raw.recv(0.05)) is not None:
+            if 0x081 <= m.arbitration_id <= 0x083:
+                emcy.add((m.arbitration_id, bytes(m.data[:2])))
+    assert all(d.state == "QUICK STOP ACTIVE" for d in drives.values())
+    assert emcy == {(0x80 + n, (0x8130).to_bytes(2, "little")) for n in (1, 2, 3)}
+
+
+def test_boot_switches_off_a_drive_left_enabled_and_reads_every_state(bus):
+    master, drives = bus
+    for cw in (0x06, 0x07, 0x0F):                        # left enabled by a crashed session
+        master.sdo(2, 0x6040, value=cw)
+    drives[3].fault(0x2310)
+    assert drives[2].state == "OPERATION ENABLED"
+    master.boot()
+    assert drives[2].state == "SWITCH ON DISABLED"
+    assert master.expected == {1: "SWITCH ON DISABLED", 2: "SWITCH ON DISABLED", 3: "FAULT"}
+    assert master.reset_faults_at_boot() == [f"{master.name} node 3: fault from before the "
+                                             "session reset"]
+
+
+def test_an_emcy_error_reset_is_not_a_fault(enabled):
+    master, drives = enabled
+    drives[1].node.emcy.send(0x0000, 0x00)               # "no error" after a reset
+    time.sleep(0.05)
+    master.cycle(_zero())

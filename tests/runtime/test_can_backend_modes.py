@@ -24,9 +24,9 @@ def test_wheel_speeds_over_can_move_the_base_like_the_sim_backend(tmp_path, make
     session = str(REPO / "examples" / "session_can.toml")
     wheel = WheelCommand(WheelMode.VELOCITY, np.array([0.8, 0.8, -0.4, -0.4, 0.2, 0.2]))
     runs = {}
+    # a session refuses these modes (its controller commands voltages): the backend API here
+    setup = make_setup(backend="sim", session=session, plant_rate=None, rig=str(rig))
     for name in ("sim", "can"):
-        setup = make_setup(f"{name}.mcap", backend=name, session=session, plant_rate=None,
-                           rig=str(rig))
         with backend_class(name).from_setup(setup) as be:
             be.start(*setup.initial_state())
             runs[name] = [be.step(wheel, be.safe_command()[1])             # legs on brakes

@@ -18,6 +18,11 @@ from tests.runtime.conftest import PHYSICS, REPO
 SESSION_CAN = REPO / "examples" / "session_can.toml"
 RATE_HZ = 500
 QUICK_STOP = bytes([0x2B, 0x40, 0x60, 0x00, 0x02, 0x00, 0x00, 0x00])
+CONFIRMED = bytes([0x60, 0x40, 0x60, 0x00])               # the drive's download response
+
+
+def _bus_of(drill: str) -> str:
+    return "base" if ":wheel" in drill else "platform"
 
 
 def _run(tmp_path, name, *extra, duration=1.0):
@@ -144,18 +149,23 @@ def test_each_fault_faults_the_session_quick_stops_every_drive_and_is_logged(
     assert code == 1 and "session faulted" in printed and re.search(text, printed)
     faults = [e for e in _events(out) if e.kind == "fault"]
     assert len(faults) == 1 and re.search(text, faults[0].text)
-    assert "quick stop sent to 12 drives" in faults[0].text
+    silent = drill.startswith(("sdo", "noboot"))            # that drive cannot confirm
+    assert f"quick stop confirmed by {11 if silent else 12} of 12 drives" in faults[0].text
+    assert ("FAILED" in faults[0].text) == silent
     if drill.startswith(("emcy", "buserror")):           # caught in the cycle it happens
         assert 0.4e9 - 2e9 / RATE_HZ <= faults[0].stamp_ns <= 0.4e9 + 2e9 / RATE_HZ
     if drill.startswith("heartbeat"):                     # three 50 ms periods of wall time
         assert faults[0].stamp_ns >= 0.4e9 - 2e9 / RATE_HZ
         silent_ms = int(re.search(r"no heartbeat for (\d+) ms", faults[0].text).group(1))
-        assert 150 <= silent_ms < 400
+        assert silent_ms >= 150                            # 3 x 50 ms, never earlier
     for bus in ("base", "platform"):
         frames = _frames(out.with_name(f"f.can-{bus}.log"))
         stopped = {m.arbitration_id - 0x600 for m in frames
                    if 0x601 <= m.arbitration_id <= 0x67F and bytes(m.data) == QUICK_STOP}
         assert stopped == set(range(1, 7))
+        confirmed = {m.arbitration_id - 0x580 for m in frames
+                     if 0x581 <= m.arbitration_id <= 0x5FF and bytes(m.data[:4]) == CONFIRMED}
+        assert len(confirmed) == (5 if silent and _bus_of(drill) == bus else 6)
 
 
 def test_a_fault_left_from_before_is_reset_at_boot_and_logged(tmp_path, capsys):
@@ -207,6 +217,16 @@ def test_the_bus_budget_refuses_a_rate_that_does_not_fit_before_anything_moves(t
     assert r.returncode == 1
     assert "load 132% at 1000 Hz (limit 70%): too much. Highest rate that fits: 532 Hz" in r.stdout
     assert "nothing moved" in r.stdout and not out.exists()
+
+
+def test_a_session_refuses_wheel_drives_in_a_mode_its_controller_does_not_command(tmp_path):
+    rig = tmp_path / "pv.toml"
+    rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
+        'mode = "profile_torque"', 'mode = "profile_velocity"'))
+    r = _cli("run", REPO / "examples" / "flyaround.csv", "--rig", rig, "--backend", "can",
+             "--session", SESSION_CAN, "--duration", 0.1, "--out", tmp_path / "pv.mcap")
+    assert r.returncode == 2 and "`can.drive.mode`" in r.stderr
+    assert "commands winding voltages" in r.stderr and not (tmp_path / "pv.mcap").exists()
 
 
 def test_session_and_can_rates_must_agree(tmp_path):

@@ -189,5 +189,9 @@ def test_a_dead_node_faults_the_session(make_setup):
         r = sess.run_embedded(setup, progress=False)
     finally:
         sess.node_class = original
-    assert r.state == "faulted" and "stewart_controller lost" in r.reason
+    # whichever the supervisor hears first: the token gone, or the dying node's own fault
+    # event (its closed session refuses its next publish); either names the node
+    assert r.state == "faulted", r.reason
+    assert r.reason.startswith("stewart_controller") or \
+        "node stewart_controller lost" in r.reason, r.reason
     assert any(s == "rpoemu.EStop" for _, s, _, _, _ in read_log(r.mcap))

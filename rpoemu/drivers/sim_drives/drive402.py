@@ -11,6 +11,8 @@ directly: canopen's per-variable PDO path costs ~75 us per frame (library notes 
 
 from __future__ import annotations
 
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,6 +28,10 @@ PDO_INVALID = 0x80000000
 PDO_RECORDS = range(0x1400, 0x1C00)
 MODE_BIT = {3: 2, 4: 3, 7: 6, 10: 9}           # 0x6502 bit of each mode we simulate
 ABORT_VALUE_RANGE = 0x06090030
+EMCY_HEARTBEAT = 0x8130                        # life guard / heartbeat error
+IP_ENABLE, IP_ACTIVE = 0x10, 0x1000            # controlword bit 4, statusword bit 12
+# 0x6007 abort connection option -> the state a drive that was enabled goes to
+ON_ABORT = {1: "FAULT", 2: "SWITCH ON DISABLED", 3: "QUICK STOP ACTIVE"}
 
 
 class SimDrive402:
@@ -42,6 +48,9 @@ class SimDrive402:
         self.state = "SWITCH ON DISABLED"
         self._controlword = 0
         self._store = self.node.data_store
+        self._watch: threading.Thread | None = None
+        self._master_seen = 0.0
+        self._stop = threading.Event()
         self._rpdos: dict[int, list[tuple[int, int, int]]] = {}
         self._tpdos: list[tuple[int, list[tuple[int, int, int]]]] = []
         self.node.add_write_callback(self._on_write)
@@ -77,15 +86,25 @@ class SimDrive402:
     def mode(self) -> int:
         return self.get(0x6061)
 
+    @property
+    def ip_active(self) -> bool:
+        """Interpolated position follows its set points (enabled, mode 7, controlword bit 4)."""
+        return self.state == "OPERATION ENABLED" and self.mode == 7 and \
+            bool(self._controlword & IP_ENABLE)
+
+    def _set_state(self, state: str) -> None:
+        self.state = state
+        self._set(0x6041, statusword_of(state) | (IP_ACTIVE if self.ip_active else 0))
+
     # -- configuration written by the master
     def _on_write(self, index, subindex, od, data) -> None:
         if index == 0x6040:
             cw = od.decode_raw(data)
             new = next_state(self.state, cw, self._controlword)
             self._controlword = cw
-            if new != self.state:
-                self.state = new
-                self._set(0x6041, statusword_of(new))
+            self._set_state(new)
+        elif index == 0x1016 and subindex == 1:
+            self._watch_master(od.decode_raw(data))
         elif index == 0x6060:
             mode = od.decode_raw(data)
             if mode not in MODE_BIT or not self.get(0x6502) >> MODE_BIT[mode] & 1:
@@ -146,9 +165,37 @@ class SimDrive402:
     # -- faults (injected by tests and fault drills)
     def fault(self, code: int, register: int = 0x01) -> None:
         """Enter FAULT and send an EMCY (the drive's own reaction is immediate here)."""
-        self.state = "FAULT"
-        self._set(0x6041, statusword_of("FAULT"))
+        self._set_state("FAULT")
         self.node.emcy.send(code, register)
+
+    # -- heartbeat consumer: the drive watches the master (0x1016) and reacts per 0x6007
+    def _watch_master(self, value: int) -> None:
+        producer, ms = value >> 16 & 0x7F, value & 0xFFFF
+        self._stop.set()
+        if self._watch is not None:
+            self._watch.join()
+        if not ms:
+            return
+        self._stop = threading.Event()
+        self._master_seen = time.monotonic()
+        self.network.subscribe(0x700 + producer, self._on_master_beat)
+        self._watch = threading.Thread(target=self._watch_loop, args=(ms * 1e-3, self._stop),
+                                       daemon=True, name=f"drive{self.node.id}-hb-consumer")
+        self._watch.start()
+
+    def _on_master_beat(self, can_id, data, timestamp) -> None:
+        self._master_seen = time.monotonic()
+
+    def _watch_loop(self, limit_s: float, stop: threading.Event) -> None:
+        while not stop.wait(limit_s / 4):
+            if time.monotonic() - self._master_seen > limit_s:
+                self.node.emcy.send(EMCY_HEARTBEAT, 0x11)
+                if self.state in ("OPERATION ENABLED", "QUICK STOP ACTIVE"):
+                    self._set_state(ON_ABORT.get(self.get(0x6007), "FAULT"))
+                return
+
+    def close(self) -> None:
+        self._stop.set()
 
     def silence_sdo(self) -> None:
         """The SDO server stops answering (the drive keeps its heartbeat and PDOs)."""

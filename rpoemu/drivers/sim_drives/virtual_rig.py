@@ -95,7 +95,7 @@ class VirtualRig:
         self.state: BackendState | None = None
         self.error: Exception | None = None
         """Why the plant behind the drives stopped (the drives then stop answering SYNC)."""
-        self._fire(0.0)
+        self._fire(0.0, at_boot=True)
 
     # -- the plant behind the drives
     def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
@@ -141,8 +141,8 @@ class VirtualRig:
                 entry = c.layout.rpdo[0]
                 values[i] = c.si_target(d.target(entry.index, entry.subindex))
                 if d.mode == 7:           # IP: the servo's target moves linearly between points
-                    values[i], self._ip_prev[i] = \
-                        (values[i] - self._ip_prev[i]) / self.period_s, values[i]
+                    rate = (values[i] - self._ip_prev[i]) / self.period_s if d.ip_active else 0.0
+                    values[i], self._ip_prev[i] = rate, values[i]
             return WheelCommand(WheelMode.VOLTAGE if wheels[0][0].mode == 4 else
                                 WheelMode.VELOCITY, values)
         self._ip_prev = self._encoder_angles()            # set points restart from here
@@ -174,8 +174,12 @@ class VirtualRig:
                 g[0].set_feedback(*g[1].raw_feedback(s.leg_lengths_m[i], amps))
 
     # -- fault drills
-    def _fire(self, t_s: float) -> None:
-        due = [f for f in self.drills if f.at_s <= t_s + 1e-12 and f.kind != "noboot"]
+    def _fire(self, t_s: float, at_boot: bool = False) -> None:
+        """Drills that are due. At boot (before any master exists) only those that mean
+        "before the session": a fault left over, an SDO server silent from the start; the
+        others fire at the end of a cycle, so a master is there to see them."""
+        due = [f for f in self.drills if f.at_s <= t_s + 1e-12 and f.kind != "noboot"
+               and (f.kind in ("stalefault", "sdo") if at_boot else f.kind != "stalefault")]
         for f in due:
             self.drills.remove(f)
             if f.kind == "buserror":
@@ -191,9 +195,15 @@ class VirtualRig:
                 else:
                     d.silence_sdo()
 
+    def release(self) -> None:
+        """No SYNC handler waits any more (a bus that synced alone is let go): from here on
+        the drives answer SDO but no longer move the plant."""
+        self.barrier.abort()
+
     def close(self) -> None:
         self.barrier.abort()
         for d in self.named.values():
             d.stop_heartbeat()
+            d.close()
         for net in self.networks.values():
             net.disconnect()

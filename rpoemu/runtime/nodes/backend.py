@@ -57,6 +57,9 @@ class BackendNode(Node):
                 self.event("notice", text)
             self._ready()
             self._run()
+            done = self.backend.emergency_stop()      # the end: hardware stopped, confirmed
+            if done:
+                self.event("fault" if "FAILED" in done else "drives_stopped", done)
         except Exception as err:  # noqa: BLE001 - fault the session, never the process
             done = self.backend.emergency_stop()
             self.event("fault", f"{type(err).__name__}: {err}" + (f" -> {done}" if done else ""))
@@ -89,6 +92,8 @@ class BackendNode(Node):
         missed = 0
         pending: dict[tuple[str, int], object] = {}
         for k in range(setup.steps):
+            if self.stop_flag.is_set():            # the session is being torn down
+                break
             stamp = k * setup.period_ns
             deadline = monotonic_ns() + round(setup.wait_s * 1e9) if pacer is None else \
                 pacer.t0 + (k + 1) * setup.period_ns

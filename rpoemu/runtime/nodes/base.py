@@ -20,11 +20,11 @@ class Node:
     poll_s = 0.05
     """How often ``tick`` runs at the latest."""
     direct = False
+    """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
+    a thread hand-off per message on the control path (the controllers)."""
     token_when_ready = False
     """Declare the liveliness token from the node's thread once ready (``_ready``), not at
     construction: the backend's hardware bring-up comes first."""
-    """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
-    a thread hand-off per message on the control path (the controllers)."""
 
     def __init__(self, setup: SessionSetup, bus: Bus) -> None:
         self.setup = setup
