@@ -52,14 +52,15 @@ def master_tids(be: CanBackend) -> set[int]:
     return tids
 
 
-def make_backend(tmp: Path) -> tuple[CanBackend, object]:
+def make_backend(tmp: Path, raw_log: bool = False) -> tuple[CanBackend, object]:
     ns = argparse.Namespace(
         rig=str(REPO / "examples/rig.toml"), session=str(REPO / "examples/session_can.toml"),
         trajectory=str(REPO / "examples/flyaround.csv"), attitude=None, target=None,
         format=None, duration=1.0, out=str(tmp / "b.mcap"), realtime=False, backend="can",
         plant_rate=None)
     setup, _ = build_setup(ns)
-    setup.backend_options["raw_log_prefix"] = None          # the tap's cost is not the master's
+    if not raw_log:                                          # measured apart, below
+        setup.backend_options["raw_log_prefix"] = None
     return CanBackend.from_setup(setup), setup
 
 
@@ -126,6 +127,12 @@ def main() -> None:
                   f"core ({rt['master_cpu_us_per_cycle']:.0f} us/cycle); lateness p50 "
                   f"{rt['late_p50_us']:.0f} us, p99 {rt['late_p99_us']:.0f} us, max "
                   f"{rt['late_max_us']:.0f} us; {rt['over_one_period']} cycles > 2 ms late")
+        be, setup = make_backend(tmp, raw_log=True)
+        with be:
+            be.start(*setup.initial_state())
+            lr = loop(be, a.cycles, None)
+        print(f"lockstep with the raw-frame log on: {lr['cycles_per_s']:.0f} cycles/s, master "
+              f"CPU {lr['master_cpu_us_per_cycle']:.0f} us/cycle")
         can_rtf = session_rtf(tmp, "can", a.session_s)
         sim_rtf = session_rtf(tmp, "sim", a.session_s)
         print(f"full session lockstep RTF, {a.session_s:g} s at 500 Hz: can {can_rtf:.2f}x, "
