@@ -154,10 +154,10 @@ def test_each_fault_faults_the_session_quick_stops_every_drive_and_is_logged(
     assert ("FAILED" in faults[0].text) == silent
     if drill.startswith(("emcy", "buserror")):           # caught in the cycle it happens
         assert 0.4e9 - 2e9 / RATE_HZ <= faults[0].stamp_ns <= 0.4e9 + 2e9 / RATE_HZ
-    if drill.startswith("heartbeat"):                     # three 50 ms periods of wall time
+    if drill.startswith("heartbeat"):                     # three periods of wall time
         assert faults[0].stamp_ns >= 0.4e9 - 2e9 / RATE_HZ
         silent_ms = int(re.search(r"no heartbeat for (\d+) ms", faults[0].text).group(1))
-        assert silent_ms >= 150                            # 3 x 50 ms, never earlier
+        assert silent_ms >= 3 * _rig().can.heartbeat_ms    # never earlier
     for bus in ("base", "platform"):
         frames = _frames(out.with_name(f"f.can-{bus}.log"))
         stopped = {m.arbitration_id - 0x600 for m in frames
