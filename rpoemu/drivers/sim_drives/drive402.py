@@ -159,9 +159,6 @@ class SimDrive402:
             payload = b"".join(get(i, s)[:n] for i, s, n in entries)
             self.network.send_message(cob, payload)
 
-    def target(self, index: int, subindex: int = 0) -> int:
-        return self.get(index, subindex)
-
     # -- faults (injected by tests and fault drills)
     def fault(self, code: int, register: int = 0x01) -> None:
         """Enter FAULT and send an EMCY (the drive's own reaction is immediate here)."""

@@ -126,7 +126,7 @@ class VirtualRig:
     def _commands(self) -> tuple[WheelCommand, LegCommand]:
         legs = [g for g in self.legs if g is not None]
         if len(legs) == 6 and all(d.state == ENABLED for d, _ in legs):
-            leg = LegCommand(LegMode.CURRENT, np.array([c.si_target(d.target(0x6071))
+            leg = LegCommand(LegMode.CURRENT, np.array([c.si_target(d.get(0x6071))
                                                         for d, c in legs]))
         else:
             leg = self.plant.safe_command()[1]           # brakes
@@ -139,7 +139,7 @@ class VirtualRig:
         if len(wheels) == 6 and all(s == ENABLED for s in states):
             for i, (d, c) in enumerate(wheels):
                 entry = c.layout.rpdo[0]
-                values[i] = c.si_target(d.target(entry.index, entry.subindex))
+                values[i] = c.si_target(d.get(entry.index, entry.subindex))
                 if d.mode == 7:           # IP: the servo's target moves linearly between points
                     rate = (values[i] - self._ip_prev[i]) / self.period_s if d.ip_active else 0.0
                     values[i], self._ip_prev[i] = rate, values[i]
@@ -150,7 +150,7 @@ class VirtualRig:
             if wheels[0][0].mode == 4:                    # braking: shorted windings
                 for i, (d, c) in enumerate(wheels):
                     if d.state == ENABLED:
-                        values[i] = c.si_target(d.target(0x6071))
+                        values[i] = c.si_target(d.get(0x6071))
             return WheelCommand(WheelMode.VOLTAGE, values)
         return WheelCommand(WheelMode.DISABLED, values)
 
