@@ -34,9 +34,9 @@ def args_for(out: Path, duration: float, realtime: bool = False) -> argparse.Nam
         plant_rate=None)
 
 
-def lockstep(tmp: Path, shared: bool, duration: float = 20.0) -> float:
+def lockstep(tmp: Path, bus: str, duration: float = 20.0) -> float:
     setup, _ = build_setup(args_for(tmp / "l.mcap", duration))
-    r = run_embedded(setup, shared_session=shared, progress=False)
+    r = run_embedded(setup, bus=bus, progress=False)
     return duration / summarize(r.mcap)["loop_wall_s"]
 
 
@@ -57,9 +57,9 @@ def multiprocess(tmp: Path, duration: float = 20.0) -> float:
     return duration / summarize(out)["loop_wall_s"]
 
 
-def realtime(tmp: Path, seconds: float) -> dict:
+def realtime(tmp: Path, seconds: float, bus: str) -> dict:
     setup, _ = build_setup(args_for(tmp / "rt.mcap", seconds, realtime=True))
-    s = summarize(run_embedded(setup, progress=False).mcap)
+    s = summarize(run_embedded(setup, bus=bus, progress=False).mcap)
     per = 100_000 / max(1, s["steps"])
     return {"cycles": s["steps"], "p50_us": s["jitter_p50_us"], "p99_us": s["jitter_p99_us"],
             "max_us": s["jitter_max_us"], "misses_per_100k": s["deadline_misses"] * per}
@@ -111,13 +111,14 @@ def main() -> None:
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        print(f"lockstep RTF, embedded mesh (own session per node): {lockstep(tmp, False):.2f}x")
-        print(f"lockstep RTF, embedded shared session: {lockstep(tmp, True):.2f}x")
+        for bus in ("shared", "mesh"):
+            print(f"lockstep RTF, embedded, bus {bus}: {lockstep(tmp, bus):.2f}x")
         print(f"lockstep RTF, separate processes via router: {multiprocess(tmp):.2f}x")
-        rt = realtime(tmp, a.realtime_s)
-        print(f"realtime 1 kHz, {rt['cycles']} cycles: lateness p50 {rt['p50_us']:.0f} us, "
-              f"p99 {rt['p99_us']:.0f} us, max {rt['max_us']:.0f} us; deadline misses "
-              f"{rt['misses_per_100k']:.0f} per 100k cycles")
+        for bus in ("shared", "mesh"):
+            rt = realtime(tmp, a.realtime_s, bus)
+            print(f"realtime 1 kHz, bus {bus}, {rt['cycles']} cycles: lateness p50 "
+                  f"{rt['p50_us']:.0f} us, p99 {rt['p99_us']:.0f} us, max {rt['max_us']:.0f} "
+                  f"us; deadline misses {rt['misses_per_100k']:.0f} per 100k cycles")
         med, p99 = round_trip()
         print(f"bus round trip (two peers, 400 B): median {med:.0f} us, p99 {p99:.0f} us")
         print(f"recorder: {recorder_rate(tmp):.0f} messages/s (BaseState JSON, ZSTD)")

@@ -229,8 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="the main job: preflight, then a full emulation session "
                          "on the bus, recorded to MCAP, with a tracking summary")
     _add_session_arguments(run)
-    run.add_argument("--shared-session", action="store_true",
-                     help="all nodes on one Zenoh session (faster; same keys and bytes)")
+    from rpoemu.runtime.setup import BUS_LAYOUTS
+
+    run.add_argument("--bus", choices=BUS_LAYOUTS, default="shared",
+                     help="shared: all nodes on one Zenoh session (default, fastest); mesh: "
+                     "each node its own session, peers over loopback TCP (same keys and bytes)")
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)

@@ -65,7 +65,7 @@ def motor_voltages(mode, command, n, servo_every, h, q, v, servo_state, geo, mot
             volts[k] = quantize_voltage(command[k], motor)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)       # other node threads run while it integrates
 def advance(q, v, qd, mode, command, n_sub, h, servo_every, servo_state,
             geo, pts, inert, motor, fric, pid, volts, currents, effort):
     """Advance q (12,), v (3,) in place by n_sub RK4 steps of h seconds; qd = S v at the end.

@@ -59,7 +59,7 @@ def _deriv(x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert, motor,
     return dx, f, Q_d, L, Ld
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)       # other node threads run while it integrates
 def advance_coupled(x, base_mode, base_cmd, leg_mode, leg_cmd, L_lock, n_sub, h, servo_every,
                     servo_state, geo, pts, inert, motor, fric, pid, bj, tj, pinert, act, g,
                     volts, currents, effort, out_f, out_Qd, out_L, out_Ld):

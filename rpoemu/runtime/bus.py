@@ -2,8 +2,8 @@
 
 All configs set the five keys that make Zenoh loopback-safe (mode, multicast and gossip
 scouting off, explicit listen and connect endpoints). Peers do not route for each other with
-gossip off, so an embedded session is a full mesh: node i listens on its own port and connects
-to every earlier node.
+gossip off, so an embedded session on its own sessions per node is a full mesh: node i listens
+on its own port and connects to every earlier node.
 """
 
 from __future__ import annotations
@@ -67,20 +67,30 @@ class Publisher:
 
 
 class Bus:
-    """One Zenoh session with typed publishers and queue-backed subscribers.
+    """One Zenoh session with typed publishers and decoding subscribers.
 
-    Callbacks only decode and enqueue; nodes read their queues in their own threads, so no
-    callback ever calls back into Zenoh or blocks.
+    Sinks must not block: they enqueue for the node's thread, or (controllers) handle the
+    message at once under the node's lock.
+
+    ``inline`` runs subscriber callbacks in the thread that delivers the sample (Zenoh's
+    ``Callback(indirect=False)``) instead of zenoh-python's own callback thread. On a session
+    shared by all nodes of a process, delivery is local, so the callback runs inside the
+    publisher's ``put``: a state put by the backend reaches the controller, whose command
+    reaches the backend's inbox, all in the backend's thread, with no thread hand-off (7.4x
+    vs 3.6x lockstep, docs/benchmarks.md). Over TCP it would run on Zenoh's receive threads,
+    which measured slower with six of them contending for one GIL, so it is off there.
     """
 
-    def __init__(self, session: zenoh.Session, owns_session: bool = True) -> None:
+    def __init__(self, session: zenoh.Session, owns_session: bool = True,
+                 inline: bool = False) -> None:
         self.session = session
         self._owns = owns_session
+        self._inline = inline
         self._declared: list = []
 
     @classmethod
-    def open(cls, config: zenoh.Config) -> Bus:
-        return cls(zenoh.open(config))
+    def open(cls, config: zenoh.Config, inline: bool = False) -> Bus:
+        return cls(zenoh.open(config), inline=inline)
 
     def publisher(self, key: str) -> Publisher:
         pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
@@ -100,7 +110,8 @@ class Bus:
                 return
             sink(msg)
 
-        self._declared.append(self.session.declare_subscriber(key, cb))
+        handler = zenoh.handlers.Callback(cb, indirect=False) if self._inline else cb
+        self._declared.append(self.session.declare_subscriber(key, handler))
         return dec
 
     def channel_raw(self, key: str, capacity: int = 1_000_000):
@@ -109,11 +120,6 @@ class Bus:
         sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._declared.append(sub)
         return sub
-
-    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]) -> None:
-        """Every sample's key and bytes, undecoded (the recorder)."""
-        self._declared.append(self.session.declare_subscriber(
-            key, lambda s: sink(str(s.key_expr), s.payload.to_bytes())))
 
     def queue(self, key: str, t: type[Message], maxsize: int = 0,
               on_malformed: Callable[[str], None] | None = None) -> queue.Queue:

@@ -22,7 +22,7 @@ LEG_MODES = {LegMode.CURRENT: "current", LegMode.LOCKED: "locked"}
 
 
 def _l(a) -> list[float]:
-    return [float(x) for x in a]
+    return np.asarray(a, dtype=float).tolist()
 
 
 def base_state_msg(stamp_ns: int, seq: int, q, qd, currents, volts) -> m.BaseState:

@@ -23,11 +23,12 @@ class LogWriter:
     """Writes bus messages; ``flush`` closes the current chunk so a crash loses only what came
     after it."""
 
-    def __init__(self, path: Path, metadata: dict[str, str]) -> None:
+    def __init__(self, path: Path, metadata: dict[str, str], chunk_bytes: int = CHUNK_BYTES
+                 ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = self.path.open("wb")
-        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
+        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=chunk_bytes)
         self._w.start(profile="", library="rpoemu")
         self._w.add_metadata("rpoemu", metadata)
         self._schemas: dict[str, int] = {}

@@ -153,7 +153,7 @@ def run_main(args) -> int:
         print(f"preflight: feasible ({report.samples} samples); running "
               f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
               f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
-    result = run_embedded(setup, shared_session=args.shared_session,
+    result = run_embedded(setup, bus=args.bus,
                           progress=not (args.no_progress or args.json))
     summary = {"state": result.state, "reason": result.reason, "mcap": str(result.mcap),
                "wall_s": result.wall_s,
@@ -176,6 +176,8 @@ def _print_summary(s: dict) -> None:
         if a in s:
             print(f"  {label:34s} {s[a] * scale:10.3f} / {s[b] * scale:.3f} {unit}")
     print(f"  {'deadline misses':34s} {s.get('deadline_misses', 0):10d}")
+    if s.get("overruns"):
+        print(f"  {'loop overruns (> 1 period late)':34s} {s['overruns']:10d}")
     print(f"  {'missed command periods':34s} {s.get('missed_command_periods', 0):10d}")
     print(f"  {'messages recorded':34s} {s['messages']:10d}")
     print(f"  {'real-time factor':34s} {s['real_time_factor']:10.2f}x ({s['wall_s']:.1f} s wall)")

@@ -1,5 +1,11 @@
-"""Run a whole emulation session in one process: every node its own thread and (by default)
-its own Zenoh session, the sessions a full mesh of peers on 127.0.0.1 (no router)."""
+"""Run a whole emulation session in one process, every node in its own thread, no router.
+
+Two ways to put the nodes on the bus (``BUS_LAYOUTS``):
+- ``shared`` (the default): one Zenoh session for all nodes, callbacks inline, so the control
+  loop's messages are delivered inside the publisher's ``put`` (no TCP, no thread hand-off);
+- ``mesh``: every node its own Zenoh session, a full mesh of peers on 127.0.0.1, so every
+  message crosses a loopback TCP link as it would between machines (about 2x slower).
+The keys, messages and bytes are the same; a test checks the logs are identical."""
 
 from __future__ import annotations
 
@@ -12,7 +18,7 @@ import zenoh
 from rpoemu.runtime.bus import Bus, mesh_configs, zenoh_config
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.nodes import node_class
-from rpoemu.runtime.setup import NODE_NAMES, SessionSetup
+from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
 
 DRAIN_QUIET_S = 0.3
 
@@ -26,17 +32,18 @@ class RunResult:
     wall_s: float
 
 
-def open_buses(shared: bool) -> tuple[list[Bus], list]:
-    """One bus per node: own peers in a mesh, or one shared session."""
-    if shared:
+def open_buses(layout: str) -> tuple[list[Bus], list]:
+    """One bus per node: views of one shared session, or own peers in a mesh."""
+    if layout == "shared":
         s = zenoh.open(zenoh_config("peer"))
-        return [Bus(s, owns_session=False) for _ in NODE_NAMES], [s]
-    return [Bus.open(c) for c in mesh_configs(len(NODE_NAMES))], []
+        return [Bus(s, owns_session=False, inline=True) for _ in NODE_NAMES], [s]
+    if layout == "mesh":
+        return [Bus.open(c) for c in mesh_configs(len(NODE_NAMES))], []
+    raise ValueError(f"bus layout {layout!r}: expected one of {BUS_LAYOUTS}")
 
 
-def run_embedded(setup: SessionSetup, shared_session: bool = False,
-                 progress: bool = True) -> RunResult:
-    buses, extra = open_buses(shared_session)
+def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True) -> RunResult:
+    buses, extra = open_buses(bus)
     nodes = {}
     t0 = monotonic_ns()
     try:

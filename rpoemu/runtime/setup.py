@@ -14,6 +14,8 @@ from rpoemu.traj.rotations import matrix_to_euler_zyx
 
 NODE_NAMES = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
               "backend")
+BUS_LAYOUTS = ("shared", "mesh")
+"""How an embedded session puts its nodes on Zenoh (runtime/session.py)."""
 
 
 @dataclass

@@ -36,7 +36,7 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
 def test_lockstep_is_deterministic_and_transport_independent(make_setup):
     a = run_embedded(make_setup("a.mcap"), progress=False)
     b = run_embedded(make_setup("b.mcap"), progress=False)
-    c = run_embedded(make_setup("c.mcap"), shared_session=True, progress=False)
+    c = run_embedded(make_setup("c.mcap"), bus="mesh", progress=False)
     assert a.state == b.state == c.state == "done"
     pa, pb, pc = physics_messages(a.mcap), physics_messages(b.mcap), physics_messages(c.mcap)
     assert len(pa) > 6 * 1000

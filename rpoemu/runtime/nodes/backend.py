@@ -2,7 +2,8 @@
 
 Lockstep: publish the state of period k, wait for both commands stamped k (at most
 ``lockstep_timeout_s``), step. Realtime: the same, paced by the wall clock; a command that is
-not in by the end of its period is a deadline miss. Watchdog: commands missing for
+not in by the end of its period is a deadline miss; the loop itself waking more than one
+period late is an overrun. Watchdog: commands missing for
 ``watchdog_periods`` periods in a row -> zero wheel torque and legs held, reported. An e-stop
 -> the backend's safe command within one period, ``stop_duration_s`` of braking, then end.
 """
@@ -37,7 +38,7 @@ class BackendNode(Node):
             self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
         self.backend = backend_class(self.setup.backend).from_setup(self.setup)
         self.stats = {"steps": 0, "missed_command_periods": 0, "deadline_misses": 0,
-                      "watchdog_trips": 0, "late_ns": []}
+                      "overruns": 0, "watchdog_trips": 0, "late_ns": []}
 
     def publish(self, k: int, s: BackendState) -> None:
         t = k * self.setup.period_ns
@@ -117,7 +118,9 @@ class BackendNode(Node):
                     wheel = WheelSignal(WheelMode.DISABLED, np.zeros(6))
                     leg = self.backend.safe_command()[1] if leg.mode != LegMode.LOCKED else leg
             if pacer is not None:
-                self.stats["late_ns"].append(pacer.wait(k + 1))
+                late = pacer.wait(k + 1)
+                self.stats["late_ns"].append(late)
+                self.stats["overruns"] += late > setup.period_ns
             self.publish(k + 1, self.backend.step(wheel, leg))
             self.stats["steps"] += 1
             self._beat()
@@ -139,12 +142,13 @@ class BackendNode(Node):
             if leg is not None:
                 pending[("leg", stamp)] = leg
             timeout = (deadline_ns - monotonic_ns()) * 1e-9
-            if timeout <= 0 or self.stop_flag.is_set():
-                return (pending.pop(("wheel", stamp), None), pending.pop(("leg", stamp), None),
-                        None)
-            try:
-                topic, msg = self.inbox.get(timeout=timeout)
+            try:                        # past the deadline, still take what is already in
+                topic, msg = self.inbox.get(timeout=timeout) if timeout > 0 else \
+                    self.inbox.get_nowait()
             except queue.Empty:
+                if timeout <= 0 or self.stop_flag.is_set():
+                    return (pending.pop(("wheel", stamp), None),
+                            pending.pop(("leg", stamp), None), None)
                 continue
             if topic == "estop":
                 return None, None, msg

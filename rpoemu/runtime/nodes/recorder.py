@@ -9,12 +9,18 @@ from __future__ import annotations
 
 import msgspec
 
-from rpoemu.runtime.clock import monotonic_ns
-from rpoemu.runtime.mcap_log import LogWriter
+from rpoemu.runtime.clock import monotonic_ns, sleep_s
+from rpoemu.runtime.mcap_log import CHUNK_BYTES, LogWriter
 from rpoemu.runtime.messages import Heartbeat
 from rpoemu.runtime.nodes.base import Node
 
 FLUSH_NS = 500_000_000
+REALTIME_SLICE = 16
+"""Realtime: messages written per hold of the GIL, and a chunk of 64 KiB. A node thread that
+wakes needs the GIL and could wait out a whole burst: 50 ms of backlog (400 messages, ~1.5 ms
+of Python) and a 256 KiB chunk's message index made 2 % of 1 kHz periods miss their deadline.
+Lockstep writes in bulk, which is ~10 % faster (docs/benchmarks.md)."""
+REALTIME_CHUNK_BYTES = 64 * 1024
 
 
 class _Stamp(msgspec.Struct):
@@ -29,7 +35,10 @@ class RecorderNode(Node):
     name = "recorder"
 
     def declare(self) -> None:
-        self.writer = LogWriter(self.setup.metadata["out"], self.setup.metadata)
+        realtime = not self.setup.lockstep
+        self.slice = REALTIME_SLICE if realtime else 0
+        self.writer = LogWriter(self.setup.metadata["out"], self.setup.metadata,
+                                REALTIME_CHUNK_BYTES if realtime else CHUNK_BYTES)
         self.last_flush = monotonic_ns()
         self.last_message_ns = monotonic_ns()
         self.bad = 0
@@ -42,6 +51,8 @@ class RecorderNode(Node):
             sample = self.fifo.try_recv()
             if sample is None:
                 return n
+            if self.slice and n % self.slice == self.slice - 1:
+                sleep_s(0)                          # let a waking node thread have the GIL
             key, data = str(sample.key_expr), sample.payload.to_bytes()
             t = self.keys.type_of(key)
             try:
