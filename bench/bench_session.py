@@ -1,5 +1,6 @@
-"""Benchmark the session: lockstep real-time factor (embedded mesh, shared session, separate
-processes), realtime 1 kHz loop jitter and deadline misses, bus round trip, recorder rate.
+"""Benchmark the session: lockstep real-time factor (embedded on a shared session or a mesh;
+separate processes through a router or as peers), realtime 1 kHz loop jitter, deadline misses
+and overruns, bus round trip, recorder rate.
 
 Usage: .venv/bin/python bench/bench_session.py [--realtime-s 20]
 """
@@ -40,20 +41,30 @@ def lockstep(tmp: Path, bus: str, duration: float = 20.0) -> float:
     return duration / summarize(r.mcap)["loop_wall_s"]
 
 
-def multiprocess(tmp: Path, duration: float = 20.0) -> float:
-    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False) -> float:
+    """Six node processes: clients of a router, or a router-less mesh of peers."""
     cli = [sys.executable, "-m", "rpoemu.cli"]
-    router = subprocess.Popen([*cli, "router", "--listen", ep], stdout=subprocess.PIPE)
-    router.stdout.readline()
+    router = None
+    if peers:
+        eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(len(NODE_NAMES))]
+        zargs = [["--listen", eps[i], *sum((["--connect", e] for e in eps[:i]), [])]
+                 for i in range(len(NODE_NAMES))]
+    else:
+        ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+        router = subprocess.Popen([*cli, "router", "--listen", ep], stdout=subprocess.PIPE)
+        router.stdout.readline()
+        zargs = [["--connect", ep]] * len(NODE_NAMES)
     out = tmp / "mp.mcap"
-    common = ["--connect", ep, "--duration", str(duration)]
-    procs = [subprocess.Popen([*cli, "node", n, str(REPO / "examples/flyaround.csv"), *common,
+    procs = [subprocess.Popen([*cli, "node", n, str(REPO / "examples/flyaround.csv"), *za,
+                               "--duration", str(duration),
                                *(["--out", str(out)] if n == "recorder" else [])],
-                              stdout=subprocess.DEVNULL) for n in NODE_NAMES]
+                              stdout=subprocess.DEVNULL)
+             for n, za in zip(NODE_NAMES, zargs, strict=True)]
     for p in procs:
         p.wait(timeout=600)
-    router.terminate()
-    router.wait()
+    if router is not None:
+        router.terminate()
+        router.wait()
     return duration / summarize(out)["loop_wall_s"]
 
 
@@ -62,7 +73,8 @@ def realtime(tmp: Path, seconds: float, bus: str) -> dict:
     s = summarize(run_embedded(setup, bus=bus, progress=False).mcap)
     per = 100_000 / max(1, s["steps"])
     return {"cycles": s["steps"], "p50_us": s["jitter_p50_us"], "p99_us": s["jitter_p99_us"],
-            "max_us": s["jitter_max_us"], "misses_per_100k": s["deadline_misses"] * per}
+            "max_us": s["jitter_max_us"], "misses_per_100k": s["deadline_misses"] * per,
+            "overruns_per_100k": s["overruns"] * per}
 
 
 def round_trip(n: int = 5000) -> tuple[float, float]:
@@ -113,12 +125,14 @@ def main() -> None:
         tmp = Path(d)
         for bus in ("shared", "mesh"):
             print(f"lockstep RTF, embedded, bus {bus}: {lockstep(tmp, bus):.2f}x")
-        print(f"lockstep RTF, separate processes via router: {multiprocess(tmp):.2f}x")
+        for peers, how in ((False, "through a router"), (True, "as a peer mesh")):
+            print(f"lockstep RTF, six processes {how}: {multiprocess(tmp, peers=peers):.2f}x")
         for bus in ("shared", "mesh"):
             rt = realtime(tmp, a.realtime_s, bus)
             print(f"realtime 1 kHz, bus {bus}, {rt['cycles']} cycles: lateness p50 "
                   f"{rt['p50_us']:.0f} us, p99 {rt['p99_us']:.0f} us, max {rt['max_us']:.0f} "
-                  f"us; deadline misses {rt['misses_per_100k']:.0f} per 100k cycles")
+                  f"us; per 100k cycles: deadline misses {rt['misses_per_100k']:.0f}, "
+                  f"overruns {rt['overruns_per_100k']:.0f}")
         med, p99 = round_trip()
         print(f"bus round trip (two peers, 400 B): median {med:.0f} us, p99 {p99:.0f} us")
         print(f"recorder: {recorder_rate(tmp):.0f} messages/s (BaseState JSON, ZSTD)")

@@ -121,7 +121,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 def _cmd_router(args: argparse.Namespace) -> int:
     from rpoemu.runtime.multiprocess import run_router
 
-    return run_router(args.listen)
+    return run_router(args.listen, args.zenoh_config)
 
 
 def _cmd_node(args: argparse.Namespace) -> int:
@@ -252,15 +252,24 @@ def build_parser() -> argparse.ArgumentParser:
     rtr = sub.add_parser("router", help="run a Zenoh router (loopback, scouting off) until "
                          "interrupted")
     rtr.add_argument("--listen", default="tcp/127.0.0.1:7447", help="endpoint")
+    rtr.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh router "
+                     "configuration (deploy/zenoh/router.json5); replaces --listen")
     rtr.set_defaults(func=_cmd_router)
 
     node = sub.add_parser("node", help="run one session node alone, as a Zenoh client of a "
-                          "router")
+                          "router or a peer of the other node processes")
     from rpoemu.runtime.setup import NODE_NAMES
 
     node.add_argument("name", choices=NODE_NAMES)
     _add_session_arguments(node)
-    node.add_argument("--connect", default="tcp/127.0.0.1:7447", help="router endpoint")
+    zn = node.add_argument_group("Zenoh (default: a client of the router on "
+                                 "tcp/127.0.0.1:7447)")
+    zn.add_argument("--connect", action="append", metavar="EP", help="endpoint to connect to "
+                    "(repeatable): the router, or with --listen the nodes started earlier")
+    zn.add_argument("--listen", action="append", metavar="EP", help="be a peer listening here "
+                    "(repeatable), so other node processes link to this one directly")
+    zn.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh configuration "
+                    "(deploy/zenoh/); replaces --connect and --listen")
     node.set_defaults(func=_cmd_node)
 
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")

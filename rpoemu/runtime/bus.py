@@ -12,9 +12,11 @@ import json
 import queue
 import socket
 from collections.abc import Callable
+from pathlib import Path
 
 import zenoh
 
+from rpoemu.errors import ConfigError
 from rpoemu.runtime.codec import Decoder, encode
 from rpoemu.runtime.messages import Message
 
@@ -28,6 +30,29 @@ def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] |
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
     return cfg
+
+
+def load_zenoh_config(path: str | Path) -> zenoh.Config:
+    """A Zenoh JSON5 file (deploy/zenoh/); refused unless multicast scouting is off."""
+    try:
+        cfg = zenoh.Config.from_file(str(path))
+    except (zenoh.ZError, OSError, ValueError) as err:
+        raise ConfigError(str(path), f"not a readable Zenoh configuration: {err}") from err
+    key = "scouting/multicast/enabled"
+    if json.loads(cfg.get_json(key)) is not False:
+        raise ConfigError(str(path), "must be false: rpoemu connects to explicit endpoints "
+                          "and never scouts by multicast", key=key)
+    return cfg
+
+
+def node_config(zenoh_file: str | None, listen: list[str], connect: list[str]) -> zenoh.Config:
+    """A node process's session: a config file as given; else a peer when it listens itself
+    (a router-less mesh of processes); else a client of the router it connects to."""
+    if zenoh_file:
+        return load_zenoh_config(zenoh_file)
+    if listen:
+        return zenoh_config("peer", listen=listen, connect=connect)
+    return zenoh_config("client", connect=connect)
 
 
 def free_ports(count: int) -> list[int]:
@@ -62,7 +87,7 @@ class Publisher:
         """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned."""
         data = encode(build(self.seq))
         self.seq += 1
-        self._pub.put(data, encoding=zenoh.Encoding.APPLICATION_JSON)
+        self._pub.put(data)
         return data
 
 
@@ -93,7 +118,8 @@ class Bus:
         return cls(zenoh.open(config), inline=inline)
 
     def publisher(self, key: str) -> Publisher:
-        pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+        pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
+                                             congestion_control=zenoh.CongestionControl.BLOCK)
         self._declared.append(pub)
         return Publisher(pub)
 

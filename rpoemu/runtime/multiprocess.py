@@ -1,4 +1,6 @@
-"""Several processes: ``rpoemu router`` and ``rpoemu node NAME`` (a client of the router).
+"""Several processes: ``rpoemu router`` and ``rpoemu node NAME``: by default a client of the
+router; with ``--listen`` a peer, so that processes can link directly (no router hop, about
+1.4x faster in lockstep, docs/benchmarks.md); or as a Zenoh config file says.
 
 Every node process plans the trajectory itself from the same files (the plan is
 deterministic), so nothing but bus messages crosses between processes. The supervisor node
@@ -11,16 +13,19 @@ import threading
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, zenoh_config
+from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
 from rpoemu.runtime.nodes import node_class
 
+ROUTER = "tcp/127.0.0.1:7447"
 
-def run_router(listen: str) -> int:
-    session = zenoh.open(zenoh_config("router", listen=[listen]))
+
+def run_router(listen: str, zenoh_file: str | None = None) -> int:
+    cfg = load_zenoh_config(zenoh_file) if zenoh_file else zenoh_config("router", listen=[listen])
+    session = zenoh.open(cfg)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    print(f"rpoemu router listening on {listen}", flush=True)  # noqa: T201
+    print(f"rpoemu router listening on {cfg.get_json('listen/endpoints')}", flush=True)  # noqa: T201
     stop.wait()
     session.close()
     return 0
@@ -30,11 +35,13 @@ def run_node(args) -> int:
     from rpoemu.rig import load_rig
     from rpoemu.runtime.run import build_setup, confirm_arming
 
+    connect = args.connect or ([] if args.listen else [ROUTER])
+    cfg = node_config(args.zenoh_config, args.listen or [], connect)
     args.armed = args.name == "backend" and confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
     if not report.feasible:
         return 1
-    bus = Bus.open(zenoh_config("client", connect=[args.connect]))
+    bus = Bus.open(cfg)
     node = node_class(args.name)(setup, bus)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

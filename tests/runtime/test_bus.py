@@ -1,15 +1,18 @@
-"""The bus seam: how a subscriber's callback is delivered on a shared session."""
+"""The bus seam: how callbacks are delivered on a shared session; the Zenoh config files."""
 
 from __future__ import annotations
 
+import json
 import queue
 import threading
 
 import pytest
 import zenoh
 
-from rpoemu.runtime.bus import Bus, zenoh_config
+from rpoemu.cli import main
+from rpoemu.runtime.bus import Bus, load_zenoh_config, zenoh_config
 from rpoemu.runtime.messages import WheelCommand
+from tests.runtime.conftest import REPO
 
 KEY_STATE, KEY_CMD = "rpoemu/test/state", "rpoemu/test/cmd"
 
@@ -61,3 +64,24 @@ def test_default_delivery_runs_on_another_thread():
         for b in buses:
             b.close()
         session.close()
+
+
+@pytest.mark.parametrize("role", ["router", "peer", "client"])
+def test_deploy_configs_load_and_stay_on_loopback(role):
+    cfg = load_zenoh_config(REPO / "deploy" / "zenoh" / f"{role}.json5")
+    assert json.loads(cfg.get_json("mode")) == role
+    eps = json.loads(cfg.get_json("listen/endpoints")) + \
+        json.loads(cfg.get_json("connect/endpoints"))
+    assert eps and all(e.startswith("tcp/127.0.0.1:") for e in eps)
+    assert json.loads(cfg.get_json("scouting/gossip/enabled")) is False
+
+
+@pytest.mark.parametrize("command", ["node", "router"])
+def test_a_config_that_scouts_by_multicast_is_refused(tmp_path, capsys, command):
+    bad = tmp_path / "lab.json5"
+    bad.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:7447"] } }\n')
+    args = ["node", "backend", str(REPO / "examples/flyaround.csv")] if command == "node" \
+        else ["router"]
+    assert main([*args, "--zenoh-config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "`scouting/multicast/enabled` must be false" in err

@@ -22,19 +22,29 @@ def _cli(*args):
     return [sys.executable, "-m", "rpoemu.cli", *map(str, args)]
 
 
-def _start_session(tmp_path, duration: float, out, backend: str = "sim"):
+def _zenoh_args(peers: bool):
+    """Per node: the router's client (and the router), or a router-less mesh of peers."""
+    if peers:
+        eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(len(NODE_NAMES))]
+        return {}, [["--listen", eps[i], *sum((["--connect", e] for e in eps[:i]), [])]
+                    for i in range(len(NODE_NAMES))]
     endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-    procs = {"router": subprocess.Popen(_cli("router", "--listen", endpoint),
-                                        stdout=subprocess.PIPE, text=True)}
-    assert "listening" in procs["router"].stdout.readline()
+    router = subprocess.Popen(_cli("router", "--listen", endpoint), stdout=subprocess.PIPE,
+                              text=True)
+    assert "listening" in router.stdout.readline()
+    return {"router": router}, [["--connect", endpoint]] * len(NODE_NAMES)
+
+
+def _start_session(tmp_path, duration: float, out, backend: str = "sim", peers: bool = False):
+    procs, zargs = _zenoh_args(peers)
     session = "session.toml" if backend == "sim" else "session_can.toml"
-    common = ["--connect", endpoint, "--duration", duration, "--backend", backend,
+    common = ["--duration", duration, "--backend", backend,
               "--rig", REPO / "examples/rig.toml", "--session", REPO / "examples" / session]
     if backend == "sim":
         common += ["--plant-rate", 1000]
-    for name in NODE_NAMES:
+    for name, za in zip(NODE_NAMES, zargs, strict=True):
         # the recorder writes the MCAP, a CAN backend its raw frames beside it
-        extra = ["--out", out] if name in ("recorder", "backend") else []
+        extra = [*za, *(["--out", out] if name in ("recorder", "backend") else [])]
         procs[name] = subprocess.Popen(
             _cli("node", name, REPO / "examples/flyaround.csv", *common, *extra),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -59,11 +69,12 @@ def _finish(procs, timeout=240):
     return sup
 
 
-def test_separate_processes_log_the_same_messages_as_one(tmp_path, make_setup):
+@pytest.mark.parametrize("peers", [False, True], ids=["router", "peers"])
+def test_separate_processes_log_the_same_messages_as_one(tmp_path, make_setup, peers):
     one = run_embedded(make_setup("one.mcap"), progress=False)
     assert one.state == "done"
     out = tmp_path / "many.mcap"
-    sup = _finish(_start_session(tmp_path, 1.5, out))
+    sup = _finish(_start_session(tmp_path, 1.5, out, peers=peers))
     assert "session done" in sup, sup
     assert physics_messages(out) == physics_messages(one.mcap)
 
