@@ -53,7 +53,7 @@ class _ControllerNode(Node):
             self.last_state_ns = monotonic_ns()
         slot = self.parts.setdefault(msg.stamp_ns, {})
         slot[topic] = msg
-        if all(n in slot for n in self.needs):
+        if len(slot) == len(self.needs):              # the topics are exactly ``needs``
             del self.parts[msg.stamp_ns]
             self.sim_ns = msg.stamp_ns
             self.compute(slot)
