@@ -10,6 +10,7 @@
      |    +-- BackendNotAvailableError (also NotImplementedError)
      |    +-- BackendInitError
      |    +-- BackendOperationError
+     +-- BusError             the Zenoh bus could not be brought up (links to endpoints)
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
       +-- NotArmedError    hardware was asked to move without --arm and the rig name
 
@@ -73,6 +74,10 @@ class BackendInitError(BackendError):
 
 class BackendOperationError(BackendError):
     """A running backend failed."""
+
+
+class BusError(RpoemuError):
+    """The Zenoh bus could not be brought up (a session could not link to its endpoints)."""
 
 
 class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)

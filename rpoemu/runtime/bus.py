@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import queue
 import socket
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
 
-from rpoemu.errors import ConfigError
+from rpoemu.errors import BusError, ConfigError
 from rpoemu.runtime.codec import Decoder, encode
 from rpoemu.runtime.messages import Message
 
@@ -53,6 +54,28 @@ def node_config(zenoh_file: str | None, listen: list[str], connect: list[str]) -
     if listen:
         return zenoh_config("peer", listen=listen, connect=connect)
     return zenoh_config("client", connect=connect)
+
+
+def connect_endpoints(config: zenoh.Config) -> list[str]:
+    return json.loads(config.get_json("connect/endpoints"))
+
+
+def wait_for_links(session: zenoh.Session, endpoints: list[str], timeout_s: float = 30.0
+                   ) -> None:
+    """Block until the session links to as many peers or routers as it connects to.
+
+    Peers with gossip off do not route for each other: a message reaches a peer only over a
+    direct link. A node process that declared its token before all its links were up could
+    be armed (the supervisor sees the token over its own link) while, say, the backend's
+    link to a controller was still in Zenoh's connect retry: the first state was lost and
+    the session faulted at t = 0 (4 of 6 trials of six processes as peers, before this)."""
+    deadline = time.monotonic() + timeout_s
+    while len(session.info.peers_zid()) + len(session.info.routers_zid()) < len(endpoints):
+        if time.monotonic() > deadline:
+            raise BusError(f"no link to every endpoint of {endpoints} after {timeout_s:g} s "
+                           f"(linked: {len(session.info.peers_zid())} peers, "
+                           f"{len(session.info.routers_zid())} routers)")
+        time.sleep(0.01)
 
 
 def free_ports(count: int) -> list[int]:
@@ -114,8 +137,21 @@ class Bus:
         self._declared: list = []
 
     @classmethod
-    def open(cls, config: zenoh.Config, inline: bool = False) -> Bus:
-        return cls(zenoh.open(config), inline=inline)
+    def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0
+             ) -> Bus:
+        """Open a session and wait for its links (``wait_for_links``)."""
+        endpoints = connect_endpoints(config)
+        try:
+            session = zenoh.open(config)
+        except zenoh.ZError as err:        # a client finds no router: at once, not on retry
+            raise BusError(f"cannot open a Zenoh session to {endpoints}: {err}") from err
+        bus = cls(session, inline=inline)
+        try:
+            wait_for_links(session, endpoints, link_timeout_s)
+        except BusError:
+            bus.close()
+            raise
+        return bus
 
     def publisher(self, key: str) -> Publisher:
         pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,

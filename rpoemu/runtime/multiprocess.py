@@ -41,7 +41,7 @@ def run_node(args) -> int:
     setup, report = build_setup(args)
     if not report.feasible:
         return 1
-    bus = Bus.open(cfg)
+    bus = Bus.open(cfg)                  # linked to all its endpoints before its token is up
     node = node_class(args.name)(setup, bus)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

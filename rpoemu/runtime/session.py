@@ -38,7 +38,15 @@ def open_buses(layout: str) -> tuple[list[Bus], list]:
         s = zenoh.open(zenoh_config("peer"))
         return [Bus(s, owns_session=False, inline=True) for _ in NODE_NAMES], [s]
     if layout == "mesh":
-        return [Bus.open(c) for c in mesh_configs(len(NODE_NAMES))], []
+        buses: list[Bus] = []
+        try:
+            for cfg in mesh_configs(len(NODE_NAMES)):
+                buses.append(Bus.open(cfg))
+        except BaseException:
+            for b in reversed(buses):
+                b.close()
+            raise
+        return buses, []
     raise ValueError(f"bus layout {layout!r}: expected one of {BUS_LAYOUTS}")
 
 

@@ -10,7 +10,8 @@ import pytest
 import zenoh
 
 from rpoemu.cli import main
-from rpoemu.runtime.bus import Bus, load_zenoh_config, zenoh_config
+from rpoemu.errors import BusError
+from rpoemu.runtime.bus import Bus, free_ports, load_zenoh_config, zenoh_config
 from rpoemu.runtime.messages import WheelCommand
 from tests.runtime.conftest import REPO
 
@@ -85,3 +86,22 @@ def test_a_config_that_scouts_by_multicast_is_refused(tmp_path, capsys, command)
     assert main([*args, "--zenoh-config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "`scouting/multicast/enabled` must be false" in err
+
+
+def test_a_client_without_its_router_fails_at_once_naming_the_endpoint():
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    with pytest.raises(BusError, match=ep):
+        Bus.open(zenoh_config("client", connect=[ep]))
+
+
+def test_a_peer_waits_for_its_links_and_gives_up_naming_them():
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    with pytest.raises(BusError, match=f"no link to every endpoint of .*{ep}"):
+        Bus.open(zenoh_config("peer", connect=[ep]), link_timeout_s=0.5)
+    first = Bus.open(zenoh_config("peer", listen=[ep]))
+    try:
+        second = Bus.open(zenoh_config("peer", connect=[ep]), link_timeout_s=10.0)
+        assert second.session.info.peers_zid() == [first.session.info.zid()]
+        second.close()
+    finally:
+        first.close()

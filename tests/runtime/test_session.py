@@ -195,3 +195,34 @@ def test_a_dead_node_faults_the_session(make_setup):
     assert r.reason.startswith("stewart_controller") or \
         "node stewart_controller lost" in r.reason, r.reason
     assert any(s == "rpoemu.EStop" for _, s, _, _, _ in read_log(r.mcap))
+
+
+def test_a_backend_that_wakes_late_still_takes_the_commands_already_in(make_setup):
+    """Past its deadline (the loop itself overran), the backend takes what its inbox holds;
+    only a command that has not arrived is a deadline miss."""
+    import zenoh
+
+    from rpoemu.runtime.bus import Bus, zenoh_config
+    from rpoemu.runtime.clock import monotonic_ns
+    from rpoemu.runtime.messages import LegCommand, WheelCommand
+    from rpoemu.runtime.nodes.backend import BackendNode
+
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False, inline=True)
+    node = BackendNode(make_setup(), bus)
+    try:
+        stamp, past = 5_000_000, monotonic_ns() - 10_000_000
+        node.inbox.put(("wheel", WheelCommand(stamp_ns=stamp, seq=0, mode="voltage",
+                                              values=[1.0] * 6)))
+        node.inbox.put(("leg", LegCommand(stamp_ns=stamp, seq=0, mode="current",
+                                          values=[0.5] * 6)))
+        w, leg, estop = node._collect(stamp, past, {})
+        assert (w.values, leg.values, estop) == ([1.0] * 6, [0.5] * 6, None)
+        node.inbox.put(("wheel", WheelCommand(stamp_ns=stamp + 1, seq=1, mode="voltage",
+                                              values=[2.0] * 6)))
+        w, leg, _ = node._collect(stamp + 1, past, {})       # the leg command never came
+        assert w.values == [2.0] * 6 and leg is None
+    finally:
+        node.backend.close()
+        bus.close()
+        session.close()
