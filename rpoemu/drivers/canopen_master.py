@@ -1,5 +1,6 @@
 """CANopen master for one bus: boot, configuration (mode, PDO mapping over SDO), CiA 402 state
-changes, heartbeat consumer, EMCY and bus-error watch, and a lockstep cyclic exchange.
+changes, heartbeat consumer, EMCY and bus-error watch, and a lockstep cyclic exchange; its own
+heartbeat beats only while that exchange is alive (master_heartbeat.py).
 
 Configuration uses canopen (SDO, NMT, EMCY); the cyclic path packs and unpacks PDO frames with
 precompiled structs on python-can directly, because canopen's per-variable PDO path costs
@@ -19,6 +20,7 @@ import canopen
 from canopen.sdo.exceptions import SdoError
 
 from rpoemu.drivers.cia402 import CONTROLWORD, state_of
+from rpoemu.drivers.master_heartbeat import MasterHeartbeat
 from rpoemu.drivers.pdo_layout import Entry, Layout
 from rpoemu.errors import BackendInitError, BackendOperationError
 
@@ -94,7 +96,7 @@ class CanopenMaster:
         self._got = threading.Condition()
         self._rx = {0x180 + n: (n, self.specs[n].layout.tpdo_struct) for n in self.node_ids}
         self._tx = {n: (0x200 + n, self.specs[n].layout.rpdo_struct) for n in self.node_ids}
-        self._heartbeat_task = None
+        self._heartbeat: MasterHeartbeat | None = None
         self._closed = False
         self.network.notifier.add_listener(_BusWatch(self.faults))
         try:
@@ -151,8 +153,9 @@ class CanopenMaster:
         not boot), its heartbeat (0x1017), its watch on ours (0x1016, reaction 0x6007: quick
         stop), and its CiA 402 state read back: anything left enabled is switched off."""
         self.network.nmt.state = "PRE-OPERATIONAL"
-        self._heartbeat_task = self.network.send_periodic(0x700 + MASTER_ID, bytes([0x05]),
-                                                          self.heartbeat_ms * 1e-3)
+        self._heartbeat = MasterHeartbeat(self.network.bus, 0x700 + MASTER_ID,
+                                          self.heartbeat_ms * 1e-3)
+        self._heartbeat.start()
         for nid in self.node_ids:
             try:
                 dtype = self.sdo(nid, 0x1000)
@@ -252,6 +255,8 @@ class CanopenMaster:
 
     def quick_stop_all(self) -> list[str]:
         """Quick stop through every drive's controlword; failures are returned, not raised."""
+        if self._heartbeat is not None:
+            self._heartbeat.disarm()               # an orderly stop: the loop may rest now
         failed = []
         for nid in self.node_ids:
             try:
@@ -265,6 +270,8 @@ class CanopenMaster:
     def send(self, targets: dict[int, tuple]) -> None:
         """:raises CanBusError: when the interface refuses a frame"""
         self.check_health()
+        if self._heartbeat is not None:
+            self._heartbeat.cycle()                # the loop is alive: keep the drives on
         with self._got:
             self._feedback.clear()
         bus = self.network.bus
@@ -323,9 +330,9 @@ class CanopenMaster:
 
     def stop_heartbeat(self) -> None:
         """Stop producing the master heartbeat (the drives' 0x1016 watch then trips)."""
-        if self._heartbeat_task is not None:
-            self._heartbeat_task.stop()
-            self._heartbeat_task = None
+        if self._heartbeat is not None:
+            self._heartbeat.stop()
+            self._heartbeat = None
 
     def close(self) -> None:
         if not self._closed:

@@ -19,6 +19,8 @@ from rpoemu.runtime.signals import (
 WHEEL_MODES = {WheelMode.VOLTAGE: "voltage", WheelMode.VELOCITY: "velocity",
                WheelMode.DISABLED: "disabled"}
 LEG_MODES = {LegMode.CURRENT: "current", LegMode.LOCKED: "locked"}
+_WHEEL_MODE_OF = {v: k for k, v in WHEEL_MODES.items()}
+_LEG_MODE_OF = {v: k for k, v in LEG_MODES.items()}
 
 
 def _l(a) -> list[float]:
@@ -64,10 +66,8 @@ def leg_cmd_msg(stamp_ns: int, seq: int, c: LegCommand) -> m.LegCommand:
 
 
 def wheel_command(c: m.WheelCommand) -> WheelCommand:
-    mode = {v: k for k, v in WHEEL_MODES.items()}[c.mode]
-    return WheelCommand(mode, np.array(c.values))
+    return WheelCommand(_WHEEL_MODE_OF[c.mode], np.array(c.values))
 
 
 def leg_command(c: m.LegCommand) -> LegCommand:
-    mode = {v: k for k, v in LEG_MODES.items()}[c.mode]
-    return LegCommand(mode, np.array(c.values))
+    return LegCommand(_LEG_MODE_OF[c.mode], np.array(c.values))

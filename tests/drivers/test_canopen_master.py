@@ -228,3 +228,39 @@ def test_an_emcy_error_reset_is_not_a_fault(enabled):
     drives[1].node.emcy.send(0x0000, 0x00)               # "no error" after a reset
     time.sleep(0.05)
     master.cycle(_zero())
+
+
+def _emcy_codes(raw: can.BusABC, seconds: float) -> set[tuple[int, bytes]]:
+    end, seen = time.monotonic() + seconds, set()
+    while (left := end - time.monotonic()) > 0:
+        m = raw.recv(left)
+        if m is not None and 0x081 <= m.arbitration_id <= 0x0FF:
+            seen.add((m.arbitration_id, bytes(m.data[:2])))
+    return seen
+
+
+def test_a_master_whose_cycle_loop_hangs_falls_silent_and_the_drives_stop(enabled):
+    """The heartbeat is a dead man's switch on the loop, not a timer: cycling keeps the drives
+    on; a loop that stops calling send() (hung) stops the heartbeat, the drives quick-stop."""
+    master, drives = enabled
+    with can.Bus(interface="virtual", channel=master.name) as raw:
+        for _ in range(40):                          # 0.8 s of cycles: past the stall limit
+            master.cycle(_zero())
+            time.sleep(0.02)
+        assert _emcy_codes(raw, 0.0) == set()
+        assert all(d.state == "OPERATION ENABLED" for d in drives.values())
+        t_hang = time.monotonic()
+        seen = _emcy_codes(raw, 1.2)                 # the loop hangs: no more send()
+    assert master._heartbeat.silent_since - t_hang == pytest.approx(0.5, abs=0.15)
+    assert seen == {(0x80 + n, (0x8130).to_bytes(2, "little")) for n in (1, 2, 3)}
+    assert all(d.state == "QUICK STOP ACTIVE" for d in drives.values())
+
+
+def test_an_orderly_quick_stop_keeps_the_heartbeat_on(enabled):
+    master, drives = enabled
+    master.cycle(_zero())
+    with can.Bus(interface="virtual", channel=master.name) as raw:
+        assert master.quick_stop_all() == []
+        seen = _emcy_codes(raw, 1.2)                 # no cycles now, on purpose
+    assert seen == set() and master._heartbeat.silent_since is None
+    assert all(d.state == "QUICK STOP ACTIVE" for d in drives.values())
