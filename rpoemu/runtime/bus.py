@@ -56,25 +56,35 @@ def node_config(zenoh_file: str | None, listen: list[str], connect: list[str]) -
     return zenoh_config("client", connect=connect)
 
 
-def connect_endpoints(config: zenoh.Config) -> list[str]:
-    return json.loads(config.get_json("connect/endpoints"))
+def _endpoints(config: zenoh.Config, which: str) -> list[str]:
+    return json.loads(config.get_json(f"{which}/endpoints"))
 
 
-def wait_for_links(session: zenoh.Session, endpoints: list[str], timeout_s: float = 30.0
-                   ) -> None:
-    """Block until the session links to as many peers or routers as it connects to.
+def _port(locator: str) -> str:
+    return locator.split("#")[0].rsplit(":", 1)[-1]
+
+
+def outgoing_links(session: zenoh.Session, listen: list[str]) -> int:
+    """Links this session opened itself: the others arrive on one of its listen ports."""
+    ours = {_port(e) for e in listen}
+    return sum(_port(str(link.src)) not in ours for link in session.info.links())
+
+
+def wait_for_links(session: zenoh.Session, connect: list[str], listen: list[str],
+                   timeout_s: float = 30.0) -> None:
+    """Block until the session has opened a link to every endpoint it connects to.
 
     Peers with gossip off do not route for each other: a message reaches a peer only over a
     direct link. A node process that declared its token before all its links were up could
     be armed (the supervisor sees the token over its own link) while, say, the backend's
     link to a controller was still in Zenoh's connect retry: the first state was lost and
-    the session faulted at t = 0 (4 of 6 trials of six processes as peers, before this)."""
+    the session faulted at t = 0 (4 of 6 trials of six processes as peers, before this).
+    Links that later nodes opened to this one do not count."""
     deadline = time.monotonic() + timeout_s
-    while len(session.info.peers_zid()) + len(session.info.routers_zid()) < len(endpoints):
+    while (n := outgoing_links(session, listen)) < len(connect):
         if time.monotonic() > deadline:
-            raise BusError(f"no link to every endpoint of {endpoints} after {timeout_s:g} s "
-                           f"(linked: {len(session.info.peers_zid())} peers, "
-                           f"{len(session.info.routers_zid())} routers)")
+            raise BusError(f"no link to every endpoint of {connect} after {timeout_s:g} s "
+                           f"({n} of {len(connect)} linked)")
         time.sleep(0.01)
 
 
@@ -140,14 +150,14 @@ class Bus:
     def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0
              ) -> Bus:
         """Open a session and wait for its links (``wait_for_links``)."""
-        endpoints = connect_endpoints(config)
+        connect, listen = _endpoints(config, "connect"), _endpoints(config, "listen")
         try:
             session = zenoh.open(config)
         except zenoh.ZError as err:        # a client finds no router: at once, not on retry
-            raise BusError(f"cannot open a Zenoh session to {endpoints}: {err}") from err
+            raise BusError(f"cannot open a Zenoh session to {connect}: {err}") from err
         bus = cls(session, inline=inline)
         try:
-            wait_for_links(session, endpoints, link_timeout_s)
+            wait_for_links(session, connect, listen, link_timeout_s)
         except BusError:
             bus.close()
             raise

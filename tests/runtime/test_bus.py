@@ -11,7 +11,13 @@ import zenoh
 
 from rpoemu.cli import main
 from rpoemu.errors import BusError
-from rpoemu.runtime.bus import Bus, free_ports, load_zenoh_config, zenoh_config
+from rpoemu.runtime.bus import (
+    Bus,
+    free_ports,
+    load_zenoh_config,
+    outgoing_links,
+    zenoh_config,
+)
 from rpoemu.runtime.messages import WheelCommand
 from tests.runtime.conftest import REPO
 
@@ -102,6 +108,9 @@ def test_a_peer_waits_for_its_links_and_gives_up_naming_them():
     try:
         second = Bus.open(zenoh_config("peer", connect=[ep]), link_timeout_s=10.0)
         assert second.session.info.peers_zid() == [first.session.info.zid()]
+        # the listener's one link came in: it does not count towards its own connects
+        assert outgoing_links(second.session, []) == 1
+        assert outgoing_links(first.session, [ep]) == 0
         second.close()
     finally:
         first.close()

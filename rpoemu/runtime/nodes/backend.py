@@ -3,9 +3,9 @@
 Lockstep: publish the state of period k, wait for both commands stamped k (at most
 ``lockstep_timeout_s``), step. Realtime: the same, paced by the wall clock; a command that is
 not in by the end of its period is a deadline miss; the loop itself waking more than one
-period late is an overrun. Watchdog: commands missing for
-``watchdog_periods`` periods in a row -> zero wheel torque and legs held, reported. An e-stop
--> the backend's safe command within one period, ``stop_duration_s`` of braking, then end.
+period late is an overrun. Watchdog: commands missing for ``watchdog_periods`` periods in a
+row -> zero wheel torque and legs held, reported. An e-stop -> the backend's safe command
+within one period, ``stop_duration_s`` of braking, then end.
 """
 
 from __future__ import annotations
