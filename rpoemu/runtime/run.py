@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -123,12 +124,12 @@ def confirm_arming(args, rig: RigConfig, ask=input) -> bool:
     return True
 
 
-def can_budget_ok(setup) -> bool:
-    """The bus budget at the session's control rate (= the SYNC rate); prints each bus."""
+def can_budget_ok(setup, say=print) -> bool:
+    """The bus budget at the session's control rate (= the SYNC rate); says each bus."""
     cfg = setup.rig.can
     ok = True
     for b in budgets(cfg, setup.session.split.control_rate_Hz):
-        print(f"preflight: {b.explain()}")
+        say(f"preflight: {b.explain()}")
         ok &= b.fits
     return ok
 
@@ -141,7 +142,9 @@ def run_main(args) -> int:
     backend_class(args.backend)
     args.armed = confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
-    if args.backend == "can" and not can_budget_ok(setup):
+    # with --json, stdout carries the one JSON object only
+    say = (lambda text: print(text, file=sys.stderr)) if args.json else print
+    if args.backend == "can" and not can_budget_ok(setup, say):
         print("preflight: the CAN bus budget does not fit; nothing moved")
         return EXIT_CHECK_FAILED
     if not report.feasible:

@@ -4,6 +4,7 @@ from the candump log, and under every injected fault."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -236,3 +237,11 @@ def test_session_and_can_rates_must_agree(tmp_path):
     assert "session.toml" in r.stderr and "`split.control_rate_Hz`" in r.stderr
     assert "can.rate_Hz is 500 Hz" in r.stderr
 
+
+
+def test_json_output_is_one_object_with_the_bus_budget_on_stderr(tmp_path, capsys):
+    code, out = _run(tmp_path, "json", "--backend", "can", "--json", duration=0.1)
+    cap = capsys.readouterr()
+    summary = json.loads(cap.out)                         # nothing but the object
+    assert code == 0 and summary["state"] == "done" and summary["mcap"] == str(out)
+    assert cap.err.count("preflight: CAN bus") == 2 and "fits" in cap.err
