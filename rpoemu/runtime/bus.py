@@ -11,13 +11,13 @@ from __future__ import annotations
 import json
 import queue
 import socket
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
 
 from rpoemu.errors import BusError, ConfigError
+from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.codec import Decoder, encode
 from rpoemu.runtime.messages import Message
 
@@ -80,12 +80,12 @@ def wait_for_links(session: zenoh.Session, connect: list[str], listen: list[str]
     link to a controller was still in Zenoh's connect retry: the first state was lost and
     the session faulted at t = 0 (4 of 6 trials of six processes as peers, before this).
     Links that later nodes opened to this one do not count."""
-    deadline = time.monotonic() + timeout_s
+    deadline = monotonic_ns() + round(timeout_s * 1e9)
     while (n := outgoing_links(session, listen)) < len(connect):
-        if time.monotonic() > deadline:
+        if monotonic_ns() > deadline:
             raise BusError(f"no link to every endpoint of {connect} after {timeout_s:g} s "
                            f"({n} of {len(connect)} linked)")
-        time.sleep(0.01)
+        sleep_s(0.01)
 
 
 def free_ports(count: int) -> list[int]:
