@@ -112,15 +112,20 @@ def mesh_configs(count: int) -> list[zenoh.Config]:
 class Publisher:
     """A declared Zenoh publisher for one message type; stamps ``seq`` itself."""
 
-    def __init__(self, pub) -> None:
+    def __init__(self, pub, key: str) -> None:
         self._pub = pub
+        self.key = key
         self.seq = 0
 
     def put(self, build: Callable[[int], Message]) -> bytes:
-        """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned."""
+        """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned.
+        :raises BusError: when the publisher or its session is gone"""
         data = encode(build(self.seq))
         self.seq += 1
-        self._pub.put(data)
+        try:
+            self._pub.put(data)
+        except zenoh.ZError as err:
+            raise BusError(f"put on {self.key}: {err}") from err
         return data
 
 
@@ -167,7 +172,7 @@ class Bus:
         pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
                                              congestion_control=zenoh.CongestionControl.BLOCK)
         self._declared.append(pub)
-        return Publisher(pub)
+        return Publisher(pub, key)
 
     def subscribe(self, key: str, t: type[Message], sink: Callable[[Message], None],
                   on_malformed: Callable[[str], None] | None = None) -> Decoder:

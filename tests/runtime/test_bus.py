@@ -114,3 +114,14 @@ def test_a_peer_waits_for_its_links_and_gives_up_naming_them():
         second.close()
     finally:
         first.close()
+
+
+def test_a_put_after_the_bus_closed_is_a_typed_error_naming_the_key():
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False)
+    pub = bus.publisher(KEY_CMD)
+    pub.put(lambda seq: _cmd(1, seq))
+    bus.close()
+    with pytest.raises(BusError, match=f"put on {KEY_CMD}: .*Undeclared"):
+        pub.put(lambda seq: _cmd(2, seq))
+    session.close()

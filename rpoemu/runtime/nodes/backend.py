@@ -62,8 +62,8 @@ class BackendNode(Node):
             if done:
                 self.event("fault" if "FAILED" in done else "drives_stopped", done)
         except Exception as err:  # noqa: BLE001 - fault the session, never the process
-            done = self.backend.emergency_stop()
-            self.event("fault", f"{type(err).__name__}: {err}" + (f" -> {done}" if done else ""))
+            done = self.backend.emergency_stop()      # the motors first, then the report
+            self.fault(err, f" -> {done}" if done else "")
         finally:
             self.backend.close()
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import queue
 import threading
 
+from rpoemu.errors import BusError
 from rpoemu.runtime.bus import Bus
 from rpoemu.runtime.clock import monotonic_ns, wall_ns
 from rpoemu.runtime.messages import Heartbeat, Message, SessionEvent, SessionStatus
@@ -67,7 +68,7 @@ class Node:
                     try:
                         self.handle(topic, msg)
                     except Exception as err:  # noqa: BLE001 - fault, never crash the bus
-                        self.event("fault", f"{type(err).__name__}: {err}")
+                        self.fault(err)
             return handle_now
         return lambda msg: self.inbox.put((topic, msg))
 
@@ -113,7 +114,17 @@ class Node:
                     self.tick()
                 self._beat()
         except Exception as err:  # noqa: BLE001 - a node faults the session, never the process
-            self.event("fault", f"{type(err).__name__}: {err}")
+            self.fault(err)
+
+    def fault(self, err: Exception, detail: str = "") -> None:
+        """Report a fault; a node whose bus is gone has no one to tell (its lost liveliness
+        token faults the session), and one being stopped has nothing to add."""
+        if isinstance(err, BusError) and self.stop_flag.is_set():
+            return
+        try:
+            self.event("fault", f"{type(err).__name__}: {err}{detail}")
+        except BusError:
+            pass
 
     def stop(self) -> None:
         self.stop_flag.set()
