@@ -226,3 +226,28 @@ def test_a_backend_that_wakes_late_still_takes_the_commands_already_in(make_setu
         node.backend.close()
         bus.close()
         session.close()
+
+
+def test_the_reference_node_keeps_the_plan_as_arrays_not_per_sample_objects(make_setup):
+    """An hour at 1 kHz as Python lists would be ~5.7 GB, and every full garbage collection
+    over them a 1.7 s stall of a realtime session: only the window being published is lists."""
+    import gc
+
+    import zenoh
+
+    from rpoemu.runtime.bus import Bus, zenoh_config
+    from rpoemu.runtime.nodes.reference import ReferenceNode
+
+    setup = make_setup(duration=20.0)                    # 20 001 periods
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False, inline=True)
+    try:
+        gc.collect()
+        before = len(gc.get_objects())
+        node = ReferenceNode(setup, bus)
+        gc.collect()
+        assert len(gc.get_objects()) - before < 2_000       # lists per sample: 120 000
+        assert node.k == 0 and setup.steps == 20_000
+    finally:
+        bus.close()
+        session.close()

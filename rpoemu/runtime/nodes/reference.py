@@ -23,9 +23,8 @@ class ReferenceNode(Node):
         self.bus.subscribe(self.keys.heartbeat("backend"), Heartbeat, self.inbox_sink("beat"),
                            self._on_malformed)
         b = self.setup.plan.base
-        self.base = (b.pos.tolist(), b.vel.tolist(), b.acc.tolist())
-        q, qd, qdd = self.setup.plate_reference()
-        self.plate = (q.tolist(), qd.tolist(), qdd.tolist())
+        self.base = (b.pos, b.vel, b.acc)
+        self.plate = self.setup.plate_reference()
         self.k = 0
         self.seen = -1
         self.ahead = AHEAD_LOCKSTEP if self.setup.lockstep else AHEAD_REALTIME
@@ -45,13 +44,20 @@ class ReferenceNode(Node):
             if self.started_ns is None:
                 self.started_ns = monotonic_ns()
             self.seen = (monotonic_ns() - self.started_ns) // period
-        while self.k <= self.setup.steps and self.k <= self.seen + self.ahead:
-            k, t = self.k, self.k * period
+        end = min(self.setup.steps, self.seen + self.ahead) + 1
+        if end <= self.k:
+            return
+        # only this window becomes Python lists: the whole plan as lists would be ~5.7 GB
+        # for an hour at 1 kHz, and each full GC pass over it 1.7 s (docs/benchmarks.md)
+        base = [a[self.k:end].tolist() for a in self.base]
+        plate = [a[self.k:end].tolist() for a in self.plate]
+        for i, k in enumerate(range(self.k, end)):
+            t = k * period
             self.sim_ns = t
-            self.base_pub.put(lambda seq, k=k, t=t: BaseReference(
-                stamp_ns=t, seq=seq, pose_m_rad=self.base[0][k],
-                velocity_m_s_rad_s=self.base[1][k], acceleration_m_s2_rad_s2=self.base[2][k]))
-            self.plate_pub.put(lambda seq, k=k, t=t: PlatformReference(
-                stamp_ns=t, seq=seq, pose_m_rad=self.plate[0][k],
-                velocity_m_s_rad_s=self.plate[1][k], acceleration_m_s2_rad_s2=self.plate[2][k]))
-            self.k += 1
+            self.base_pub.put(lambda seq, i=i, t=t: BaseReference(
+                stamp_ns=t, seq=seq, pose_m_rad=base[0][i], velocity_m_s_rad_s=base[1][i],
+                acceleration_m_s2_rad_s2=base[2][i]))
+            self.plate_pub.put(lambda seq, i=i, t=t: PlatformReference(
+                stamp_ns=t, seq=seq, pose_m_rad=plate[0][i], velocity_m_s_rad_s=plate[1][i],
+                acceleration_m_s2_rad_s2=plate[2][i]))
+            self.k = k + 1
