@@ -16,8 +16,10 @@ def summarize(path: str | Path) -> dict:
     refs = {"base": {}, "plate": {}}
     states = {"base": {}, "plate": {}}
     counts: Counter = Counter()
-    events, stats, malformed = [], {}, 0
-    for topic, schema, _, _, msg in read_log(path):
+    timed_events, malformed = [], 0
+    # file order: sorting every message by log time was half of the time here; only the
+    # events need an order, and a stable sort by log time gives them the same one
+    for topic, schema, log_time, _, msg in read_log(path, log_time_order=False):
         counts[schema or topic] += 1
         if msg is None:
             malformed += 1
@@ -32,9 +34,11 @@ def summarize(path: str | Path) -> dict:
         elif name == "PlatformState":
             states["plate"][msg.stamp_ns] = msg.pose_m_rad
         elif name == "SessionEvent":
-            events.append({"node": msg.node, "kind": msg.kind, "text": msg.text})
-            if msg.kind in ("finished", "stopped"):
-                stats = json.loads(msg.text)
+            timed_events.append((log_time, msg))
+    timed_events.sort(key=lambda e: e[0])
+    events = [{"node": m.node, "kind": m.kind, "text": m.text} for _, m in timed_events]
+    ends = [m.text for _, m in timed_events if m.kind in ("finished", "stopped")]
+    stats = json.loads(ends[-1]) if ends else {}
     out = {"messages": sum(counts.values()), "messages_by_type": dict(counts),
            "malformed": malformed, "events": events, **stats}
     for part, (pos, ang) in (("base", (slice(0, 2), 2)), ("stewart", (slice(0, 3), 5))):

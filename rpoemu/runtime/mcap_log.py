@@ -68,13 +68,15 @@ class LogWriter:
         self._f.close()
 
 
-def read_log(path: str | Path) -> Iterator[tuple[str, str, int, bytes, Message]]:
+def read_log(path: str | Path, log_time_order: bool = True
+             ) -> Iterator[tuple[str, str, int, bytes, Message]]:
     """(topic, schema name, log_time, bytes, decoded message) for every message, in log-time
-    order, CRCs validated, each decoded by the type its schema names."""
+    order (or, faster, in file order), CRCs validated, each decoded by the type its schema
+    names."""
     decoders = {schema_name(t): Decoder(t) for t in MESSAGE_TYPES.values()}
     with Path(path).open("rb") as f:
         reader = make_reader(f, validate_crcs=True)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
+        for schema, channel, message in reader.iter_messages(log_time_order=log_time_order):
             dec = decoders.get(schema.name) if schema is not None else None
             msg = dec(message.data) if dec is not None else None
             yield channel.topic, schema.name if schema else "", message.log_time, \

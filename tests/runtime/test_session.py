@@ -94,7 +94,12 @@ def _run_with(setup, replace: dict, during=None):
 
 
 def _events(path):
-    return [(e["node"], e["kind"]) for e in summarize(path)["events"]]
+    """The summary's events (read in file order, then sorted): in log-time order, exactly as
+    the ordered reader gives them."""
+    got = [(e["node"], e["kind"]) for e in summarize(path)["events"]]
+    assert got == [(m.node, m.kind) for _, s, _, _, m in read_log(path)
+                   if s == "rpoemu.SessionEvent"]
+    return got
 
 
 def test_backend_without_commands_holds_zero_torque_and_reports(make_setup):
