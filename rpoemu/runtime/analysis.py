@@ -3,18 +3,48 @@
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
 from pathlib import Path
-
-import numpy as np
 
 from rpoemu.runtime.mcap_log import read_log
 
 
+class _Tracking:
+    """Position and heading error of states against references at equal stamps, summed as
+    the pairs complete. In file order the reference runs ahead of the states, so only a
+    window of either waits here: memory stays bounded however long the session was."""
+
+    def __init__(self, n_pos: int, i_ang: int) -> None:
+        self.n_pos, self.i_ang = n_pos, i_ang
+        self.waiting: tuple[dict, dict] = ({}, {})          # references, states
+        self.samples, self.sum_sq, self.max_e, self.max_a = 0, 0.0, 0.0, 0.0
+
+    def add(self, is_state: bool, stamp_ns: int, pose: list[float]) -> None:
+        other = self.waiting[not is_state].pop(stamp_ns, None)
+        if other is None:
+            self.waiting[is_state][stamp_ns] = pose
+            return
+        ref, state = (other, pose) if is_state else (pose, other)
+        e = math.sqrt(sum((ref[i] - state[i]) ** 2 for i in range(self.n_pos)))
+        a = abs(math.remainder(ref[self.i_ang] - state[self.i_ang], math.tau))
+        self.samples += 1
+        self.sum_sq += e * e
+        self.max_e, self.max_a = max(self.max_e, e), max(self.max_a, a)
+
+    def report(self, part: str) -> dict:
+        if not self.samples:
+            return {}
+        return {f"{part}_pos_err_rms_m": math.sqrt(self.sum_sq / self.samples),
+                f"{part}_pos_err_max_m": self.max_e, f"{part}_yaw_err_max_rad": self.max_a,
+                f"{part}_samples": self.samples}
+
+
 def summarize(path: str | Path) -> dict:
     """Tracking errors (state against reference at equal stamps), counts and events."""
-    refs = {"base": {}, "plate": {}}
-    states = {"base": {}, "plate": {}}
+    base, plate = _Tracking(2, 2), _Tracking(3, 5)
+    tracks = {"BaseReference": (base, False), "BaseState": (base, True),
+              "PlatformReference": (plate, False), "PlatformState": (plate, True)}
     counts: Counter = Counter()
     timed_events, malformed = [], 0
     # file order: sorting every message by log time was half of the time here; only the
@@ -25,33 +55,15 @@ def summarize(path: str | Path) -> dict:
             malformed += 1
             continue
         name = schema.removeprefix("rpoemu.")
-        if name == "BaseReference":
-            refs["base"][msg.stamp_ns] = msg.pose_m_rad
-        elif name == "PlatformReference":
-            refs["plate"][msg.stamp_ns] = msg.pose_m_rad
-        elif name == "BaseState":
-            states["base"][msg.stamp_ns] = msg.pose_m_rad
-        elif name == "PlatformState":
-            states["plate"][msg.stamp_ns] = msg.pose_m_rad
+        if name in tracks:
+            track, is_state = tracks[name]
+            track.add(is_state, msg.stamp_ns, msg.pose_m_rad)
         elif name == "SessionEvent":
             timed_events.append((log_time, msg))
     timed_events.sort(key=lambda e: e[0])
     events = [{"node": m.node, "kind": m.kind, "text": m.text} for _, m in timed_events]
     ends = [m.text for _, m in timed_events if m.kind in ("finished", "stopped")]
     stats = json.loads(ends[-1]) if ends else {}
-    out = {"messages": sum(counts.values()), "messages_by_type": dict(counts),
-           "malformed": malformed, "events": events, **stats}
-    for part, (pos, ang) in (("base", (slice(0, 2), 2)), ("stewart", (slice(0, 3), 5))):
-        key = "base" if part == "base" else "plate"
-        stamps = sorted(set(refs[key]) & set(states[key]))
-        if not stamps:
-            continue
-        r = np.array([refs[key][s] for s in stamps])
-        x = np.array([states[key][s] for s in stamps])
-        e = np.linalg.norm(r[:, pos] - x[:, pos], axis=1)
-        a = np.abs(np.angle(np.exp(1j * (r[:, ang] - x[:, ang]))))
-        out[f"{part}_pos_err_rms_m"] = float(np.sqrt(np.mean(e**2)))
-        out[f"{part}_pos_err_max_m"] = float(e.max())
-        out[f"{part}_yaw_err_max_rad"] = float(a.max())
-        out[f"{part}_samples"] = len(stamps)
-    return out
+    return {"messages": sum(counts.values()), "messages_by_type": dict(counts),
+            "malformed": malformed, "events": events, **stats,
+            **base.report("base"), **plate.report("stewart")}

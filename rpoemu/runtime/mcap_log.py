@@ -71,16 +71,37 @@ class LogWriter:
 def read_log(path: str | Path, log_time_order: bool = True
              ) -> Iterator[tuple[str, str, int, bytes, Message]]:
     """(topic, schema name, log_time, bytes, decoded message) for every message, in log-time
-    order (or, faster, in file order), CRCs validated, each decoded by the type its schema
-    names."""
+    order (or, faster and in bounded memory, in file order), CRCs validated, each decoded by
+    the type its schema names."""
     decoders = {schema_name(t): Decoder(t) for t in MESSAGE_TYPES.values()}
     with Path(path).open("rb") as f:
-        reader = make_reader(f, validate_crcs=True)
-        for schema, channel, message in reader.iter_messages(log_time_order=log_time_order):
+        if log_time_order:
+            messages = make_reader(f, validate_crcs=True).iter_messages(log_time_order=True)
+        else:
+            messages = _in_file_order(f)
+        for schema, channel, message in messages:
             dec = decoders.get(schema.name) if schema is not None else None
             msg = dec(message.data) if dec is not None else None
             yield channel.topic, schema.name if schema else "", message.log_time, \
                 message.data, msg
+
+
+def _in_file_order(f) -> Iterator[tuple]:
+    """(schema, channel, message) chunk by chunk, CRCs validated, one chunk in memory at a
+    time. (mcap's own reader, asked for file order, reads every chunk before it yields the
+    first message: 531 MB for the demo's 74 MB log.)"""
+    from mcap.records import Channel, Schema
+    from mcap.records import Message as McapMessage
+
+    schemas, channels = {}, {}
+    for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
+        if isinstance(rec, McapMessage):
+            channel = channels[rec.channel_id]
+            yield schemas.get(channel.schema_id), channel, rec
+        elif isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
 
 
 def metadata_of(path: str | Path) -> dict[str, str]:

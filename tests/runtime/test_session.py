@@ -31,6 +31,12 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
     assert "[split]" in meta["session_toml"] and meta["rpoemu_version"] and meta["git_commit"]
     for _, schema, _, _, msg in read_log(r.mcap):       # CRC-validated, decoded by schema
         assert msg is not None and schema == f"rpoemu.{type(msg).__name__}"
+    # the file-order reader (the summary's) gives the same messages, decoded the same way
+    ordered = [(t, sc, lt, d, m) for t, sc, lt, d, m in read_log(r.mcap)]
+    in_file = list(read_log(r.mcap, log_time_order=False))
+    assert len(in_file) == len(ordered) > 6 * n
+    assert sorted(in_file, key=lambda x: (x[0], x[2], x[3])) == \
+        sorted(ordered, key=lambda x: (x[0], x[2], x[3]))
 
 
 def test_lockstep_is_deterministic_and_transport_independent(make_setup):
