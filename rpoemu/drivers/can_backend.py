@@ -85,8 +85,11 @@ class CanBackend(Backend):
         self.plant_rate_Hz = plant_rate_Hz
         self.period_s = 1.0 / cfg.rate_Hz
         # how long a cycle may wait for its TPDOs: generous in lockstep (the plant runs inside
-        # the cycle); ten periods in realtime, where the drives hold the last target meanwhile
-        self.tpdo_timeout_s = 0.1 if lockstep else max(10 * self.period_s, 0.05)
+        # the cycle, and the host schedules the virtual drives: 100 ms once ran out on a busy
+        # CI host); ten periods in realtime, where the drives hold the last target meanwhile.
+        # With the 0.2 s lockstep command wait it stays under the master heartbeat's 0.5 s
+        # stall limit (drivers/master_heartbeat.py).
+        self.tpdo_timeout_s = 0.25 if lockstep else max(10 * self.period_s, 0.05)
         self.raw_log_prefix = raw_log_prefix
         units = smartmotor_units(rig.base.motor, cfg.encoder_counts_per_rev)
         g = rig.platform.geometry

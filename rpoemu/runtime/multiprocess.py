@@ -8,6 +8,7 @@ arms the session when all six nodes' liveliness tokens are up and exits with the
 
 from __future__ import annotations
 
+import gc
 import signal
 import threading
 
@@ -43,6 +44,8 @@ def run_node(args) -> int:
         return 1
     bus = Bus.open(cfg)                  # linked to all its endpoints before its token is up
     node = node_class(args.name)(setup, bus)
+    gc.collect()         # then keep what exists out of every collection during the session:
+    gc.freeze()          # a full collection over it stalls the node for 17+ ms
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

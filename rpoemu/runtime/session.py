@@ -9,6 +9,7 @@ The keys, messages and bytes are the same; a test checks the logs are identical.
 
 from __future__ import annotations
 
+import gc
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,6 +62,8 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
         for name in NODE_NAMES[1:]:
             nodes[name].start()
         sup.start()
+        gc.collect()     # then keep what exists out of every collection during the session:
+        gc.freeze()      # a full collection over it stalls every thread for 17+ ms
         if sup.arm_and_run():
             _wait(setup, sup, t0, progress)
         rec = nodes["recorder"]
@@ -68,6 +71,7 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
         while rec.quiet_for_ns() < DRAIN_QUIET_S * 1e9 and monotonic_ns() < deadline:
             sleep_s(0.05)
     finally:
+        gc.unfreeze()
         for name in reversed(NODE_NAMES):
             if name in nodes:
                 nodes[name].stop()
