@@ -17,7 +17,7 @@ from pathlib import Path
 import zenoh
 
 from rpoemu.runtime.analysis import summarize
-from rpoemu.runtime.bus import free_ports, zenoh_config
+from rpoemu.runtime.bus import free_ports, mesh_args, zenoh_config
 from rpoemu.runtime.mcap_log import LogWriter
 from rpoemu.runtime.messages import BaseState
 from rpoemu.runtime.run import build_setup
@@ -46,9 +46,7 @@ def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False) -> floa
     cli = [sys.executable, "-m", "rpoemu.cli"]
     router = None
     if peers:
-        eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(len(NODE_NAMES))]
-        zargs = [["--listen", eps[i], *sum((["--connect", e] for e in eps[:i]), [])]
-                 for i in range(len(NODE_NAMES))]
+        zargs = mesh_args(len(NODE_NAMES))
     else:
         ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
         router = subprocess.Popen([*cli, "router", "--listen", ep], stdout=subprocess.PIPE)

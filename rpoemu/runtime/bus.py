@@ -102,11 +102,23 @@ def free_ports(count: int) -> list[int]:
             s.close()
 
 
+def mesh_endpoints(count: int) -> list[tuple[str, list[str]]]:
+    """A full mesh of ``count`` peers on 127.0.0.1: per peer, where it listens and what it
+    connects to (every peer before it). For sessions in one process or node processes."""
+    eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(count)]
+    return [(eps[i], eps[:i]) for i in range(count)]
+
+
+def mesh_args(count: int) -> list[list[str]]:
+    """``mesh_endpoints`` as ``rpoemu node`` arguments."""
+    return [["--listen", listen, *(a for ep in connect for a in ("--connect", ep))]
+            for listen, connect in mesh_endpoints(count)]
+
+
 def mesh_configs(count: int) -> list[zenoh.Config]:
     """Peer configs for a full mesh of ``count`` sessions on 127.0.0.1."""
-    ports = free_ports(count)
-    eps = [f"tcp/127.0.0.1:{p}" for p in ports]
-    return [zenoh_config("peer", listen=[eps[i]], connect=eps[:i]) for i in range(count)]
+    return [zenoh_config("peer", listen=[listen], connect=connect)
+            for listen, connect in mesh_endpoints(count)]
 
 
 class Publisher:

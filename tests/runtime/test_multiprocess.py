@@ -11,7 +11,7 @@ import time
 import pytest
 from mcap.exceptions import McapError
 
-from rpoemu.runtime.bus import free_ports
+from rpoemu.runtime.bus import free_ports, mesh_args
 from rpoemu.runtime.mcap_log import read_log, recover
 from rpoemu.runtime.session import run_embedded
 from rpoemu.runtime.setup import NODE_NAMES
@@ -25,9 +25,7 @@ def _cli(*args):
 def _zenoh_args(peers: bool):
     """Per node: the router's client (and the router), or a router-less mesh of peers."""
     if peers:
-        eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(len(NODE_NAMES))]
-        return {}, [["--listen", eps[i], *sum((["--connect", e] for e in eps[:i]), [])]
-                    for i in range(len(NODE_NAMES))]
+        return {}, mesh_args(len(NODE_NAMES))
     endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
     router = subprocess.Popen(_cli("router", "--listen", endpoint), stdout=subprocess.PIPE,
                               text=True)
