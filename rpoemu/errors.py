@@ -11,6 +11,7 @@
      |    +-- BackendInitError
      |    +-- BackendOperationError
      +-- BusError             the Zenoh bus could not be brought up (links to endpoints)
+ +-- RecordingError       the MCAP log could not be written (disk full, file gone)
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
       +-- NotArmedError    hardware was asked to move without --arm and the rig name
 
@@ -78,6 +79,10 @@ class BackendOperationError(BackendError):
 
 class BusError(RpoemuError):
     """The Zenoh bus could not be brought up (a session could not link to its endpoints)."""
+
+
+class RecordingError(RpoemuError):
+    """The session's MCAP log could not be written."""
 
 
 class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)

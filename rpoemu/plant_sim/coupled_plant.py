@@ -39,51 +39,89 @@ def leg_forces(mode, command, L, Ld, L_lock, act):
 
 
 @njit(cache=True)
-def _deriv(x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert, motor, fric, bj, tj,
-           pinert, act, g, currents):
+def _state_terms(x, geo, pts, inert, bj, tj, pinert, g):
+    """What the derivative needs that depends on the state alone (not on the commands)."""
     q_b, v, q_m, qd_m = x[:12], x[12:15], x[15:21], x[21:27]
     T = castor_trig(q_b, geo)
     Mv, nv, S, _ = reduced_dynamics_T(T, v, geo, pts, inert)          # Eq. 19
     qd_b = matvec(S, v)
-    Q_t = base_generalized_forces(T, qd_b, volts, currents, enabled, geo, motor, fric)
     Q = np.concatenate((q_m, q_b[:3]))
     Qd = np.concatenate((qd_m, v))
     Mm, hm, JL, L, Ld = platform_terms(Q, Qd, bj, tj, pinert, g)      # Eq. 29
+    return T, Mv, nv, S, qd_b, Mm, hm, JL, L, Ld
+
+
+@njit(cache=True)
+def _deriv_at(terms, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, fric, act,
+              currents):
+    """dx/dt from the state terms and the commands (Eqs. 29-38 via the reduced solve)."""
+    T, Mv, nv, S, qd_b, Mm, hm, JL, L, Ld = terms
+    Q_t = base_generalized_forces(T, qd_b, volts, currents, enabled, geo, motor, fric)
     f = leg_forces(leg_mode, leg_cmd, L, Ld, L_lock, act)
     qdd_m, vdot, Q_d = coupled_solve_reduced(Mm, hm, JL, f, Mv, nv, S, Q_t)
     dx = np.empty(27)
     dx[:12] = qd_b
     dx[12:15] = vdot
-    dx[15:21] = qd_m
+    dx[15:21] = x[21:27]
     dx[21:27] = qdd_m
     return dx, f, Q_d, L, Ld
+
+
+@njit(cache=True)
+def _deriv(x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert, motor, fric, bj, tj,
+           pinert, act, g, currents):
+    return _deriv_at(_state_terms(x, geo, pts, inert, bj, tj, pinert, g), x, volts, enabled,
+                     leg_mode, leg_cmd, L_lock, geo, motor, fric, act, currents)[0]
+
+
+@njit(cache=True)
+def _store(cache, terms):
+    cache[0][:] = terms[0]
+    cache[1][:] = terms[1]
+    cache[2][:] = terms[2]
+    cache[3][:] = terms[3]
+    cache[4][:] = terms[4]
+    cache[5][:] = terms[5]
+    cache[6][:] = terms[6]
+    cache[7][:] = terms[7]
+    cache[8][:] = terms[8]
+    cache[9][:] = terms[9]
 
 
 @njit(cache=True, nogil=True)       # other node threads run while it integrates
 def advance_coupled(x, base_mode, base_cmd, leg_mode, leg_cmd, L_lock, n_sub, h, servo_every,
                     servo_state, geo, pts, inert, motor, fric, pid, bj, tj, pinert, act, g,
-                    volts, currents, effort, out_f, out_Qd, out_L, out_Ld):
-    """Advance the 27-state x in place by n_sub RK4 steps; outputs hold end-of-step values."""
+                    volts, currents, effort, out_f, out_Qd, out_L, out_Ld, cache, cached):
+    """Advance the 27-state x in place by n_sub RK4 steps; outputs hold end-of-step values.
+
+    The state terms at the end of a step (evaluated for its outputs) are kept in ``cache``
+    and are the next step's first stage (first-same-as-last on the state part; only the
+    commands change): 4 state evaluations per RK4 step instead of 5. ``cached[0]`` says the
+    cache holds x's terms; whoever changes x from outside clears it."""
     cur = np.zeros(NU)
     enabled = base_mode != 2
+    terms = cache if cached[0] else _state_terms(x, geo, pts, inert, bj, tj, pinert, g)
     for n in range(n_sub):
         motor_voltages(base_mode, base_cmd, n, servo_every, h, x[:12], x[12:15], servo_state,
                        geo, motor, pid, volts)
-        k1, _, _, _, _ = _deriv(x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                                motor, fric, bj, tj, pinert, act, g, cur)
+        k1 = _deriv_at(terms, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, fric,
+                       act, cur)[0]
         for k in range(NU):
             currents[k] = cur[k]
             effort[k, 0] += abs(cur[k]) * h
             effort[k, 1] += abs(volts[k] * cur[k]) * h
         k2 = _deriv(x + 0.5 * h * k1, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                    motor, fric, bj, tj, pinert, act, g, cur)[0]
+                    motor, fric, bj, tj, pinert, act, g, cur)
         k3 = _deriv(x + 0.5 * h * k2, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                    motor, fric, bj, tj, pinert, act, g, cur)[0]
+                    motor, fric, bj, tj, pinert, act, g, cur)
         k4 = _deriv(x + h * k3, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                    motor, fric, bj, tj, pinert, act, g, cur)[0]
+                    motor, fric, bj, tj, pinert, act, g, cur)
         x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    _, f, Q_d, L, Ld = _deriv(x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                              motor, fric, bj, tj, pinert, act, g, cur)
+        terms = _state_terms(x, geo, pts, inert, bj, tj, pinert, g)
+    _, f, Q_d, L, Ld = _deriv_at(terms, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor,
+                                 fric, act, cur)
+    _store(cache, terms)
+    cached[0] = True
     out_f[:] = f
     out_Qd[:] = Q_d
     out_L[:] = L
@@ -129,10 +167,17 @@ class CoupledPlant:
         self.L = np.zeros(6)
         self.Ld = np.zeros(6)
         self.t_ns = 0
+        # the state terms of x (advance_coupled's first-same-as-last cache): T, Mv, nv, S,
+        # qd_b, Mm, hm, J_L, L, Ldot
+        self._terms = (np.zeros((3, 6)), np.zeros((3, 3)), np.zeros(3), np.zeros((12, 3)),
+                       np.zeros(12), np.zeros((9, 9)), np.zeros(9), np.zeros((6, 9)),
+                       np.zeros(6), np.zeros(6))
+        self._terms_valid = np.zeros(1, dtype=np.bool_)
 
     def reset(self, q_b: np.ndarray, v: np.ndarray, q_m: np.ndarray, qd_m: np.ndarray,
               t_ns: int = 0) -> CoupledSample:
         self.x[:12], self.x[12:15], self.x[15:21], self.x[21:27] = q_b, v, q_m, qd_m
+        self._terms_valid[0] = False
         self.effort[:] = 0.0
         self.servo_state[:] = 0.0
         self.servo_state[:, 0] = self.pb.motor[5] * self.x[6:12]
@@ -151,7 +196,8 @@ class CoupledPlant:
 
     def sample(self) -> CoupledSample:
         q_b = self.x[:12].copy()
-        qd_b = null_space(q_b, self.pb.geo) @ self.x[12:15]
+        qd_b = self._terms[4].copy() if self._terms_valid[0] else \
+            null_space(q_b, self.pb.geo) @ self.x[12:15]
         base = BaseSample(q_b, qd_b, self.volts.copy(), self.currents.copy())
         return CoupledSample(base, self.x[15:21].copy(), self.x[21:27].copy(), self.L.copy(),
                              self.Ld.copy(), self.f.copy(), self.Q_d.copy())
@@ -164,7 +210,7 @@ class CoupledPlant:
                         self.servo_every, self.servo_state, pb.geo, pb.pts, pb.inert, pb.motor,
                         pb.fric, pb.pid, pp.base_joints, pp.top_joints, pp.inert, pp.act, self.g,
                         self.volts, self.currents, self.effort, self.f, self.Q_d, self.L,
-                        self.Ld)
+                        self.Ld, self._terms, self._terms_valid)
         self.t_ns += self.period_ns
         return self.sample()
 

@@ -203,10 +203,14 @@ class Bus:
         self._declared.append(self.session.declare_subscriber(key, handler))
         return dec
 
-    def channel_raw(self, key: str, capacity: int = 1_000_000):
-        """A Zenoh-side FIFO of every sample on ``key``: no Python callback per message; the
-        owner drains it with ``try_recv()`` (the recorder)."""
-        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]):
+        """``sink(key, payload)`` for every sample on ``key``, undecoded (the recorder).
+        Returns the subscriber, for ``undeclare``."""
+        def cb(sample) -> None:
+            sink(str(sample.key_expr), sample.payload.to_bytes())
+
+        handler = zenoh.handlers.Callback(cb, indirect=False) if self._inline else cb
+        sub = self.session.declare_subscriber(key, handler)
         self._declared.append(sub)
         return sub
 
@@ -227,14 +231,19 @@ class Bus:
         self._declared.append(self.session.liveliness().declare_subscriber(key, cb,
                                                                             history=True))
 
+    def undeclare(self, entity) -> None:
+        """Undeclare one publisher, subscriber or token (idempotent)."""
+        if entity in self._declared:
+            self._declared.remove(entity)
+        try:
+            entity.undeclare()
+        except (zenoh.ZError, RuntimeError):      # already gone, or busy in a callback
+            pass
+
     def close(self) -> None:
         """Undeclare in reverse order of declaration, then close the session (idempotent)."""
         while self._declared:
-            entity = self._declared.pop()
-            try:
-                entity.undeclare()
-            except (zenoh.ZError, RuntimeError):      # already gone, or busy in a callback
-                pass
+            self.undeclare(self._declared[-1])
         if self._owns and self.session is not None:
             session, self.session = self.session, None
             try:

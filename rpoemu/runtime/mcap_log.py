@@ -1,71 +1,78 @@
-"""MCAP logs: one channel per key with its ``rpoemu.<Type>`` JSON Schema, the bus bytes as-is;
-a reader that validates CRCs and decodes through the schemas; recovery of a file whose writer
-died before ``finish`` (every complete chunk comes back)."""
+"""MCAP logs: one channel per key with its ``rpoemu.<Type>`` JSON Schema, the bus bytes as-is
+(written by :mod:`rpoemu.runtime.mcap_writer`); a reader that validates CRCs and decodes
+through the schemas (mcap's); recovery of a file whose writer died before ``finish`` (every
+complete chunk comes back)."""
 
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
+from rpoemu.errors import RecordingError
 from rpoemu.runtime.codec import Decoder
+from rpoemu.runtime.mcap_writer import McapWriter
 from rpoemu.runtime.messages import MESSAGE_TYPES, Message, json_schema, schema_name
 
 CHUNK_BYTES = 256 * 1024
 
 
 class LogWriter:
-    """Writes bus messages; ``flush`` closes the current chunk so a crash loses only what came
-    after it."""
+    """Writes bus messages (from any thread: one lock per message); ``flush`` closes the
+    current chunk and puts it in the file, so a crash loses only what came after it."""
 
     def __init__(self, path: Path, metadata: dict[str, str], chunk_bytes: int = CHUNK_BYTES
                  ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = self.path.open("wb")
-        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=chunk_bytes)
-        self._w.start(profile="", library="rpoemu")
+        self._w = McapWriter(self._f, chunk_bytes)
         self._w.add_metadata("rpoemu", metadata)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._lock = threading.Lock()
+        self._closed = False
         self.count = 0
 
     def _channel(self, key: str, t: type[Message] | None) -> int:
-        if key not in self._channels:
-            if t is None:
-                cid = self._w.register_channel(topic=key, message_encoding="application/octet-"
-                                               "stream", schema_id=0)
-            else:
-                name = schema_name(t)
-                if name not in self._schemas:
-                    self._schemas[name] = self._w.register_schema(
-                        name=name, encoding="jsonschema",
-                        data=json.dumps(json_schema(t)).encode())
-                cid = self._w.register_channel(topic=key, message_encoding="json",
-                                               schema_id=self._schemas[name])
-            self._channels[key] = cid
-        return self._channels[key]
+        if t is None:
+            return self._w.add_channel(key, "application/octet-stream", 0)
+        name = schema_name(t)
+        if name not in self._schemas:
+            self._schemas[name] = self._w.add_schema(name, "jsonschema",
+                                                     json.dumps(json_schema(t)).encode())
+        return self._w.add_channel(key, "json", self._schemas[name])
 
     def write(self, key: str, t: type[Message] | None, data: bytes, log_ns: int,
               publish_ns: int, seq: int) -> None:
-        self._w.add_message(channel_id=self._channel(key, t), log_time=log_ns,
-                            publish_time=publish_ns, sequence=seq & 0xFFFFFFFF, data=data)
-        self.count += 1
+        with self._lock:
+            if self._closed:
+                raise RecordingError(f"{self.path}: a message on {key} after the log closed")
+            cid = self._channels.get(key)
+            if cid is None:
+                cid = self._channels[key] = self._channel(key, t)
+            self._w.add_message(cid, seq & 0xFFFFFFFF, log_ns, publish_ns, data)
+            self.count += 1
 
     def flush(self) -> None:
-        self._w.flush()
-        self._f.flush()
+        with self._lock:
+            if not self._closed:
+                self._w.flush()
 
     def close(self) -> None:
-        if self._f.closed:
-            return
-        self._w.finish()
-        self._f.close()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._w.finish()
+            finally:
+                self._f.close()
 
 
 def read_log(path: str | Path, log_time_order: bool = True
@@ -120,20 +127,19 @@ def recover(src: str | Path, dst: str | Path) -> int:
 
     count = 0
     with Path(src).open("rb") as fin, Path(dst).open("wb") as fout:
-        w = Writer(fout, compression=CompressionType.ZSTD)
-        w.start(profile="", library="rpoemu-recover")
+        w = McapWriter(fout, CHUNK_BYTES, library="rpoemu-recover")
         schemas, channels = {}, {}
         try:
             for rec in StreamReader(fin, skip_magic=False).records:
                 if isinstance(rec, Schema):
-                    schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+                    schemas[rec.id] = w.add_schema(rec.name, rec.encoding, rec.data)
                 elif isinstance(rec, Channel):
-                    channels[rec.id] = w.register_channel(
-                        rec.topic, rec.message_encoding, schemas.get(rec.schema_id, 0),
-                        rec.metadata)
+                    channels[rec.id] = w.add_channel(rec.topic, rec.message_encoding,
+                                                     schemas.get(rec.schema_id, 0),
+                                                     rec.metadata)
                 elif isinstance(rec, McapMessage):
-                    w.add_message(channels[rec.channel_id], rec.log_time, rec.data,
-                                  rec.publish_time, rec.sequence)
+                    w.add_message(channels[rec.channel_id], rec.sequence, rec.log_time,
+                                  rec.publish_time, rec.data)
                     count += 1
                 elif isinstance(rec, Metadata):
                     w.add_metadata(rec.name, rec.metadata)

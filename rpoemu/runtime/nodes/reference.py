@@ -1,7 +1,10 @@
 """Reference generator: plays the checked plan back, base and plate references per period.
 
-Open loop, so it runs ahead of the backend (a window of periods, paced by the backend's
-heartbeat) and takes no hop of the control loop."""
+Open loop, so it runs ahead of the backend and takes no hop of the control loop. Lockstep: a
+window of periods past the backend's 10 Hz heartbeat, published in that heartbeat's callback,
+so on the shared bus in the backend's own thread: a second thread publishing at the same
+time would contend with the loop for the GIL at every put (the whole session measured 15 %
+slower, docs/benchmarks.md). Realtime: paced by the wall clock, from the node's thread."""
 
 from __future__ import annotations
 
@@ -20,6 +23,7 @@ class ReferenceNode(Node):
         self.base_pub = self.bus.publisher(self.keys.base_ref)
         self.plate_pub = self.bus.publisher(self.keys.platform_ref)
         # flow control from the backend's 10 Hz heartbeat, not from every state
+        self.direct = self.setup.lockstep
         self.bus.subscribe(self.keys.heartbeat("backend"), Heartbeat, self.inbox_sink("beat"),
                            self._on_malformed)
         b = self.setup.plan.base
@@ -35,6 +39,7 @@ class ReferenceNode(Node):
     def handle(self, topic, msg) -> None:
         if topic == "beat":
             self.seen = max(self.seen, msg.stamp_ns // self.setup.period_ns)
+            self.tick()
 
     def tick(self) -> None:
         if self.session_state != "running":
