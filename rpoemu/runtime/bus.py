@@ -141,6 +141,35 @@ class Publisher:
         return data
 
 
+RAW_QUEUE = 1_000_000
+"""Samples a raw tap holds before Zenoh blocks the publishers (BLOCK congestion control)."""
+
+
+class RawTap:
+    """What ``Bus.subscribe_raw`` returns: ``drain`` hands queued samples to the sink
+    (nothing to do for an inline tap), ``yield_every`` lets other threads have the GIL."""
+
+    def __init__(self, sub, sink: Callable[[str, bytes], None], queued: bool) -> None:
+        self.subscriber = sub
+        self._sink = sink
+        self._queued = queued
+
+    def drain(self, yield_every: int = 0) -> int:
+        """Hand every queued sample to the sink; returns how many. ``yield_every``: give up
+        the GIL after so many (a realtime loop in the same process must not wait out a
+        backlog)."""
+        if not self._queued:
+            return 0
+        n = 0
+        recv, sink = self.subscriber.try_recv, self._sink
+        while (sample := recv()) is not None:
+            sink(str(sample.key_expr), sample.payload.to_bytes())
+            n += 1
+            if yield_every and n % yield_every == 0:
+                sleep_s(0)
+        return n
+
+
 class Bus:
     """One Zenoh session with typed publishers and decoding subscribers.
 
@@ -203,16 +232,23 @@ class Bus:
         self._declared.append(self.session.declare_subscriber(key, handler))
         return dec
 
-    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]):
-        """``sink(key, payload)`` for every sample on ``key``, undecoded (the recorder).
-        Returns the subscriber, for ``undeclare``."""
-        def cb(sample) -> None:
-            sink(str(sample.key_expr), sample.payload.to_bytes())
+    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]) -> RawTap:
+        """``sink(key, payload)`` for every sample on ``key``, undecoded (the recorder): on an
+        inline bus in the delivering thread; otherwise queued on the Zenoh side (no Python
+        per sample) until the owner calls ``drain`` from its own thread: a callback per
+        sample would cost a hand-off to zenoh-python's callback thread each (the recorder
+        process measured ~15 us per message that way, docs/benchmarks.md)."""
+        if self._inline:
+            def cb(sample) -> None:
+                sink(str(sample.key_expr), sample.payload.to_bytes())
 
-        handler = zenoh.handlers.Callback(cb, indirect=False) if self._inline else cb
-        sub = self.session.declare_subscriber(key, handler)
+            sub = self.session.declare_subscriber(
+                key, zenoh.handlers.Callback(cb, indirect=False))
+            self._declared.append(sub)
+            return RawTap(sub, sink, queued=False)
+        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(RAW_QUEUE))
         self._declared.append(sub)
-        return sub
+        return RawTap(sub, sink, queued=True)
 
     def queue(self, key: str, t: type[Message], maxsize: int = 0,
               on_malformed: Callable[[str], None] | None = None) -> queue.Queue:

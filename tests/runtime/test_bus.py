@@ -125,3 +125,28 @@ def test_a_put_after_the_bus_closed_is_a_typed_error_naming_the_key():
     with pytest.raises(BusError, match=f"put on {KEY_CMD}: .*Undeclared"):
         pub.put(lambda seq: _cmd(2, seq))
     session.close()
+
+
+@pytest.mark.parametrize("inline", [True, False])
+def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline):
+    """Inline: the sink runs inside put. Queued: nothing reaches Python until ``drain``, then
+    every sample in order, exact bytes (how the recorder gets its input)."""
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False, inline=inline)
+    got: list[tuple[str, bytes]] = []
+    try:
+        tap = bus.subscribe_raw("rpoemu/test/**", lambda key, data: got.append((key, data)))
+        pubs = [bus.publisher("rpoemu/test/a"), bus.publisher("rpoemu/test/b/c")]
+        sent = [pubs[k % 2].put(lambda seq, k=k: _cmd(k, seq)) for k in range(300)]
+        keys = [("rpoemu/test/a", "rpoemu/test/b/c")[k % 2] for k in range(300)]
+        if inline:
+            assert got == list(zip(keys, sent, strict=True)) and tap.drain() == 0
+        else:
+            assert got == []                          # queued on the Zenoh side
+            n, waited = 0, threading.Event()
+            while n < 300 and not waited.wait(0.01):
+                n += tap.drain(yield_every=16)
+            assert n == 300 and got == list(zip(keys, sent, strict=True))
+    finally:
+        bus.close()
+        session.close()

@@ -2,11 +2,12 @@
 
 log_time is the message's own stamp (the session clock), so two runs give the same log; a
 payload without a readable stamp goes to a raw ``#malformed`` channel and is counted (full
-validation is the consumers' job: they count what they cannot decode). Each message is
-written in the bus callback, so on the shared bus in the publisher's thread: packing it into
-the open chunk is ~1 us, and the chunk's compression and file write run on the log's own
-writer thread (:mod:`rpoemu.runtime.mcap_writer`). The file is flushed about every half
-second of wall time, so a crash loses at most that."""
+validation is the consumers' job: they count what they cannot decode). On the shared bus each
+message is written in the publisher's thread, inside its ``put`` (packing it into the open
+chunk is ~1 us); on a bus of its own, samples queue on the Zenoh side and the node's thread
+writes them in batches (``Bus.subscribe_raw``). Compression and the file write run on the
+log's writer thread (:mod:`rpoemu.runtime.mcap_writer`). The file is flushed about every
+half second of wall time, so a crash loses at most that."""
 
 from __future__ import annotations
 
@@ -21,6 +22,10 @@ from rpoemu.runtime.messages import Heartbeat
 from rpoemu.runtime.nodes.base import Node
 
 FLUSH_NS = 500_000_000
+REALTIME_SLICE = 16
+"""Realtime, queued tap: samples written per hold of the GIL. A node thread that wakes needs
+the GIL and could otherwise wait out a whole backlog (2 % of 1 kHz periods missed their
+deadline that way, docs/benchmarks.md)."""
 
 
 class _Stamp(msgspec.Struct):
@@ -43,10 +48,12 @@ class RecorderNode(Node):
         self._bad = itertools.count(1)
         self.error: RecordingError | None = None
         self._types: dict[str, type | None] = {}
-        self._sub = self.bus.subscribe_raw(self.keys.all, self.record)
+        self.tap = self.bus.subscribe_raw(self.keys.all, self.record)
+        self.slice = 0 if self.setup.lockstep else REALTIME_SLICE
 
     def record(self, key: str, data: bytes) -> None:
-        """One sample, in the delivering thread; a write error faults the node from ``tick``."""
+        """One sample (in the delivering or the draining thread); a write error faults the
+        node from ``tick``."""
         try:
             t = self._types[key]
         except KeyError:
@@ -64,6 +71,7 @@ class RecorderNode(Node):
             self.recorded += 1
 
     def tick(self) -> None:
+        self.tap.drain(self.slice)
         if self.error is not None:
             raise self.error
         if self.recorded != self._recorded_at_tick:
@@ -77,6 +85,8 @@ class RecorderNode(Node):
         return monotonic_ns() - self.last_message_ns
 
     def finish(self) -> None:
-        """Stop listening and close the file (after the node thread stopped)."""
-        self.bus.undeclare(self._sub)
+        """Write what is queued, stop listening and close the file (after the node thread
+        stopped)."""
+        self.tap.drain()
+        self.bus.undeclare(self.tap.subscriber)
         self.writer.close()
