@@ -87,17 +87,13 @@ def main() -> None:
     bmeas, pmeas = convert.base_measurement(bs), convert.platform_measurement(ps, bs)
 
     session = zenoh.open(zenoh_config("peer"))
-    fifo = session.declare_subscriber("bench/**", zenoh.handlers.FifoChannel(1_000_000))
+    # as on the shared bus: a controller's and the recorder's inline callbacks
     session.declare_subscriber("bench/x", zenoh.handlers.Callback(
         lambda smp: smp.payload.to_bytes(), indirect=False))
+    session.declare_subscriber("bench/**", zenoh.handlers.Callback(
+        lambda smp: (str(smp.key_expr), smp.payload.to_bytes()), indirect=False))
     pub = session.declare_publisher("bench/x", encoding=zenoh.Encoding.APPLICATION_JSON)
     put_us = us(lambda: pub.put(data["BaseState"]))
-    drained, t0 = 0, time.perf_counter()
-    while (smp := fifo.try_recv()) is not None:
-        smp.payload.to_bytes()
-        str(smp.key_expr)
-        drained += 1
-    drain_us = (time.perf_counter() - t0) / max(1, drained) * 1e6
     session.close()
     log = LogWriter(tmp / "w.mcap", {"bench": "1"})
     write_us = us(lambda: log.write("rpoemu/bench/base/state", BaseState,
@@ -120,17 +116,16 @@ def main() -> None:
         ("messages -> controller signals (3)", us(lambda: (
             convert.base_measurement(bs), convert.platform_measurement(ps, bs),
             convert.base_reference(br))), 1),
-        ("put, local delivery to 1 inline callback + FIFO", put_us, 6),
-        ("recorder: FIFO drain per sample", drain_us, 8),
-        ("recorder: stamp parse", us(lambda: _stamp.decode(data["BaseState"])), 8),
-        ("recorder: MCAP write (ZSTD, 256 KiB chunks)", write_us, 8),
+        ("put, delivered to 2 inline callbacks (reader, recorder)", put_us, 6),
+        ("recorder: stamp parse", us(lambda: _stamp.decode(data["BaseState"])), 6),
+        ("recorder: MCAP write (lean writer, zstd on its thread)", write_us, 6),
     ]
     total = 0.0
-    print(f"{'piece':50s} {'us each':>8s} {'x/period':>8s} {'us/period':>9s}")
+    print(f"{'piece':56s} {'us each':>8s} {'x/period':>8s} {'us/period':>9s}")
     for label, each, times in rows:
         total += each * times
-        print(f"{label:50s} {each:8.2f} {times:8d} {each * times:9.1f}")
-    print(f"{'sum (one thread, no contention)':50s} {'':8s} {'':8s} {total:9.1f}"
+        print(f"{label:56s} {each:8.2f} {times:8d} {each * times:9.1f}")
+    print(f"{'sum (one thread, no contention)':56s} {'':8s} {'':8s} {total:9.1f}"
           f"  -> at most {1e3 / total:.1f}x real time")
 
 

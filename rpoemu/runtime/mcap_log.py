@@ -60,9 +60,13 @@ class LogWriter:
             self.count += 1
 
     def flush(self) -> None:
+        """Wait for the write outside the lock: a realtime loop writing through an inline
+        callback must not wait out a chunk's compression."""
         with self._lock:
-            if not self._closed:
-                self._w.flush()
+            if self._closed:
+                return
+            done = self._w.request_flush()
+        self._w.wait(done)
 
     def close(self) -> None:
         with self._lock:

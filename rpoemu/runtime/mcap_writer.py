@@ -66,8 +66,9 @@ def _index_bytes(index: array) -> bytes:
 
 class McapWriter:
     """``add_schema``/``add_channel`` (ids from 1), ``add_metadata``, ``add_message``,
-    ``flush`` (close the chunk, write it, flush the file), ``finish``. Not thread-safe: the
-    caller serialises calls; the file is written only by the writer thread, then ``finish``."""
+    ``flush`` (close the chunk, write it, flush the file; or ``request_flush`` then ``wait``),
+    ``finish``. Not thread-safe: the caller serialises calls (``wait`` excepted); the file is
+    written only by the writer thread, then ``finish``."""
 
     def __init__(self, f: BinaryIO, chunk_bytes: int, library: str = "rpoemu",
                  zstd_level: int = 3) -> None:
@@ -139,9 +140,16 @@ class McapWriter:
 
     def flush(self) -> None:
         """Close the open chunk and wait until it and everything before it is in the file."""
+        self.wait(self.request_flush())
+
+    def request_flush(self) -> threading.Event:
+        """Close the open chunk; the event is set once it is in the file (``wait``)."""
         self._close_chunk()
         done = threading.Event()
         self._put(("flush", done))
+        return done
+
+    def wait(self, done: threading.Event) -> None:
         while not done.wait(0.1):
             self._check()
         self._check()
