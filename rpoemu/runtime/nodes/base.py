@@ -31,7 +31,7 @@ class Node:
         self.setup = setup
         self.bus = bus
         self.keys = setup.keys
-        self.inbox: queue.Queue = queue.Queue()
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()   # C: 0.1 vs 1.1 us put + get
         self.stop_flag = threading.Event()
         self.session_state = "idle"
         self.malformed = 0
