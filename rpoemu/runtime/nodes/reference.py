@@ -3,8 +3,8 @@
 Open loop, so it runs ahead of the backend and takes no hop of the control loop. Lockstep: a
 window of periods past the backend's 10 Hz heartbeat, published in that heartbeat's callback,
 so on the shared bus in the backend's own thread: a second thread publishing at the same
-time would contend with the loop for the GIL at every put (the whole session measured 15 %
-slower, docs/benchmarks.md). Realtime: paced by the wall clock, from the node's thread."""
+time contends with the loop for the GIL at every put (the session ran at 7.7x that way
+against 10x, docs/benchmarks.md). Realtime: paced by the wall clock, from the node's thread."""
 
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ class ReferenceNode(Node):
     def handle(self, topic, msg) -> None:
         if topic == "beat":
             self.seen = max(self.seen, msg.stamp_ns // self.setup.period_ns)
-            self.tick()
+            if self.direct:                    # in the heartbeat's callback: publish now
+                self.tick()
 
     def tick(self) -> None:
         if self.session_state != "running":
