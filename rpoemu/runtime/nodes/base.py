@@ -22,7 +22,8 @@ class Node:
     """How often ``tick`` runs at the latest."""
     direct = False
     """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
-    a thread hand-off per message on the control path (the controllers)."""
+    a thread hand-off per message on the control path (the controllers; the reference node in
+    lockstep)."""
     token_when_ready = False
     """Declare the liveliness token from the node's thread once ready (``_ready``), not at
     construction: the backend's hardware bring-up comes first."""
