@@ -7,6 +7,7 @@ import math
 from collections import Counter
 from pathlib import Path
 
+from rpoemu.errors import RecordingError
 from rpoemu.runtime.mcap_log import read_log
 
 
@@ -41,7 +42,8 @@ class _Tracking:
 
 
 def summarize(path: str | Path) -> dict:
-    """Tracking errors (state against reference at equal stamps), counts and events."""
+    """Tracking errors (state against reference at equal stamps), counts and events; of a
+    log that ends early, what it holds plus ``log_truncated``."""
     base, plate = _Tracking(2, 2), _Tracking(3, 5)
     tracks = {"BaseReference": (base, False), "BaseState": (base, True),
               "PlatformReference": (plate, False), "PlatformState": (plate, True)}
@@ -49,21 +51,25 @@ def summarize(path: str | Path) -> dict:
     timed_events, malformed = [], 0
     # file order: sorting every message by log time was half of the time here; only the
     # events need an order, and a stable sort by log time gives them the same one
-    for topic, schema, log_time, _, msg in read_log(path, log_time_order=False):
-        counts[schema or topic] += 1
-        if msg is None:
-            malformed += 1
-            continue
-        name = schema.removeprefix("rpoemu.")
-        if name in tracks:
-            track, is_state = tracks[name]
-            track.add(is_state, msg.stamp_ns, msg.pose_m_rad)
-        elif name == "SessionEvent":
-            timed_events.append((log_time, msg))
+    truncated = {}
+    try:
+        for topic, schema, log_time, _, msg in read_log(path, log_time_order=False):
+            counts[schema or topic] += 1
+            if msg is None:
+                malformed += 1
+                continue
+            name = schema.removeprefix("rpoemu.")
+            if name in tracks:
+                track, is_state = tracks[name]
+                track.add(is_state, msg.stamp_ns, msg.pose_m_rad)
+            elif name == "SessionEvent":
+                timed_events.append((log_time, msg))
+    except RecordingError as err:             # what is there still counts; say it ends early
+        truncated = {"log_truncated": str(err)}
     timed_events.sort(key=lambda e: e[0])
     events = [{"node": m.node, "kind": m.kind, "text": m.text} for _, m in timed_events]
     ends = [m.text for _, m in timed_events if m.kind in ("finished", "stopped")]
     stats = json.loads(ends[-1]) if ends else {}
     return {"messages": sum(counts.values()), "messages_by_type": dict(counts),
-            "malformed": malformed, "events": events, **stats,
+            "malformed": malformed, "events": events, **stats, **truncated,
             **base.report("base"), **plate.report("stewart")}

@@ -89,7 +89,7 @@ def read_log(path: str | Path, log_time_order: bool = True
         if log_time_order:
             messages = make_reader(f, validate_crcs=True).iter_messages(log_time_order=True)
         else:
-            messages = _in_file_order(f)
+            messages = _in_file_order(f, path)
         for schema, channel, message in messages:
             dec = decoders.get(schema.name) if schema is not None else None
             msg = dec(message.data) if dec is not None else None
@@ -97,22 +97,30 @@ def read_log(path: str | Path, log_time_order: bool = True
                 message.data, msg
 
 
-def _in_file_order(f) -> Iterator[tuple]:
+def _in_file_order(f, path) -> Iterator[tuple]:
     """(schema, channel, message) chunk by chunk, CRCs validated, one chunk in memory at a
     time. (mcap's own reader, asked for file order, reads every chunk before it yields the
-    first message: 531 MB for the demo's 74 MB log.)"""
+    first message: 531 MB for the demo's 74 MB log.) A file that ends early (its writer died
+    or its disk failed) yields every complete chunk, then raises RecordingError."""
     from mcap.records import Channel, Schema
     from mcap.records import Message as McapMessage
 
     schemas, channels = {}, {}
-    for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
-        if isinstance(rec, McapMessage):
-            channel = channels[rec.channel_id]
-            yield schemas.get(channel.schema_id), channel, rec
-        elif isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec
+    n = 0
+    try:
+        for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
+            if isinstance(rec, McapMessage):
+                channel = channels[rec.channel_id]
+                n += 1
+                yield schemas.get(channel.schema_id), channel, rec
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec
+    except EndOfFile as err:
+        raise RecordingError(f"{path}: truncated after {n} messages (the writer stopped "
+                             "before finishing; mcap_log.recover copies what is complete)"
+                             ) from err
 
 
 def metadata_of(path: str | Path) -> dict[str, str]:

@@ -166,7 +166,8 @@ def run_main(args) -> int:
         print(json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
-    return EXIT_OK if result.state == "done" else EXIT_CHECK_FAILED
+    ok = result.state == "done" and "log_truncated" not in summary
+    return EXIT_OK if ok else EXIT_CHECK_FAILED
 
 
 def _print_summary(s: dict) -> None:
@@ -188,3 +189,5 @@ def _print_summary(s: dict) -> None:
         if e["kind"] not in ("finished",):
             print(f"  event {e['node']}: {e['kind']}: {e['text']}")
     print(f"  log: {s['mcap']}")
+    if "log_truncated" in s:
+        print(f"  log TRUNCATED: {s['log_truncated']}")

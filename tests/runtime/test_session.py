@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
@@ -262,3 +263,39 @@ def test_the_reference_node_keeps_the_plan_as_arrays_not_per_sample_objects(make
     finally:
         bus.close()
         session.close()
+
+
+def test_a_disk_that_fills_mid_session_faults_it_and_leaves_what_was_written(make_setup,
+                                                                             monkeypatch):
+    """The log's disk fails after a few chunks: the session faults (the motors get the
+    e-stop), and the log, short as it is, still summarises and recovers up to the failure."""
+    import errno
+
+    from rpoemu.runtime import mcap_writer
+    from rpoemu.runtime.mcap_log import recover
+
+    setup = make_setup(duration=20.0)
+    real = mcap_writer.McapWriter._write_chunk
+    written = []
+
+    def failing(self, *args):
+        if len(written) == 8:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, *args)
+        written.append(1)
+
+    monkeypatch.setattr(mcap_writer.McapWriter, "_write_chunk", failing)
+    r = run_embedded(setup, progress=False)
+    monkeypatch.undo()                                      # the disk is back (for recover)
+    assert r.state == "faulted", r.reason
+    assert r.reason.startswith("recorder: fault: RecordingError") and \
+        "No space left on device" in r.reason, r.reason
+    stopped = json.loads(r.stats)
+    assert stopped["at_step"] < setup.steps // 2          # the backend braked and ended early
+    s = summarize(r.mcap)
+    assert "truncated" in s["log_truncated"] and s["messages"] > 1000
+    n = recover(r.mcap, r.mcap.with_suffix(".recovered.mcap"))
+    assert n == s["messages"]
+    states = [lt for _, sc, lt, _, _ in read_log(r.mcap.with_suffix(".recovered.mcap"))
+              if sc == "rpoemu.BaseState"]
+    assert states == sorted(states) and states[0] == 0

@@ -89,4 +89,7 @@ class RecorderNode(Node):
         stopped)."""
         self.tap.drain()
         self.bus.undeclare(self.tap.subscriber)
-        self.writer.close()
+        try:
+            self.writer.close()
+        except RecordingError as err:      # the file is closed; the summary says it is short
+            self.error = self.error or err
