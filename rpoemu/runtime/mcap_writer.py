@@ -6,7 +6,7 @@ message index (an ``array`` of log_time, offset pairs, so the index record is on
 compressor releases the GIL), checksums and writes it with its message indexes; ``finish``
 writes the data-end record and the summary mcap's seeking reader uses (schemas, channels,
 statistics, metadata and chunk indexes, summary offsets). mcap's own ``Writer`` spends
-2.65 us of Python per message, this one 0.6 us (docs/benchmarks.md). Reading stays with the
+2.5 us of Python per message, this one 0.5 us (docs/benchmarks.md). Reading stays with the
 mcap package (``mcap_log``), which validates every CRC written here.
 """
 
