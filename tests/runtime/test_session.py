@@ -299,3 +299,20 @@ def test_a_disk_that_fills_mid_session_faults_it_and_leaves_what_was_written(mak
     states = [lt for _, sc, lt, _, _ in read_log(r.mcap.with_suffix(".recovered.mcap"))
               if sc == "rpoemu.BaseState"]
     assert states == sorted(states) and states[0] == 0
+
+
+def test_lockstep_references_keep_ahead_however_fast_the_loop_runs(make_setup, monkeypatch):
+    """The reference node's window follows the backend's heartbeat. With wall-clock beats
+    alone (10 Hz) a loop faster than ~20x would outrun the 2000-period window; in lockstep
+    the backend also beats every LOCKSTEP_BEAT_PERIODS periods. Here the wall-clock beat is
+    made 100 s, i.e. a loop 'infinitely fast' for it: the session must still get every
+    command in time."""
+    from rpoemu.runtime.nodes import base
+
+    monkeypatch.setattr(base, "HEARTBEAT_NS", 100_000_000_000)
+    setup = make_setup(duration=7.0)
+    r = run_embedded(setup, progress=False)
+    assert r.state == "done", r.reason
+    s = summarize(r.mcap)
+    assert s["steps"] == setup.steps > 3 * 2000
+    assert s["missed_command_periods"] == 0

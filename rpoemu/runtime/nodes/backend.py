@@ -19,7 +19,7 @@ from rpoemu.runtime import convert
 from rpoemu.runtime.backend import BackendState, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
 from rpoemu.runtime.messages import EStop, LegCommand, PlatformState, WheelCommand
-from rpoemu.runtime.nodes.base import Node
+from rpoemu.runtime.nodes.base import LOCKSTEP_BEAT_PERIODS, Node
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
 from rpoemu.runtime.signals import WheelCommand as WheelSignal
@@ -123,7 +123,7 @@ class BackendNode(Node):
                 self.stats["overruns"] += late > setup.period_ns
             self.publish(k + 1, self.backend.step(wheel, leg))
             self.stats["steps"] += 1
-            self._beat()
+            self._beat(due=pacer is None and (k + 1) % LOCKSTEP_BEAT_PERIODS == 0)
         late = np.array(self.stats.pop("late_ns") or [0])
         self.stats.update({"jitter_p50_us": float(np.percentile(late, 50) / 1e3),
                            "jitter_p99_us": float(np.percentile(late, 99) / 1e3),

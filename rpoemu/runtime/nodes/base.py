@@ -12,6 +12,10 @@ from rpoemu.runtime.messages import Heartbeat, Message, SessionEvent, SessionSta
 from rpoemu.runtime.setup import SessionSetup
 
 HEARTBEAT_NS = 100_000_000
+LOCKSTEP_BEAT_PERIODS = 500
+"""In lockstep the backend also beats every so many periods: the reference node's window
+follows its beats, and at 10 Hz of wall time alone a loop faster than the window allows
+(2000 periods: 20x) would run out of references."""
 
 
 class Node:
@@ -85,9 +89,10 @@ class Node:
         self._events.put(lambda seq: SessionEvent(stamp_ns=self.sim_ns, seq=seq, node=self.name,
                                                   kind=kind, text=text))
 
-    def _beat(self) -> None:
+    def _beat(self, due: bool = False) -> None:
+        """A heartbeat every HEARTBEAT_NS of wall time, or now if ``due``."""
         now = monotonic_ns()
-        if now - self._last_beat >= HEARTBEAT_NS:
+        if due or now - self._last_beat >= HEARTBEAT_NS:
             self._last_beat = now
             self._heartbeat.put(lambda seq: Heartbeat(
                 stamp_ns=self.sim_ns, seq=seq, node=self.name, wall_ns=wall_ns(),

@@ -1,7 +1,8 @@
 """Reference generator: plays the checked plan back, base and plate references per period.
 
 Open loop, so it runs ahead of the backend and takes no hop of the control loop. Lockstep: a
-window of periods past the backend's 10 Hz heartbeat, published in that heartbeat's callback,
+window of periods past the backend's heartbeat (10 Hz of wall time, and at least every
+LOCKSTEP_BEAT_PERIODS periods however fast the loop runs), published in its callback,
 so on the shared bus in the backend's own thread: a second thread publishing at the same
 time contends with the loop for the GIL at every put (the session ran at 7.7x that way
 against 10x, docs/benchmarks.md). Realtime: paced by the wall clock, from the node's thread."""
@@ -10,9 +11,9 @@ from __future__ import annotations
 
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.messages import BaseReference, Heartbeat, PlatformReference
-from rpoemu.runtime.nodes.base import Node
+from rpoemu.runtime.nodes.base import LOCKSTEP_BEAT_PERIODS, Node
 
-AHEAD_LOCKSTEP = 2000      # periods past the backend's heartbeat (10 Hz wall)
+AHEAD_LOCKSTEP = 4 * LOCKSTEP_BEAT_PERIODS   # periods past the backend's last heartbeat
 AHEAD_REALTIME = 20        # periods past the wall clock
 
 
