@@ -23,7 +23,7 @@ class ReferenceNode(Node):
     def declare(self) -> None:
         self.base_pub = self.bus.publisher(self.keys.base_ref)
         self.plate_pub = self.bus.publisher(self.keys.platform_ref)
-        # flow control from the backend's 10 Hz heartbeat, not from every state
+        # flow control from the backend's heartbeat, not from every state
         self.direct = self.setup.lockstep
         self.bus.subscribe(self.keys.heartbeat("backend"), Heartbeat, self.inbox_sink("beat"),
                            self._on_malformed)
