@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out/demo
 
-.PHONY: test demo validate lint bench clean
+.PHONY: test demo validate lint bench clean clean-numba
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -37,3 +37,9 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
+
+# numba's on-disk cache does not follow a kernel into the modules that call it: after editing
+# one in rpoemu/model (say, a changed signature), a caller may load stale code (seen here: a
+# crash in NRT_adapt_ndarray_to_python, and a session that faulted, each on the first run)
+clean-numba:
+	find rpoemu -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -70,17 +70,17 @@ def _cross(a, b):
 
 
 @njit(cache=True)
-def _acc_quad(M, r0, c0, A, X, B):
-    """M[r0:, c0:] += A^T X B for 3-row A and B."""
-    for r in range(A.shape[1]):
-        for c in range(B.shape[1]):
-            acc = 0.0
-            for k in range(3):
-                ak = A[k, r]
-                if ak != 0.0:
-                    for m in range(3):
-                        acc += ak * X[k, m] * B[m, c]
-            M[r0 + r, c0 + c] += acc
+def _acc_quad(M, r0, c0, A, X, B, upper):
+    """M[r0:, c0:] += A^T X B for 3-row A and B, column by column as A^T (X b_c): 3 products
+    per entry instead of 9. ``upper``: the block is symmetric (A = B, X symmetric), so only
+    its upper triangle is summed here (the caller mirrors it)."""
+    for c in range(B.shape[1]):
+        b0, b1, b2 = B[0, c], B[1, c], B[2, c]
+        x0 = X[0, 0] * b0 + X[0, 1] * b1 + X[0, 2] * b2
+        x1 = X[1, 0] * b0 + X[1, 1] * b1 + X[1, 2] * b2
+        x2 = X[2, 0] * b0 + X[2, 1] * b1 + X[2, 2] * b2
+        for r in range(c + 1 if upper else A.shape[1]):
+            M[r0 + r, c0 + c] += A[0, r] * x0 + A[1, r] * x1 + A[2, r] * x2
 
 
 @njit(cache=True)
@@ -207,9 +207,9 @@ def platform_terms(Q, Qd, base_joints, top_joints, inert, g):
                 X[a, c] = xN * (idn - nn) + xP * nn
                 Y[a, c] = yN * (idn - nn) + yP * nn
                 Z[a, c] = zN * (idn - nn) + zP * nn
-        _acc_quad(M, 0, 0, JP, X, JP)
-        _acc_quad(M, 0, 6, JP, Y, JB)
-        _acc_quad(M, 6, 6, JB, Z, JB)
+        _acc_quad(M, 0, 0, JP, X, JP, True)
+        _acc_quad(M, 0, 6, JP, Y, JB, False)
+        _acc_quad(M, 6, 6, JB, Z, JB, True)
         for r_ in range(6):
             acc = 0.0
             accL = 0.0
@@ -226,9 +226,9 @@ def platform_terms(Q, Qd, base_joints, top_joints, inert, g):
                 accL += JB[k, r_] * n[k]
             h[6 + r_] += acc
             JL[i, 6 + r_] = -accL
-    for r_ in range(6):                               # the J_B^T Y J_P block by symmetry
-        for c in range(3):
-            M[6 + c, r_] = M[r_, 6 + c]
+    for r_ in range(NQP):          # the lower triangle (and the J_B^T Y J_P block) by symmetry
+        for c in range(r_ + 1, NQP):
+            M[c, r_] = M[r_, c]
     return M, h, JL, L, Ld
 
 
