@@ -237,7 +237,7 @@ class Bus:
         inline bus in the delivering thread; otherwise queued on the Zenoh side (no Python
         per sample) until the owner calls ``drain`` from its own thread: a callback per
         sample would cost a hand-off to zenoh-python's callback thread each (the recorder
-        process measured ~15 us per message that way, docs/benchmarks.md)."""
+        process measured ~15 us per message that way, ~13 us queued, docs/benchmarks.md)."""
         if self._inline:
             def cb(sample) -> None:
                 sink(str(sample.key_expr), sample.payload.to_bytes())
