@@ -1,6 +1,6 @@
 """Benchmark the session: lockstep real-time factor (embedded on a shared session or a mesh;
-separate processes through a router or as peers), realtime 1 kHz loop jitter, deadline misses
-and overruns, bus round trip, recorder rate.
+separate processes through a router or as peers, six or grouped), realtime 1 kHz loop jitter,
+deadline misses and overruns, bus round trip, recorder rate.
 
 Usage: .venv/bin/python bench/bench_session.py [--realtime-s 20]
 """
@@ -41,38 +41,60 @@ def lockstep(tmp: Path, bus: str, duration: float = 20.0) -> float:
     return duration / summarize(r.mcap)["loop_wall_s"]
 
 
-def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False) -> float:
-    """Six node processes: clients of a router, or a router-less mesh of peers."""
+RIG_AND_CONTROL_HOSTS = ("supervisor,reference", "recorder,backend", "base_controller",
+                         "stewart_controller")
+"""Four processes, the recorder beside the backend (``rpoemu node recorder,backend``)."""
+
+
+def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False,
+                 groups: tuple[str, ...] = NODE_NAMES, realtime: bool = False) -> dict:
+    """One process per group of nodes (default: six, one node each): clients of a router,
+    or a router-less mesh of peers. Returns the log's summary."""
     cli = [sys.executable, "-m", "rpoemu.cli"]
     router = None
     if peers:
-        zargs = mesh_args(len(NODE_NAMES))
+        zargs = mesh_args(len(groups))
     else:
         ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
         router = subprocess.Popen([*cli, "router", "--listen", ep], stdout=subprocess.PIPE)
         router.stdout.readline()
-        zargs = [["--connect", ep]] * len(NODE_NAMES)
+        zargs = [["--connect", ep]] * len(groups)
     out = tmp / "mp.mcap"
-    procs = [subprocess.Popen([*cli, "node", n, str(REPO / "examples/flyaround.csv"), *za,
-                               "--duration", str(duration),
-                               *(["--out", str(out)] if n == "recorder" else [])],
+    procs = [subprocess.Popen([*cli, "node", g, str(REPO / "examples/flyaround.csv"), *za,
+                               "--duration", str(duration), *(["--realtime"] if realtime else []),
+                               *(["--out", str(out)] if "recorder" in g.split(",") else [])],
                               stdout=subprocess.DEVNULL)
-             for n, za in zip(NODE_NAMES, zargs, strict=True)]
+             for g, za in zip(groups, zargs, strict=True)]
     for p in procs:
         p.wait(timeout=600)
     if router is not None:
         router.terminate()
         router.wait()
-    return duration / summarize(out)["loop_wall_s"]
+    return summarize(out)
 
 
-def realtime(tmp: Path, seconds: float, bus: str) -> dict:
-    setup, _ = build_setup(args_for(tmp / "rt.mcap", seconds, realtime=True))
-    s = summarize(run_embedded(setup, bus=bus, progress=False).mcap)
+def multiprocess_rtf(tmp: Path, duration: float = 20.0, **kw) -> float:
+    return duration / multiprocess(tmp, duration, **kw)["loop_wall_s"]
+
+
+def _lateness(s: dict) -> dict:
+    if "jitter_p50_us" not in s:        # the backend never finished: the log says why
+        raise SystemExit(f"the session did not finish: {sorted(s)}")
     per = 100_000 / max(1, s["steps"])
     return {"cycles": s["steps"], "p50_us": s["jitter_p50_us"], "p99_us": s["jitter_p99_us"],
             "max_us": s["jitter_max_us"], "misses_per_100k": s["deadline_misses"] * per,
             "overruns_per_100k": s["overruns"] * per}
+
+
+def _print_lateness(what: str, rt: dict) -> None:
+    print(f"realtime 1 kHz, {what}, {rt['cycles']} cycles: lateness p50 {rt['p50_us']:.0f} us, "
+          f"p99 {rt['p99_us']:.0f} us, max {rt['max_us']:.0f} us; per 100k cycles: deadline "
+          f"misses {rt['misses_per_100k']:.0f}, overruns {rt['overruns_per_100k']:.0f}")
+
+
+def realtime(tmp: Path, seconds: float, bus: str) -> dict:
+    setup, _ = build_setup(args_for(tmp / "rt.mcap", seconds, realtime=True))
+    return _lateness(summarize(run_embedded(setup, bus=bus, progress=False).mcap))
 
 
 def round_trip(n: int = 5000) -> tuple[float, float]:
@@ -123,14 +145,17 @@ def main() -> None:
         tmp = Path(d)
         for bus in ("shared", "mesh"):
             print(f"lockstep RTF, embedded, bus {bus}: {lockstep(tmp, bus):.2f}x")
-        for peers, how in ((False, "through a router"), (True, "as a peer mesh")):
-            print(f"lockstep RTF, six processes {how}: {multiprocess(tmp, peers=peers):.2f}x")
+        layouts = (("six processes", NODE_NAMES),
+                   ("four processes, recorder beside the backend", RIG_AND_CONTROL_HOSTS))
+        for what, groups in layouts:
+            for peers, how in ((False, "through a router"), (True, "as a peer mesh")):
+                rtf = multiprocess_rtf(tmp, peers=peers, groups=groups)
+                print(f"lockstep RTF, {what} {how}: {rtf:.2f}x")
         for bus in ("shared", "mesh"):
-            rt = realtime(tmp, a.realtime_s, bus)
-            print(f"realtime 1 kHz, bus {bus}, {rt['cycles']} cycles: lateness p50 "
-                  f"{rt['p50_us']:.0f} us, p99 {rt['p99_us']:.0f} us, max {rt['max_us']:.0f} "
-                  f"us; per 100k cycles: deadline misses {rt['misses_per_100k']:.0f}, "
-                  f"overruns {rt['overruns_per_100k']:.0f}")
+            _print_lateness(f"bus {bus}", realtime(tmp, a.realtime_s, bus))
+        for what, groups in layouts:
+            s = multiprocess(tmp, a.realtime_s, peers=True, groups=groups, realtime=True)
+            _print_lateness(f"{what} as a peer mesh", _lateness(s))
         med, p99 = round_trip()
         print(f"bus round trip (two peers, 400 B): median {med:.0f} us, p99 {p99:.0f} us")
         print(f"recorder: {recorder_rate(tmp):.0f} messages/s (BaseState JSON, ZSTD)")

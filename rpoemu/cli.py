@@ -124,6 +124,15 @@ def _cmd_router(args: argparse.Namespace) -> int:
     return run_router(args.listen, args.zenoh_config)
 
 
+def _node_names(text: str) -> tuple[str, ...]:
+    from rpoemu.runtime.multiprocess import node_names
+
+    try:
+        return node_names(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+
+
 def _cmd_node(args: argparse.Namespace) -> int:
     from rpoemu.runtime.multiprocess import run_node
 
@@ -256,11 +265,15 @@ def build_parser() -> argparse.ArgumentParser:
                      "configuration (deploy/zenoh/router.json5); replaces --listen")
     rtr.set_defaults(func=_cmd_router)
 
-    node = sub.add_parser("node", help="run one session node alone, as a Zenoh client of a "
-                          "router or a peer of the other node processes")
+    node = sub.add_parser("node", help="run one session node (or a group sharing one "
+                          "session) as a Zenoh client of a router or a peer of the other "
+                          "node processes")
     from rpoemu.runtime.setup import NODE_NAMES
 
-    node.add_argument("name", choices=NODE_NAMES)
+    node.add_argument("name", type=_node_names, metavar="NAME[,NAME...]",
+                      help=f"of {', '.join(NODE_NAMES)}; several, comma-separated, share one "
+                      "session (e.g. the control host's supervisor,reference,base_controller,"
+                      "stewart_controller)")
     _add_session_arguments(node)
     zn = node.add_argument_group("Zenoh (default: a client of the router on "
                                  "tcp/127.0.0.1:7447)")

@@ -97,3 +97,18 @@ def test_validate_stewart_without_a_platform_is_bad_input(tmp_path):
                         str(rig)], capture_output=True, text=True)
     assert r.returncode == 2
     assert "platform" in r.stderr and str(rig) in r.stderr
+
+
+@pytest.mark.parametrize(("names", "said"), [("backend,bogus", "unknown node 'bogus'"),
+                                             ("recorder,recorder", "'recorder' given twice"),
+                                             ("", "unknown node ''")])
+def test_a_bad_node_group_is_bad_input(names, said):
+    r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "node", names,
+                        "examples/flyaround.csv"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert said in r.stderr
+
+
+def test_a_node_group_runs_in_the_session_order():
+    args = build_parser().parse_args(["node", "backend,supervisor,recorder", "t.csv"])
+    assert args.name == ("supervisor", "recorder", "backend")

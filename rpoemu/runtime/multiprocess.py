@@ -1,6 +1,8 @@
-"""Several processes: ``rpoemu router`` and ``rpoemu node NAME``: by default a client of the
-router; with ``--listen`` a peer, so that processes can link directly (no router hop, about
-1.4x faster in lockstep, docs/benchmarks.md); or as a Zenoh config file says.
+"""Several processes: ``rpoemu router`` and ``rpoemu node NAME[,NAME...]``: by default a
+client of the router; with ``--listen`` a peer, so that processes can link directly (no
+router hop, about 1.4x faster in lockstep, docs/benchmarks.md); or as a Zenoh config file
+says. Several names share one process and one session: the recorder beside the backend
+saves every state message a link crossing (4.7x against 4.0x as six peers, benchmarks).
 
 Every node process plans the trajectory itself from the same files (the plan is
 deterministic), so nothing but bus messages crosses between processes. The supervisor node
@@ -16,6 +18,8 @@ import zenoh
 
 from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
 from rpoemu.runtime.nodes import node_class
+from rpoemu.runtime.nodes.base import ENDED
+from rpoemu.runtime.setup import NODE_NAMES
 
 ROUTER = "tcp/127.0.0.1:7447"
 
@@ -32,46 +36,80 @@ def run_router(listen: str, zenoh_file: str | None = None) -> int:
     return 0
 
 
+RECORDER_QUIET_NS = 500_000_000
+
+
+def node_names(text: str) -> tuple[str, ...]:
+    """``NAME[,NAME...]`` from the command line, in the session's order.
+    :raises ValueError: for an unknown or repeated name"""
+    names = [n.strip() for n in text.split(",")]
+    for n in names:
+        if n not in NODE_NAMES:
+            raise ValueError(f"{text!r}: unknown node {n!r}; known: {', '.join(NODE_NAMES)}")
+        if names.count(n) > 1:
+            raise ValueError(f"{text!r}: node {n!r} given twice")
+    return tuple(n for n in NODE_NAMES if n in names)
+
+
 def run_node(args) -> int:
+    """One node, or a group of nodes sharing one session (e.g. the control host's
+    supervisor, reference and both controllers): messages between them stay in the
+    process, the rest crosses the link. The exit code is the supervisor's outcome when it
+    is in the group, else 0."""
     from rpoemu.rig import load_rig
     from rpoemu.runtime.run import build_setup, confirm_arming
 
+    names = node_names(args.name) if isinstance(args.name, str) else tuple(args.name)
     connect = args.connect or ([] if args.listen else [ROUTER])
     cfg = node_config(args.zenoh_config, args.listen or [], connect)
-    args.armed = args.name == "backend" and confirm_arming(args, load_rig(args.rig))
+    args.armed = "backend" in names and confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
     if not report.feasible:
         return 1
-    bus = Bus.open(cfg)                  # linked to all its endpoints before its token is up
-    node = node_class(args.name)(setup, bus)
-    gc.collect()         # then keep what exists out of every collection during the session:
-    gc.freeze()          # a full collection over it stalls the node for 17+ ms
+    root = Bus.open(cfg)                 # linked to all its endpoints before any token is up
+    buses = [root, *(Bus(root.session, owns_session=False) for _ in names[1:])]
+    nodes = {}
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    code = 0
     try:
-        if args.name == "supervisor":
-            node.start()
-            if node.arm_and_run(timeout_s=60.0):
-                while not node.finished.wait(0.2) and not stop.is_set():
-                    pass
-            code = 0 if node.state == "done" else 1
-            print(f"session {node.state}: {node.reason}", flush=True)  # noqa: T201
-            stop.wait(1.0)                       # let the others see the final status
-        else:
-            node.start()
-            while not stop.wait(0.1):
-                if node.session_state in ("done", "faulted") and args.name != "recorder":
-                    stop.wait(1.0)
-                    break
-                if args.name == "recorder" and node.session_state in ("done", "faulted") \
-                        and node.quiet_for_ns() > 0.5e9:
-                    break
+        for name, bus in zip(names, buses, strict=True):
+            nodes[name] = node_class(name)(setup, bus)
+        gc.collect()     # then keep what exists out of every collection during the session:
+        gc.freeze()      # a full collection over it stalls the node for 17+ ms
+        for name in names:
+            nodes[name].start()
+        return _until_the_end(nodes, stop)
     finally:
-        node.stop()
-        node.join()
-        if args.name == "recorder":
-            node.finish()
-        bus.close()
-    return code
+        for node in nodes.values():
+            node.stop()
+        for node in nodes.values():
+            node.join()
+        if "recorder" in nodes:
+            nodes["recorder"].finish()
+        for bus in reversed(buses):
+            bus.close()
+
+
+def _until_the_end(nodes: dict, stop: threading.Event) -> int:
+    """Wait for the session's end (or a signal): the supervisor arms, runs and reports it;
+    the other nodes follow its status. Then the recorder takes the last messages until the
+    bus is quiet, or the others get a second to see the final status."""
+    sup, rec = nodes.get("supervisor"), nodes.get("recorder")
+    if sup is not None:
+        if sup.arm_and_run(timeout_s=60.0):
+            while not sup.finished.wait(0.2) and not stop.is_set():
+                pass
+    else:
+        while not stop.wait(0.1) and not all(n.session_state in ENDED
+                                             for n in nodes.values()):
+            pass
+    if rec is not None:
+        while not stop.is_set() and rec.quiet_for_ns() < RECORDER_QUIET_NS:
+            stop.wait(0.1)
+    else:
+        stop.wait(1.0)
+    if sup is None:
+        return 0
+    print(f"session {sup.state}: {sup.reason}", flush=True)  # noqa: T201
+    return 0 if sup.state == "done" else 1

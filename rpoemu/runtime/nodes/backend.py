@@ -4,8 +4,9 @@ Lockstep: publish the state of period k, wait for both commands stamped k (at mo
 ``lockstep_timeout_s``), step. Realtime: the same, paced by the wall clock; a command that is
 not in by the end of its period is a deadline miss; the loop itself waking more than one
 period late is an overrun. Watchdog: commands missing for ``watchdog_periods`` periods in a
-row -> zero wheel torque and legs held, reported. An e-stop -> the backend's safe command
-within one period, ``stop_duration_s`` of braking, then end.
+row -> zero wheel torque and legs held, reported. An e-stop, or the supervisor's liveliness
+token vanishing mid-session -> the backend's safe command within one period,
+``stop_duration_s`` of braking, then end.
 """
 
 from __future__ import annotations
@@ -39,6 +40,12 @@ class BackendNode(Node):
         self.backend = backend_class(self.setup.backend).from_setup(self.setup)
         self.stats = {"steps": 0, "missed_command_periods": 0, "deadline_misses": 0,
                       "overruns": 0, "watchdog_trips": 0, "late_ns": []}
+
+    def supervisor_lost(self) -> None:
+        """Brake as for an e-stop: a session nobody supervises must not keep moving."""
+        self.inbox.put(("estop", EStop(stamp_ns=self.sim_ns, seq=0, source=self.name,
+                                       reason="supervisor lost (liveliness token gone)")))
+        super().supervisor_lost()
 
     def publish(self, k: int, s: BackendState) -> None:
         t = k * self.setup.period_ns

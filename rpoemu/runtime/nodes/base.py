@@ -16,6 +16,7 @@ LOCKSTEP_BEAT_PERIODS = 500
 """In lockstep the backend also beats every so many periods: the reference node's window
 follows its beats, and at 10 Hz of wall time alone a loop faster than the window allows
 (2000 periods: 20x) would run out of references."""
+ENDED = ("done", "faulted")
 
 
 class Node:
@@ -48,6 +49,9 @@ class Node:
         self.sim_ns = 0
         self.tracking_error_m = 0.0
         bus.subscribe(self.keys.status, SessionStatus, self._on_status, self._on_malformed)
+        self._supervisor_seen = False
+        if self.name != "supervisor":
+            bus.watch_liveliness(self.keys.alive("supervisor"), self._on_supervisor_token)
         self.declare()
         if not self.token_when_ready:
             self._ready()
@@ -84,6 +88,17 @@ class Node:
     def _on_status(self, msg: SessionStatus) -> None:
         self.session_state = msg.state
         self.inbox.put(("status", msg))
+
+    def _on_supervisor_token(self, key: str, alive: bool) -> None:
+        if alive:
+            self._supervisor_seen = True
+        elif self._supervisor_seen and self.session_state not in ENDED:
+            self.supervisor_lost()
+
+    def supervisor_lost(self) -> None:
+        """The supervisor's token vanished before the session ended (its process died): no
+        one will fault or end the session, so every node ends it for itself."""
+        self.session_state = "faulted"
 
     def event(self, kind: str, text: str) -> None:
         self._events.put(lambda seq: SessionEvent(stamp_ns=self.sim_ns, seq=seq, node=self.name,
