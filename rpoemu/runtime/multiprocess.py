@@ -17,6 +17,7 @@ import threading
 import zenoh
 
 from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
+from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.setup import NODE_NAMES
@@ -37,6 +38,10 @@ def run_router(listen: str, zenoh_file: str | None = None) -> int:
 
 
 RECORDER_QUIET_NS = 500_000_000
+RECORDER_DRAIN_S = 10.0
+BACKEND_END_S = 30.0
+"""How long the backend may take, once the session has ended, to finish braking and stop its
+drives before the process tears its bus down anyway."""
 
 
 def node_names(text: str) -> tuple[str, ...]:
@@ -93,9 +98,10 @@ def run_node(args) -> int:
 
 def _until_the_end(nodes: dict, stop: threading.Event) -> int:
     """Wait for the session's end (or a signal): the supervisor arms, runs and reports it;
-    the other nodes follow its status. Then the recorder takes the last messages until the
-    bus is quiet, or the others get a second to see the final status."""
-    sup, rec = nodes.get("supervisor"), nodes.get("recorder")
+    the other nodes follow its status. Then the backend finishes braking and stops its
+    drives, and the recorder takes the last messages until the bus is quiet, or the others
+    get a second to see the final status."""
+    sup, rec, backend = nodes.get("supervisor"), nodes.get("recorder"), nodes.get("backend")
     if sup is not None:
         if sup.arm_and_run(timeout_s=60.0):
             while not sup.finished.wait(0.2) and not stop.is_set():
@@ -104,8 +110,12 @@ def _until_the_end(nodes: dict, stop: threading.Event) -> int:
         while not stop.wait(0.1) and not all(n.session_state in ENDED
                                              for n in nodes.values()):
             pass
+    if backend is not None and not stop.is_set():
+        backend.join(BACKEND_END_S)
     if rec is not None:
-        while not stop.is_set() and rec.quiet_for_ns() < RECORDER_QUIET_NS:
+        deadline = monotonic_ns() + round(RECORDER_DRAIN_S * 1e9)
+        while not stop.is_set() and rec.quiet_for_ns() < RECORDER_QUIET_NS \
+                and monotonic_ns() < deadline:
             stop.wait(0.1)
     else:
         stop.wait(1.0)

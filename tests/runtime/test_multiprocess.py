@@ -141,7 +141,8 @@ def test_a_killed_supervisor_brakes_the_backend_and_ends_every_process(tmp_path)
     procs = _start_session(tmp_path, 60.0, out, peers=True, groups=RIG_AND_CONTROL_HOSTS)
     try:
         deadline = time.time() + 120
-        while time.time() < deadline and (not out.exists() or out.stat().st_size < 300_000):
+        # ~0.7 MB per second of session time, the first 2000 periods' references ~0.3 MB
+        while time.time() < deadline and (not out.exists() or out.stat().st_size < 2_000_000):
             time.sleep(0.1)
         assert out.exists(), "recorder never wrote"
         procs["supervisor"].kill()                     # with the reference in its process
@@ -159,6 +160,7 @@ def test_a_killed_supervisor_brakes_the_backend_and_ends_every_process(tmp_path)
     assert "estop" in kinds and "stopped" in kinds and "finished" not in kinds, kinds
     estop = events[kinds.index("estop")]
     assert "supervisor lost" in estop.text
+    assert estop.stamp_ns > 1e9                        # mid-session, not at its start
     last_state_ns = max(lt for _, s, lt, _, _ in log if s == "rpoemu.BaseState")
     # braking lasts stop_duration_s (0.5 s) of session time past the e-stop, then it ends
     assert estop.stamp_ns < last_state_ns <= estop.stamp_ns + 0.5e9 + 2e6

@@ -45,7 +45,6 @@ class BackendNode(Node):
         """Brake as for an e-stop: a session nobody supervises must not keep moving."""
         self.inbox.put(("estop", EStop(stamp_ns=self.sim_ns, seq=0, source=self.name,
                                        reason="supervisor lost (liveliness token gone)")))
-        super().supervisor_lost()
 
     def publish(self, k: int, s: BackendState) -> None:
         t = k * self.setup.period_ns

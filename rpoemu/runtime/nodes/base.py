@@ -17,6 +17,9 @@ LOCKSTEP_BEAT_PERIODS = 500
 follows its beats, and at 10 Hz of wall time alone a loop faster than the window allows
 (2000 periods: 20x) would run out of references."""
 ENDED = ("done", "faulted")
+SUPERVISED = ("armed", "running", "stopping")
+"""States in which the supervisor's loss ends the session; before arming, a node waits for
+another supervisor."""
 
 
 class Node:
@@ -40,6 +43,8 @@ class Node:
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()   # C: 0.1 vs 1.1 us put + get
         self.stop_flag = threading.Event()
         self.session_state = "idle"
+        self._state_lock = threading.Lock()   # status and token callbacks run on two threads
+        self._supervisor_gone = False
         self.malformed = 0
         self._thread: threading.Thread | None = None
         self._events = bus.publisher(self.keys.event)
@@ -49,7 +54,6 @@ class Node:
         self.sim_ns = 0
         self.tracking_error_m = 0.0
         bus.subscribe(self.keys.status, SessionStatus, self._on_status, self._on_malformed)
-        self._supervisor_seen = False
         if self.name != "supervisor":
             bus.watch_liveliness(self.keys.alive("supervisor"), self._on_supervisor_token)
         self.declare()
@@ -86,19 +90,29 @@ class Node:
         self.inbox.put(("_malformed", what))
 
     def _on_status(self, msg: SessionStatus) -> None:
-        self.session_state = msg.state
-        self.inbox.put(("status", msg))
+        with self._state_lock:            # an end is final: a late "running" must not undo it
+            if self.session_state in ENDED:
+                return
+            # the status and the token's loss come on two threads, in either order
+            lost = self._supervisor_gone and msg.state in SUPERVISED
+            self.session_state = "faulted" if lost else msg.state
+        if lost:
+            self.supervisor_lost()
+        else:
+            self.inbox.put(("status", msg))
 
     def _on_supervisor_token(self, key: str, alive: bool) -> None:
-        if alive:
-            self._supervisor_seen = True
-        elif self._supervisor_seen and self.session_state not in ENDED:
-            self.supervisor_lost()
+        with self._state_lock:
+            self._supervisor_gone = not alive
+            if alive or self.session_state not in SUPERVISED:
+                return
+            self.session_state = "faulted"
+        self.supervisor_lost()
 
     def supervisor_lost(self) -> None:
-        """The supervisor's token vanished before the session ended (its process died): no
-        one will fault or end the session, so every node ends it for itself."""
-        self.session_state = "faulted"
+        """The supervisor's token vanished mid-session (its process died): no one will fault
+        or end the session, so every node ends it for itself (``session_state`` is already
+        "faulted")."""
 
     def event(self, kind: str, text: str) -> None:
         self._events.put(lambda seq: SessionEvent(stamp_ns=self.sim_ns, seq=seq, node=self.name,
