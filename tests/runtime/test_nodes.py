@@ -75,3 +75,17 @@ def test_the_backend_brakes_when_the_supervisor_is_lost_while_running(make_setup
     topic, msg = node.inbox.get_nowait()
     assert topic == "estop" and isinstance(msg, EStop)
     assert "supervisor lost" in msg.reason and node.session_state == "faulted"
+
+
+def test_a_backend_waiting_to_run_ends_when_the_session_ends_first(make_setup, bus):
+    """The supervisor gave up arming (a node did not come up): the backend's thread must end,
+    not wait for a "running" that will never come."""
+    node = BackendNode(make_setup(), bus)
+    node.start()
+    try:
+        node._on_status(_status("faulted"))
+        node.join(5.0)
+        assert not node._thread.is_alive()
+    finally:
+        node.stop()
+        node.join()

@@ -20,7 +20,7 @@ from rpoemu.runtime import convert
 from rpoemu.runtime.backend import BackendState, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
 from rpoemu.runtime.messages import EStop, LegCommand, PlatformState, WheelCommand
-from rpoemu.runtime.nodes.base import LOCKSTEP_BEAT_PERIODS, Node
+from rpoemu.runtime.nodes.base import ENDED, LOCKSTEP_BEAT_PERIODS, Node
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
 from rpoemu.runtime.signals import WheelCommand as WheelSignal
@@ -82,8 +82,8 @@ class BackendNode(Node):
                 continue
             if topic == "status" and msg.state == "running":
                 return True
-            if topic == "estop":
-                return False
+            if topic == "estop" or (topic == "status" and msg.state in ENDED):
+                return False                # e.g. the supervisor gave up arming
         return False
 
     def _run(self) -> None:
