@@ -17,7 +17,6 @@ import threading
 import zenoh
 
 from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
-from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.setup import NODE_NAMES
@@ -37,8 +36,7 @@ def run_router(listen: str, zenoh_file: str | None = None) -> int:
     return 0
 
 
-RECORDER_QUIET_NS = 500_000_000
-RECORDER_DRAIN_S = 10.0
+RECORDER_QUIET_S = 0.5
 BACKEND_END_S = 30.0
 """How long the backend may take, once the session has ended, to finish braking and stop its
 drives before the process tears its bus down anyway."""
@@ -64,7 +62,7 @@ def run_node(args) -> int:
     from rpoemu.rig import load_rig
     from rpoemu.runtime.run import build_setup, confirm_arming
 
-    names = node_names(args.name) if isinstance(args.name, str) else tuple(args.name)
+    names = args.name                    # checked and ordered by the parser (node_names)
     connect = args.connect or ([] if args.listen else [ROUTER])
     cfg = node_config(args.zenoh_config, args.listen or [], connect)
     args.armed = "backend" in names and confirm_arming(args, load_rig(args.rig))
@@ -113,10 +111,7 @@ def _until_the_end(nodes: dict, stop: threading.Event) -> int:
     if backend is not None and not stop.is_set():
         backend.join(BACKEND_END_S)
     if rec is not None:
-        deadline = monotonic_ns() + round(RECORDER_DRAIN_S * 1e9)
-        while not stop.is_set() and rec.quiet_for_ns() < RECORDER_QUIET_NS \
-                and monotonic_ns() < deadline:
-            stop.wait(0.1)
+        rec.wait_until_quiet(RECORDER_QUIET_S, stop=stop)
     else:
         stop.wait(1.0)
     if sup is None:

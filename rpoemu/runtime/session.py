@@ -17,7 +17,7 @@ from pathlib import Path
 import zenoh
 
 from rpoemu.runtime.bus import Bus, mesh_configs, zenoh_config
-from rpoemu.runtime.clock import monotonic_ns, sleep_s
+from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
 
@@ -66,10 +66,7 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
         gc.freeze()      # a full collection over it stalls every thread for 17+ ms
         if sup.arm_and_run():
             _wait(setup, sup, t0, progress)
-        rec = nodes["recorder"]
-        deadline = monotonic_ns() + 10e9
-        while rec.quiet_for_ns() < DRAIN_QUIET_S * 1e9 and monotonic_ns() < deadline:
-            sleep_s(0.05)
+        nodes["recorder"].wait_until_quiet(DRAIN_QUIET_S)
     finally:
         gc.unfreeze()
         for name in reversed(NODE_NAMES):

@@ -12,6 +12,7 @@ half second of wall time, so a crash loses at most that."""
 from __future__ import annotations
 
 import itertools
+import threading
 
 import msgspec
 
@@ -83,6 +84,16 @@ class RecorderNode(Node):
 
     def quiet_for_ns(self) -> int:
         return monotonic_ns() - self.last_message_ns
+
+    def wait_until_quiet(self, quiet_s: float, timeout_s: float = 10.0,
+                         stop: threading.Event | None = None) -> None:
+        """After the session's end: wait until no message came for ``quiet_s`` (the last
+        states and events are in), ``timeout_s`` at most, or until ``stop`` is set."""
+        stop = stop or threading.Event()
+        deadline = monotonic_ns() + round(timeout_s * 1e9)
+        while self.quiet_for_ns() < quiet_s * 1e9 and monotonic_ns() < deadline \
+                and not stop.wait(0.05):
+            pass
 
     def finish(self) -> None:
         """Write what is queued, stop listening and close the file (after the node thread

@@ -8,7 +8,7 @@ import threading
 
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.messages import EStop, Heartbeat, SessionEvent, SessionStatus
-from rpoemu.runtime.nodes.base import Node
+from rpoemu.runtime.nodes.base import ENDED, Node
 from rpoemu.runtime.setup import NODE_NAMES
 
 FAULT_EVENTS = {"command_watchdog", "state_watchdog", "fault", "estop"}
@@ -49,14 +49,14 @@ class Supervisor(Node):
         self.state, self.reason = state, reason
         self.status_pub.put(lambda seq: SessionStatus(stamp_ns=self.sim_progress_ns, seq=seq,
                                                       state=state, reason=reason))
-        if state in ("done", "faulted"):
+        if state in ENDED:
             self.finished.set()
 
     def all_alive(self) -> bool:
         return set(NODE_NAMES) <= self.alive | {self.name}
 
     def fault(self, reason: str, send_estop: bool = True) -> None:
-        if self.state in ("done", "faulted"):
+        if self.state in ENDED:
             return
         if send_estop and not self.estop_sent:
             self.estop_sent = True
