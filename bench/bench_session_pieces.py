@@ -30,6 +30,7 @@ from rpoemu.runtime.messages import (
     WheelCommand,
 )
 from rpoemu.runtime.nodes.recorder import _stamp
+from rpoemu.runtime.nodes.reference import WINDOW_PERIODS
 from rpoemu.runtime.run import build_setup
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
@@ -63,27 +64,30 @@ def main() -> None:
                        leg_forces_N=convert._l(s.leg_forces_N),
                        interaction_N_N_N_m=convert._l(s.Q_d))
     b, (q, qd, qdd) = setup.plan.base, setup.plate_reference()
-    br = BaseReference(stamp_ns=0, seq=0, pose_m_rad=b.pos[0].tolist(),
-                       velocity_m_s_rad_s=b.vel[0].tolist(),
-                       acceleration_m_s2_rad_s2=b.acc[0].tolist())
-    pr = PlatformReference(stamp_ns=0, seq=0, pose_m_rad=q[0].tolist(),
-                           velocity_m_s_rad_s=qd[0].tolist(),
-                           acceleration_m_s2_rad_s2=qdd[0].tolist())
+    w = WINDOW_PERIODS
+    br = BaseReference(stamp_ns=0, seq=0, period_ns=setup.period_ns,
+                       pose_m_rad=b.pos[:w].tolist(), velocity_m_s_rad_s=b.vel[:w].tolist(),
+                       acceleration_m_s2_rad_s2=b.acc[:w].tolist())
+    pr = PlatformReference(stamp_ns=0, seq=0, period_ns=setup.period_ns,
+                           pose_m_rad=q[:w].tolist(), velocity_m_s_rad_s=qd[:w].tolist(),
+                           acceleration_m_s2_rad_s2=qdd[:w].tolist())
     wc = WheelCommand(stamp_ns=0, seq=0, mode="voltage", values=[0.0] * 6)
     lc = LegCommand(stamp_ns=0, seq=0, mode="current", values=[0.0] * 6)
     msgs = {"BaseState": bs, "PlatformState": ps, "BaseReference": br,
             "PlatformReference": pr, "WheelCommand": wc, "LegCommand": lc}
     data = {k: encode(m) for k, m in msgs.items()}
     dec = {k: Decoder(type(m)) for k, m in msgs.items()}
-    # how many subscribers decode each message in a session
+    # messages per period (a reference window covers WINDOW_PERIODS) and their readers
+    per_period = {k: 1 / w if k.endswith("Reference") else 1 for k in msgs}
     readers = {"BaseState": 2, "PlatformState": 1, "BaseReference": 1, "PlatformReference": 1,
                "WheelCommand": 1, "LegCommand": 1}
+    n_msgs = sum(per_period.values())
 
     rig = setup.rig
     bctrl = DynamicBaseController(rig.controller_base_model, rig.base_controller)
     sctrl = StewartController(rig.controller_platform_model, rig.platform_controller,
                               rig.simulation.gravity_m_s2)
-    bref, pref = convert.base_reference(br), convert.platform_reference(pr)
+    bref, pref = convert.base_reference(br, 0), convert.platform_reference(pr, 0)
     bmeas, pmeas = convert.base_measurement(bs), convert.platform_measurement(ps, bs)
 
     session = zenoh.open(zenoh_config("peer"))
@@ -108,23 +112,25 @@ def main() -> None:
         ("Stewart controller step", us(lambda: sctrl.step(0, pref, pmeas), 5000), 1),
         ("build BaseState from the plant sample", us(lambda: convert.base_state_msg(
             0, 0, s.q_b, s.qd_b, s.currents_A, s.volts_V)), 1),
-        ("encode (6 types, mean)", np.mean([us(lambda m=m: encode(m)) for m in
-                                            msgs.values()]), 6),
-        ("decode (6 types, mean, per reader)", sum(us(lambda k=k: dec[k](data[k])) * readers[k]
-                                                   for k in msgs) / sum(readers.values()),
-         sum(readers.values())),
-        ("messages -> controller signals (3)", us(lambda: (
+        ("encode (6 types, mean per message)", sum(
+            us(lambda m=m: encode(m)) * per_period[k] for k, m in msgs.items()) / n_msgs,
+         n_msgs),
+        ("decode (6 types, mean per reader)", sum(
+            us(lambda k=k: dec[k](data[k])) * readers[k] * per_period[k] for k in msgs)
+         / sum(readers[k] * per_period[k] for k in msgs),
+         sum(readers[k] * per_period[k] for k in msgs)),
+        ("messages -> controller signals (4)", us(lambda: (
             convert.base_measurement(bs), convert.platform_measurement(ps, bs),
-            convert.base_reference(br))), 1),
-        ("put, delivered to 2 inline callbacks (reader, recorder)", put_us, 6),
-        ("recorder: stamp parse", us(lambda: _stamp.decode(data["BaseState"])), 6),
-        ("recorder: MCAP write (lean writer, zstd on its thread)", write_us, 6),
+            convert.base_reference(br, 7), convert.platform_reference(pr, 7))), 1),
+        ("put, delivered to 2 inline callbacks (reader, recorder)", put_us, n_msgs),
+        ("recorder: stamp parse", us(lambda: _stamp.decode(data["BaseState"])), n_msgs),
+        ("recorder: MCAP write (lean writer, zstd on its thread)", write_us, n_msgs),
     ]
     total = 0.0
     print(f"{'piece':56s} {'us each':>8s} {'x/period':>8s} {'us/period':>9s}")
     for label, each, times in rows:
         total += each * times
-        print(f"{label:56s} {each:8.2f} {times:8d} {each * times:9.1f}")
+        print(f"{label:56s} {each:8.2f} {times:8.2f} {each * times:9.1f}")
     print(f"{'sum (one thread, no contention)':56s} {'':8s} {'':8s} {total:9.1f}"
           f"  -> at most {1e3 / total:.1f}x real time")
 

@@ -61,7 +61,11 @@ def summarize(path: str | Path) -> dict:
             name = schema.removeprefix("rpoemu.")
             if name in tracks:
                 track, is_state = tracks[name]
-                track.add(is_state, msg.stamp_ns, msg.pose_m_rad)
+                if is_state:
+                    track.add(True, msg.stamp_ns, msg.pose_m_rad)
+                else:                                   # a reference window
+                    for i, pose in enumerate(msg.pose_m_rad):
+                        track.add(False, msg.stamp_of(i), pose)
             elif name == "SessionEvent":
                 timed_events.append((log_time, msg))
     except RecordingError as err:             # what is there still counts; say it ends early

@@ -46,14 +46,16 @@ def platform_measurement(p: m.PlatformState, b: m.BaseState) -> PlatformMeasurem
                                np.array(b.pose_m_rad), np.array(b.velocity_m_s_rad_s))
 
 
-def base_reference(r: m.BaseReference) -> BaseReference:
-    return BaseReference(np.array(r.pose_m_rad), np.array(r.velocity_m_s_rad_s),
-                         np.array(r.acceleration_m_s2_rad_s2))
+def base_reference(r: m.BaseReference, i: int) -> BaseReference:
+    """Sample ``i`` of a reference window."""
+    return BaseReference(np.array(r.pose_m_rad[i]), np.array(r.velocity_m_s_rad_s[i]),
+                         np.array(r.acceleration_m_s2_rad_s2[i]))
 
 
-def platform_reference(r: m.PlatformReference) -> PlatformReference:
-    return PlatformReference(np.array(r.pose_m_rad), np.array(r.velocity_m_s_rad_s),
-                             np.array(r.acceleration_m_s2_rad_s2))
+def platform_reference(r: m.PlatformReference, i: int) -> PlatformReference:
+    """Sample ``i`` of a reference window."""
+    return PlatformReference(np.array(r.pose_m_rad[i]), np.array(r.velocity_m_s_rad_s[i]),
+                             np.array(r.acceleration_m_s2_rad_s2[i]))
 
 
 def wheel_cmd_msg(stamp_ns: int, seq: int, c: WheelCommand) -> m.WheelCommand:

@@ -38,6 +38,10 @@ _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 MAX_QUEUED_CHUNKS = 64
 """Chunks waiting for the writer thread before ``add_message`` blocks (a stalled disk then
 slows the session instead of filling memory)."""
+ZSTD_LEVEL = 1
+"""On a session's JSON, level 1 compresses 2.1x faster than zstandard's default level 3 and
+smaller (ratio 3.58 against 3.14; docs/benchmarks.md, fifth pass): the writer thread's CPU is
+taken from the control loop on a small machine."""
 
 
 def _string(s: str) -> bytes:
@@ -71,7 +75,7 @@ class McapWriter:
     written only by the writer thread, then ``finish``."""
 
     def __init__(self, f: BinaryIO, chunk_bytes: int, library: str = "rpoemu",
-                 zstd_level: int = 3) -> None:
+                 zstd_level: int = ZSTD_LEVEL) -> None:
         self._f = f
         self._chunk_bytes = chunk_bytes
         self._level = zstd_level

@@ -15,6 +15,8 @@ import msgspec
 
 V3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
 V6 = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6)]
+SamplesV3 = Annotated[list[V3], msgspec.Meta(min_length=1)]
+SamplesV6 = Annotated[list[V6], msgspec.Meta(min_length=1)]
 
 
 class Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
@@ -22,20 +24,40 @@ class Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=T
     seq: int
 
 
-class BaseReference(Message):
-    """Base reference Y_r and derivatives (Eq. 25), from the plan."""
+class _ReferenceWindow(Message):
+    """Consecutive samples of a planned reference: sample ``i`` is for
+    ``stamp_ns + i * period_ns``. The plan is known ahead, so it travels in windows of many
+    control periods: one message per period cost the session a put, a delivery to each
+    reader and a log record per period each (docs/benchmarks.md, fifth pass)."""
 
-    pose_m_rad: V3
-    velocity_m_s_rad_s: V3
-    acceleration_m_s2_rad_s2: V3
+    period_ns: Annotated[int, msgspec.Meta(gt=0)]
+
+    def __post_init__(self) -> None:         # a decode error (counted) if violated
+        n = len(self.pose_m_rad)
+        if n == 0 or len(self.velocity_m_s_rad_s) != n or len(self.acceleration_m_s2_rad_s2) != n:
+            raise ValueError(f"a reference window needs as many velocities and accelerations "
+                             f"as poses (at least one): {n}, {len(self.velocity_m_s_rad_s)}, "
+                             f"{len(self.acceleration_m_s2_rad_s2)}")
+
+    def stamp_of(self, i: int) -> int:
+        return self.stamp_ns + i * self.period_ns
 
 
-class PlatformReference(Message):
-    """Plate reference q_m and derivatives, inertial (Eq. 29 coordinates)."""
+class BaseReference(_ReferenceWindow):
+    """A window of the base reference Y_r and its derivatives (Eq. 25), from the plan."""
 
-    pose_m_rad: V6
-    velocity_m_s_rad_s: V6
-    acceleration_m_s2_rad_s2: V6
+    pose_m_rad: SamplesV3
+    velocity_m_s_rad_s: SamplesV3
+    acceleration_m_s2_rad_s2: SamplesV3
+
+
+class PlatformReference(_ReferenceWindow):
+    """A window of the plate reference q_m and its derivatives, inertial (Eq. 29
+    coordinates)."""
+
+    pose_m_rad: SamplesV6
+    velocity_m_s_rad_s: SamplesV6
+    acceleration_m_s2_rad_s2: SamplesV6
 
 
 class BaseState(Message):

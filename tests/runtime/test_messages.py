@@ -11,7 +11,13 @@ import pytest
 
 from rpoemu.runtime.codec import Decoder, encode
 from rpoemu.runtime.keys import Keys
-from rpoemu.runtime.messages import MESSAGE_TYPES, WheelCommand, json_schema, schema_name
+from rpoemu.runtime.messages import (
+    MESSAGE_TYPES,
+    BaseReference,
+    WheelCommand,
+    json_schema,
+    schema_name,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 UNIT = re.compile(r"_(m|rad|s|ns|A|V|N|N_m|m_s|rad_s|m_s2|rad_s2|m_s_rad_s|m_s2_rad_s2|m_rad"
@@ -42,6 +48,23 @@ def test_round_trip_and_validation():
     assert dec(b'{"stamp_ns": 1, "seq": 0, "mode": "voltage", "values": [0, 0]}') is None
     assert dec(b"not json") is None
     assert dec.malformed == 3 and "values" not in dec.last_error or dec.malformed == 3
+
+
+def test_a_reference_window_round_trips_and_refuses_ragged_or_empty_samples():
+    w = BaseReference(stamp_ns=2_000_000, seq=3, period_ns=1_000_000,
+                      pose_m_rad=[[0.0, 1.0, 2.0], [0.5, 1.5, 2.5]],
+                      velocity_m_s_rad_s=[[0.1] * 3, [0.2] * 3],
+                      acceleration_m_s2_rad_s2=[[0.0] * 3, [0.3] * 3])
+    dec = Decoder(BaseReference)
+    assert dec(encode(w)) == w
+    assert [w.stamp_of(i) for i in range(2)] == [2_000_000, 3_000_000]
+    good = json.loads(encode(w))
+    assert dec(json.dumps({**good, "velocity_m_s_rad_s": [[0.1] * 3]}).encode()) is None
+    assert "as many velocities and accelerations as poses" in dec.last_error
+    for field, value in (("pose_m_rad", []), ("period_ns", 0),
+                         ("acceleration_m_s2_rad_s2", [[0.0] * 3, [0.3] * 2])):
+        assert dec(json.dumps({**good, field: value}).encode()) is None, field
+    assert dec.malformed == 4
 
 
 def test_keys_and_their_types():

@@ -1,15 +1,20 @@
-"""Node state around the supervisor's liveliness token. Zenoh runs the status subscriber and
-the token watcher on two threads, so these drive both orders of their callbacks directly."""
+"""Node state around the supervisor's liveliness token (Zenoh runs the status subscriber and
+the token watcher on two threads, so these drive both orders of their callbacks directly),
+and reference windows between the reference node and a controller."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import zenoh
 
+from rpoemu.runtime import convert
 from rpoemu.runtime.bus import Bus, zenoh_config
-from rpoemu.runtime.messages import EStop, SessionStatus
+from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
+from rpoemu.runtime.messages import BaseReference, EStop, Heartbeat, SessionStatus, WheelCommand
 from rpoemu.runtime.nodes.backend import BackendNode
-from rpoemu.runtime.nodes.reference import ReferenceNode
+from rpoemu.runtime.nodes.controllers import BaseControllerNode
+from rpoemu.runtime.nodes.reference import AHEAD_LOCKSTEP, WINDOW_PERIODS, ReferenceNode
 
 KEY = "rpoemu/rig/alive/supervisor"
 
@@ -89,3 +94,59 @@ def test_a_backend_waiting_to_run_ends_when_the_session_ends_first(make_setup, b
     finally:
         node.stop()
         node.join()
+
+
+def _beat(k: int, period_ns: int) -> Heartbeat:
+    return Heartbeat(stamp_ns=k * period_ns, seq=0, node="backend", wall_ns=0)
+
+
+def test_reference_windows_have_fixed_boundaries_whatever_the_beats(make_setup, bus):
+    setup = make_setup(duration=5.0)
+    node = ReferenceNode(setup, bus)
+    got = bus.queue(setup.keys.base_ref, BaseReference)
+    node._on_status(_status("running"))
+    p = setup.period_ns
+    for k in (3, 1234, 1240, setup.steps):         # beats at arbitrary periods
+        node.handle("beat", _beat(k, p))
+        if k == 3:                                 # only what the first beat makes due
+            assert node.k == -(-(3 + AHEAD_LOCKSTEP + 1) // WINDOW_PERIODS) * WINDOW_PERIODS
+    windows = [got.get(timeout=5) for _ in range(-(-(setup.steps + 1) // WINDOW_PERIODS))]
+    assert got.empty()
+    stamps = [w.stamp_of(i) for w in windows for i in range(len(w.pose_m_rad))]
+    assert stamps == [k * p for k in range(setup.steps + 1)]
+    assert all(w.stamp_ns % (WINDOW_PERIODS * p) == 0 for w in windows)
+    assert [w.pose_m_rad for w in windows[:2]] == \
+        [setup.plan.base.pos[k:k + WINDOW_PERIODS].tolist() for k in (0, WINDOW_PERIODS)]
+
+
+def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make_setup, bus):
+    setup = make_setup()
+    node = BaseControllerNode(setup, bus)
+    cmds = bus.queue(setup.keys.base_cmd, WheelCommand)
+    p, b, n = setup.period_ns, setup.plan.base, WINDOW_PERIODS
+    k0 = 20 * n                                    # mid-flight: the samples differ
+    q_b, v_b, _, _ = setup.initial_state()
+    qd_b = np.concatenate([v_b, np.zeros(9)])
+    states = [convert.base_state_msg((k0 + j) * p, j, q_b + 0.001 * j, qd_b, [0.0] * 6,
+                                     [0.0] * 6) for j in range(n + 2)]
+    window = BaseReference(stamp_ns=k0 * p, seq=0, period_ns=p,
+                           pose_m_rad=b.pos[k0:k0 + n].tolist(),
+                           velocity_m_s_rad_s=b.vel[k0:k0 + n].tolist(),
+                           acceleration_m_s2_rad_s2=b.acc[k0:k0 + n].tolist())
+    for s in states[:3]:                           # states first: nothing to compute yet
+        node.handle("base_state", s)
+    assert node.computed == 0
+    node.handle("base_ref", window)
+    assert node.computed == 3 and node.sim_ns == (k0 + 2) * p
+    for s in states[3:]:
+        node.handle("base_state", s)
+    assert node.computed == n                      # the last two wait for the next window
+    assert sorted(node.parts) == [(k0 + n) * p, (k0 + n + 1) * p]
+    # each command answers its own sample of the window
+    ctrl = DynamicBaseController(setup.rig.controller_base_model, setup.rig.base_controller)
+    for j in range(n):
+        want = ctrl.step((k0 + j) * p, convert.base_reference(window, j),
+                         convert.base_measurement(states[j]))
+        got = cmds.get(timeout=5)
+        assert got.stamp_ns == (k0 + j) * p and got.values == want.values.tolist()
+    assert len({tuple(r) for r in window.velocity_m_s_rad_s}) > 1

@@ -11,6 +11,7 @@ from rpoemu.runtime.analysis import summarize
 from rpoemu.runtime.mcap_log import metadata_of, read_log
 from rpoemu.runtime.nodes.backend import BackendNode
 from rpoemu.runtime.nodes.controllers import BaseControllerNode
+from rpoemu.runtime.nodes.reference import WINDOW_PERIODS
 from rpoemu.runtime.session import run_embedded
 from tests.runtime.conftest import physics_messages
 
@@ -24,18 +25,26 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
     by = s["messages_by_type"]
     assert by["rpoemu.BaseState"] == n + 1 and by["rpoemu.PlatformState"] == n + 1
     assert by["rpoemu.WheelCommand"] >= n and by["rpoemu.LegCommand"] >= n
-    assert by["rpoemu.BaseReference"] == n + 1
+    # references travel in windows of fixed boundaries, each period in exactly one
+    windows = -(-(n + 1) // WINDOW_PERIODS)
+    assert by["rpoemu.BaseReference"] == by["rpoemu.PlatformReference"] == windows
+    assert s["base_samples"] == s["stewart_samples"] == n + 1
     assert s["malformed"] == 0 and s["missed_command_periods"] == 0
     assert s["base_pos_err_max_m"] < 0.01 and s["stewart_pos_err_max_m"] < 1e-4
     meta = metadata_of(r.mcap)
     assert len(meta["trajectory_sha256"]) == 64 and "[base.geometry]" in meta["rig_toml"]
     assert "[split]" in meta["session_toml"] and meta["rpoemu_version"] and meta["git_commit"]
+    ref_stamps = []
     for _, schema, _, _, msg in read_log(r.mcap):       # CRC-validated, decoded by schema
         assert msg is not None and schema == f"rpoemu.{type(msg).__name__}"
+        if schema == "rpoemu.BaseReference":
+            assert msg.stamp_ns % (WINDOW_PERIODS * setup.period_ns) == 0
+            ref_stamps += [msg.stamp_of(i) for i in range(len(msg.pose_m_rad))]
+    assert ref_stamps == [k * setup.period_ns for k in range(n + 1)]
     # the file-order reader (the summary's) gives the same messages, decoded the same way
     ordered = [(t, sc, lt, d, m) for t, sc, lt, d, m in read_log(r.mcap)]
     in_file = list(read_log(r.mcap, log_time_order=False))
-    assert len(in_file) == len(ordered) > 6 * n
+    assert len(in_file) == len(ordered) > 4 * n
     assert sorted(in_file, key=lambda x: (x[0], x[2], x[3])) == \
         sorted(ordered, key=lambda x: (x[0], x[2], x[3]))
 
@@ -188,9 +197,8 @@ def test_a_dead_node_faults_the_session(make_setup):
     def kill_later():
         from rpoemu.runtime.clock import sleep_s
 
-        while "stewart_controller" not in made:
-            sleep_s(0.01)
-        sleep_s(2.0)
+        while "backend" not in made or made["backend"][0].sim_ns < 1_000_000_000:
+            sleep_s(0.01)                            # mid-session: 1 s of session time in
         node, bus = made["stewart_controller"]
         node.stop()
         bus.close()                                  # its liveliness token disappears

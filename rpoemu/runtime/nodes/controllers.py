@@ -28,6 +28,8 @@ FIRST_STATE_GRACE_S = 2.0
 
 class _ControllerNode(Node):
     needs: tuple[str, ...] = ()
+    """The inputs of one command, matched by stamp; the first is a reference window's topic,
+    whose samples each fill one stamp's slot as ``(window, i)``."""
     direct = True
 
     def declare(self) -> None:
@@ -49,17 +51,23 @@ class _ControllerNode(Node):
             if msg.state == "running":
                 self.last_state_ns = monotonic_ns()
             return
-        if topic in ("base_state", "platform_state"):
-            self.last_state_ns = monotonic_ns()
-        slot = self.parts.setdefault(msg.stamp_ns, {})
-        slot[topic] = msg
+        if topic == self.needs[0]:
+            for i in range(len(msg.pose_m_rad)):
+                self._fill(msg.stamp_of(i), topic, (msg, i))
+            return
+        self.last_state_ns = monotonic_ns()
+        self._fill(msg.stamp_ns, topic, msg)
+
+    def _fill(self, stamp_ns: int, topic: str, part) -> None:
+        slot = self.parts.setdefault(stamp_ns, {})
+        slot[topic] = part
         if len(slot) == len(self.needs):              # the topics are exactly ``needs``
-            del self.parts[msg.stamp_ns]
-            self.sim_ns = msg.stamp_ns
+            del self.parts[stamp_ns]
+            self.sim_ns = stamp_ns
             self.compute(slot)
             self.computed += 1
             if self.computed % 1000 == 0:                 # drop leftovers now and then
-                cut = msg.stamp_ns - 100 * self.setup.period_ns
+                cut = stamp_ns - 100 * self.setup.period_ns
                 for old in [s for s in self.parts if s < cut]:
                     del self.parts[old]
 
@@ -99,10 +107,11 @@ class BaseControllerNode(_ControllerNode):
         self.ctrl.reset()
 
     def compute(self, parts: dict) -> None:
-        ref, state = parts["base_ref"], parts["base_state"]
-        self.tracking_error_m = ((ref.pose_m_rad[0] - state.pose_m_rad[0]) ** 2
-                                 + (ref.pose_m_rad[1] - state.pose_m_rad[1]) ** 2) ** 0.5
-        cmd = self.ctrl.step(self.sim_ns, convert.base_reference(ref),
+        (window, i), state = parts["base_ref"], parts["base_state"]
+        ref = window.pose_m_rad[i]
+        self.tracking_error_m = ((ref[0] - state.pose_m_rad[0]) ** 2
+                                 + (ref[1] - state.pose_m_rad[1]) ** 2) ** 0.5
+        cmd = self.ctrl.step(self.sim_ns, convert.base_reference(window, i),
                              convert.base_measurement(state))
         self.cmd_pub.put(lambda seq: convert.wheel_cmd_msg(self.sim_ns, seq, cmd))
 
@@ -131,6 +140,6 @@ class StewartControllerNode(_ControllerNode):
 
     def compute(self, parts: dict) -> None:
         meas = convert.platform_measurement(parts["platform_state"], parts["base_state"])
-        cmd = self.ctrl.step(self.sim_ns, convert.platform_reference(parts["platform_ref"]),
+        cmd = self.ctrl.step(self.sim_ns, convert.platform_reference(*parts["platform_ref"]),
                              meas)
         self.cmd_pub.put(lambda seq: convert.leg_cmd_msg(self.sim_ns, seq, cmd))

@@ -1,7 +1,9 @@
-"""Reference generator: plays the checked plan back, base and plate references per period.
+"""Reference generator: plays the checked plan back as reference windows, base and plate.
 
-Open loop, so it runs ahead of the backend and takes no hop of the control loop. Lockstep: a
-window of periods past the backend's heartbeat (10 Hz of wall time, and at least every
+A window holds ``WINDOW_PERIODS`` consecutive periods; windows start at fixed multiples of
+it, so two runs send the same messages however their wall-clock pacing differed. Open loop,
+so it runs ahead of the backend and takes no hop of the control loop. Lockstep: up to a
+number of periods past the backend's heartbeat (10 Hz of wall time, and at least every
 LOCKSTEP_BEAT_PERIODS periods however fast the loop runs), published in its callback,
 so on the shared bus in the backend's own thread: a second thread publishing at the same
 time contends with the loop for the GIL at every put (the session ran at 7.7x that way
@@ -15,6 +17,10 @@ from rpoemu.runtime.nodes.base import LOCKSTEP_BEAT_PERIODS, Node
 
 AHEAD_LOCKSTEP = 4 * LOCKSTEP_BEAT_PERIODS   # periods past the backend's last heartbeat
 AHEAD_REALTIME = 20        # periods past the wall clock
+WINDOW_PERIODS = 50
+"""Periods per reference message: one put, delivery and log record per 50 periods instead
+of one per period took the embedded lockstep session from ~94 to ~82 us per period
+(docs/benchmarks.md, fifth pass)."""
 
 
 class ReferenceNode(Node):
@@ -51,20 +57,23 @@ class ReferenceNode(Node):
             if self.started_ns is None:
                 self.started_ns = monotonic_ns()
             self.seen = (monotonic_ns() - self.started_ns) // period
-        end = min(self.setup.steps, self.seen + self.ahead) + 1
-        if end <= self.k:
-            return
-        # only this window becomes Python lists: the whole plan as lists would be ~5.7 GB
-        # for an hour at 1 kHz, and each full GC pass over it 1.7 s (docs/benchmarks.md)
-        base = [a[self.k:end].tolist() for a in self.base]
-        plate = [a[self.k:end].tolist() for a in self.plate]
-        for i, k in enumerate(range(self.k, end)):
-            t = k * period
-            self.sim_ns = t
-            self.base_pub.put(lambda seq, i=i, t=t: BaseReference(
-                stamp_ns=t, seq=seq, pose_m_rad=base[0][i], velocity_m_s_rad_s=base[1][i],
-                acceleration_m_s2_rad_s2=base[2][i]))
-            self.plate_pub.put(lambda seq, i=i, t=t: PlatformReference(
-                stamp_ns=t, seq=seq, pose_m_rad=plate[0][i], velocity_m_s_rad_s=plate[1][i],
-                acceleration_m_s2_rad_s2=plate[2][i]))
-            self.k = k + 1
+        due = min(self.setup.steps, self.seen + self.ahead)   # the last period needed now
+        while self.k <= due:
+            end = min(self.k + WINDOW_PERIODS, self.setup.steps + 1)
+            self._publish(self.k, end)
+            self.k = end
+
+    def _publish(self, k: int, end: int) -> None:
+        """The window of periods ``k`` to ``end - 1``."""
+        period = self.setup.period_ns
+        self.sim_ns = t = k * period
+        # only a window becomes Python lists: the whole plan as lists would be ~5.7 GB for
+        # an hour at 1 kHz, and each full GC pass over it 1.7 s (docs/benchmarks.md)
+        b = [a[k:end].tolist() for a in self.base]
+        p = [a[k:end].tolist() for a in self.plate]
+        self.base_pub.put(lambda seq: BaseReference(
+            stamp_ns=t, seq=seq, period_ns=period, pose_m_rad=b[0], velocity_m_s_rad_s=b[1],
+            acceleration_m_s2_rad_s2=b[2]))
+        self.plate_pub.put(lambda seq: PlatformReference(
+            stamp_ns=t, seq=seq, period_ns=period, pose_m_rad=p[0], velocity_m_s_rad_s=p[1],
+            acceleration_m_s2_rad_s2=p[2]))
