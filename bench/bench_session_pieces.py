@@ -26,7 +26,6 @@ from rpoemu.runtime.messages import (
     BaseState,
     LegCommand,
     PlatformReference,
-    PlatformState,
     WheelCommand,
 )
 from rpoemu.runtime.nodes.recorder import _stamp
@@ -57,12 +56,7 @@ def main() -> None:
     wheel, leg = WheelSignal(WheelMode.VOLTAGE, np.zeros(6)), LegSignal(LegMode.CURRENT,
                                                                           np.zeros(6))
     bs = convert.base_state_msg(0, 0, s.q_b, s.qd_b, s.currents_A, s.volts_V)
-    ps = PlatformState(stamp_ns=0, seq=0, pose_m_rad=convert._l(s.q_m),
-                       velocity_m_s_rad_s=convert._l(s.qd_m),
-                       leg_lengths_m=convert._l(s.leg_lengths_m),
-                       leg_speeds_m_s=convert._l(s.leg_speeds_m_s),
-                       leg_forces_N=convert._l(s.leg_forces_N),
-                       interaction_N_N_N_m=convert._l(s.Q_d))
+    ps = convert.platform_state_msg(0, 0, s)
     b, (q, qd, qdd) = setup.plan.base, setup.plate_reference()
     w = WINDOW_PERIODS
     br = BaseReference(stamp_ns=0, seq=0, period_ns=setup.period_ns,
@@ -79,7 +73,7 @@ def main() -> None:
     dec = {k: Decoder(type(m)) for k, m in msgs.items()}
     # messages per period (a reference window covers WINDOW_PERIODS) and their readers
     per_period = {k: 1 / w if k.endswith("Reference") else 1 for k in msgs}
-    readers = {"BaseState": 2, "PlatformState": 1, "BaseReference": 1, "PlatformReference": 1,
+    readers = {"BaseState": 1, "PlatformState": 1, "BaseReference": 1, "PlatformReference": 1,
                "WheelCommand": 1, "LegCommand": 1}
     n_msgs = sum(per_period.values())
 
@@ -88,7 +82,7 @@ def main() -> None:
     sctrl = StewartController(rig.controller_platform_model, rig.platform_controller,
                               rig.simulation.gravity_m_s2)
     bref, pref = convert.base_reference(br, 0), convert.platform_reference(pr, 0)
-    bmeas, pmeas = convert.base_measurement(bs), convert.platform_measurement(ps, bs)
+    bmeas, pmeas = convert.base_measurement(bs), convert.platform_measurement(ps)
 
     session = zenoh.open(zenoh_config("peer"))
     # as on the shared bus: a controller's and the recorder's inline callbacks
@@ -120,7 +114,7 @@ def main() -> None:
          / sum(readers[k] * per_period[k] for k in msgs),
          sum(readers[k] * per_period[k] for k in msgs)),
         ("messages -> controller signals (4)", us(lambda: (
-            convert.base_measurement(bs), convert.platform_measurement(ps, bs),
+            convert.base_measurement(bs), convert.platform_measurement(ps),
             convert.base_reference(br, 7), convert.platform_reference(pr, 7))), 1),
         ("put, delivered to 2 inline callbacks (reader, recorder)", put_us, n_msgs),
         ("recorder: stamp parse", us(lambda: _stamp.decode(data["BaseState"])), n_msgs),

@@ -41,9 +41,18 @@ def base_measurement(s: m.BaseState) -> BaseMeasurement:
     return BaseMeasurement(q, qd)
 
 
-def platform_measurement(p: m.PlatformState, b: m.BaseState) -> PlatformMeasurement:
+def platform_state_msg(stamp_ns: int, seq: int, s) -> m.PlatformState:
+    """From a backend's state (:class:`~rpoemu.runtime.backend.BackendState`)."""
+    return m.PlatformState(
+        stamp_ns=stamp_ns, seq=seq, pose_m_rad=_l(s.q_m), velocity_m_s_rad_s=_l(s.qd_m),
+        leg_lengths_m=_l(s.leg_lengths_m), leg_speeds_m_s=_l(s.leg_speeds_m_s),
+        leg_forces_N=_l(s.leg_forces_N), interaction_N_N_N_m=_l(s.Q_d),
+        base_pose_m_rad=_l(s.q_b[:3]), base_velocity_m_s_rad_s=_l(s.qd_b[:3]))
+
+
+def platform_measurement(p: m.PlatformState) -> PlatformMeasurement:
     return PlatformMeasurement(np.array(p.pose_m_rad), np.array(p.velocity_m_s_rad_s),
-                               np.array(b.pose_m_rad), np.array(b.velocity_m_s_rad_s))
+                               np.array(p.base_pose_m_rad), np.array(p.base_velocity_m_s_rad_s))
 
 
 def base_reference(r: m.BaseReference, i: int) -> BaseReference:

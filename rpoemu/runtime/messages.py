@@ -74,6 +74,8 @@ class BaseState(Message):
 
 
 class PlatformState(Message):
+    """The plate's pose and rates, its legs, and the motion of the base it stands on."""
+
     pose_m_rad: V6
     velocity_m_s_rad_s: V6
     leg_lengths_m: V6
@@ -81,6 +83,11 @@ class PlatformState(Message):
     leg_forces_N: V6
     interaction_N_N_N_m: V3
     """Q_d: force F_x, F_y (N) and moment M_z (N m) of the base on the base plate."""
+    base_pose_m_rad: V3
+    """The base plate's [x_m, y_m, psi_rad], the same instant as the plate's: what the
+    Stewart controller needs of the base, so that one message per period feeds it (a second
+    subscription to BaseState cost a link crossing per period, docs/benchmarks.md)."""
+    base_velocity_m_s_rad_s: V3
 
 
 class WheelCommand(Message):

@@ -34,13 +34,21 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
     meta = metadata_of(r.mcap)
     assert len(meta["trajectory_sha256"]) == 64 and "[base.geometry]" in meta["rig_toml"]
     assert "[split]" in meta["session_toml"] and meta["rpoemu_version"] and meta["git_commit"]
-    ref_stamps = []
+    ref_stamps, base_of = [], {}
     for _, schema, _, _, msg in read_log(r.mcap):       # CRC-validated, decoded by schema
         assert msg is not None and schema == f"rpoemu.{type(msg).__name__}"
         if schema == "rpoemu.BaseReference":
             assert msg.stamp_ns % (WINDOW_PERIODS * setup.period_ns) == 0
             ref_stamps += [msg.stamp_of(i) for i in range(len(msg.pose_m_rad))]
+        elif schema in ("rpoemu.BaseState", "rpoemu.PlatformState"):
+            pose = msg.pose_m_rad if schema == "rpoemu.BaseState" else msg.base_pose_m_rad
+            rate = msg.velocity_m_s_rad_s if schema == "rpoemu.BaseState" else \
+                msg.base_velocity_m_s_rad_s
+            base_of.setdefault(msg.stamp_ns, []).append((pose, rate))
     assert ref_stamps == [k * setup.period_ns for k in range(n + 1)]
+    # the base's motion in PlatformState (the Stewart controller's only input) is BaseState's
+    assert len(base_of) == n + 1 and all(len(v) == 2 and v[0] == v[1] for v in base_of.values())
+    assert len({tuple(v[0][0]) for v in base_of.values()}) > n // 2      # and it moves
     # the file-order reader (the summary's) gives the same messages, decoded the same way
     ordered = [(t, sc, lt, d, m) for t, sc, lt, d, m in read_log(r.mcap)]
     in_file = list(read_log(r.mcap, log_time_order=False))

@@ -19,7 +19,7 @@ import numpy as np
 from rpoemu.runtime import convert
 from rpoemu.runtime.backend import BackendState, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
-from rpoemu.runtime.messages import EStop, LegCommand, PlatformState, WheelCommand
+from rpoemu.runtime.messages import EStop, LegCommand, WheelCommand
 from rpoemu.runtime.nodes.base import ENDED, LOCKSTEP_BEAT_PERIODS, Node
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
@@ -51,11 +51,7 @@ class BackendNode(Node):
         self.sim_ns = t
         self.base_pub.put(lambda seq: convert.base_state_msg(t, seq, s.q_b, s.qd_b, s.currents_A,
                                                              s.volts_V))
-        self.plate_pub.put(lambda seq: PlatformState(
-            stamp_ns=t, seq=seq, pose_m_rad=convert._l(s.q_m),
-            velocity_m_s_rad_s=convert._l(s.qd_m), leg_lengths_m=convert._l(s.leg_lengths_m),
-            leg_speeds_m_s=convert._l(s.leg_speeds_m_s), leg_forces_N=convert._l(s.leg_forces_N),
-            interaction_N_N_N_m=convert._l(s.Q_d)))
+        self.plate_pub.put(lambda seq: convert.platform_state_msg(t, seq, s))
 
     def _main(self) -> None:
         try:

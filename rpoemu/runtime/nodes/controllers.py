@@ -118,12 +118,11 @@ class BaseControllerNode(_ControllerNode):
 
 class StewartControllerNode(_ControllerNode):
     name = "stewart_controller"
-    needs = ("platform_ref", "base_state", "platform_state")
+    needs = ("platform_ref", "platform_state")      # the base's motion is in PlatformState
 
     def declare(self) -> None:
         self.cmd_pub = self.bus.publisher(self.keys.platform_cmd)
         for topic, key, t in (("platform_ref", self.keys.platform_ref, PlatformReference),
-                              ("base_state", self.keys.base_state, BaseState),
                               ("platform_state", self.keys.platform_state, PlatformState)):
             self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
         super().declare()
@@ -139,7 +138,7 @@ class StewartControllerNode(_ControllerNode):
         self.ctrl.reset()
 
     def compute(self, parts: dict) -> None:
-        meas = convert.platform_measurement(parts["platform_state"], parts["base_state"])
+        meas = convert.platform_measurement(parts["platform_state"])
         cmd = self.ctrl.step(self.sim_ns, convert.platform_reference(*parts["platform_ref"]),
                              meas)
         self.cmd_pub.put(lambda seq: convert.leg_cmd_msg(self.sim_ns, seq, cmd))
