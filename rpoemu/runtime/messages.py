@@ -15,8 +15,10 @@ import msgspec
 
 V3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
 V6 = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6)]
-SamplesV3 = Annotated[list[V3], msgspec.Meta(min_length=1)]
-SamplesV6 = Annotated[list[V6], msgspec.Meta(min_length=1)]
+MAX_WINDOW_SAMPLES = 10_000
+"""A reference window's limit: a reader expands every sample into a slot in its callback."""
+SamplesV3 = Annotated[list[V3], msgspec.Meta(min_length=1, max_length=MAX_WINDOW_SAMPLES)]
+SamplesV6 = Annotated[list[V6], msgspec.Meta(min_length=1, max_length=MAX_WINDOW_SAMPLES)]
 
 
 class Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):

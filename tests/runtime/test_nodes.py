@@ -110,8 +110,9 @@ def test_reference_windows_have_fixed_boundaries_whatever_the_beats(make_setup, 
         node.handle("beat", _beat(k, p))
         if k == 3:                                 # only what the first beat makes due
             assert node.k == -(-(3 + AHEAD_LOCKSTEP + 1) // WINDOW_PERIODS) * WINDOW_PERIODS
-    windows = [got.get(timeout=5) for _ in range(-(-(setup.steps + 1) // WINDOW_PERIODS))]
-    assert got.empty()
+    n_windows = -(-(setup.steps + 1) // WINDOW_PERIODS)
+    assert node.k == setup.steps + 1 and node.base_pub.seq == node.plate_pub.seq == n_windows
+    windows = [got.get(timeout=5) for _ in range(n_windows)]
     stamps = [w.stamp_of(i) for w in windows for i in range(len(w.pose_m_rad))]
     assert stamps == [k * p for k in range(setup.steps + 1)]
     assert all(w.stamp_ns % (WINDOW_PERIODS * p) == 0 for w in windows)
@@ -150,3 +151,19 @@ def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make
         got = cmds.get(timeout=5)
         assert got.stamp_ns == (k0 + j) * p and got.values == want.values.tolist()
     assert len({tuple(r) for r in window.velocity_m_s_rad_s}) > 1
+
+
+def test_a_window_that_does_not_fit_the_session_s_periods_is_reported_not_used(make_setup,
+                                                                              bus):
+    setup = make_setup()
+    node = BaseControllerNode(setup, bus)
+    p, b = setup.period_ns, setup.plan.base
+    q_b, v_b, _, _ = setup.initial_state()
+    node.handle("base_state", convert.base_state_msg(0, 0, q_b, np.concatenate(
+        [v_b, np.zeros(9)]), [0.0] * 6, [0.0] * 6))
+    for period_ns, stamp_ns in ((p // 2, 0), (p, p // 3)):
+        node.handle("base_ref", BaseReference(
+            stamp_ns=stamp_ns, seq=0, period_ns=period_ns, pose_m_rad=b.pos[:4].tolist(),
+            velocity_m_s_rad_s=b.vel[:4].tolist(), acceleration_m_s2_rad_s2=b.acc[:4].tolist()))
+    assert node.computed == 0 and node.malformed == 2 and list(node.parts) == [0]
+    assert [node.inbox.get_nowait()[0] for _ in range(2)] == ["_malformed"] * 2

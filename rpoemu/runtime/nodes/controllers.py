@@ -52,6 +52,13 @@ class _ControllerNode(Node):
                 self.last_state_ns = monotonic_ns()
             return
         if topic == self.needs[0]:
+            period = self.setup.period_ns
+            if msg.period_ns != period or msg.stamp_ns % period:
+                # its samples would never meet a state: say so instead of starving the loop
+                self._on_malformed(f"{topic}: a window of period {msg.period_ns} ns at "
+                                   f"{msg.stamp_ns} ns does not fit this session's {period} ns "
+                                   f"periods")
+                return
             for i in range(len(msg.pose_m_rad)):
                 self._fill(msg.stamp_of(i), topic, (msg, i))
             return

@@ -56,7 +56,8 @@ class ReferenceNode(Node):
         if not self.setup.lockstep:            # realtime: pace on the wall clock, no bursts
             if self.started_ns is None:
                 self.started_ns = monotonic_ns()
-            self.seen = (monotonic_ns() - self.started_ns) // period
+            # the wall clock, or the backend's beats if this node saw "running" late
+            self.seen = max(self.seen, (monotonic_ns() - self.started_ns) // period)
         due = min(self.setup.steps, self.seen + self.ahead)   # the last period needed now
         while self.k <= due:
             end = min(self.k + WINDOW_PERIODS, self.setup.steps + 1)
