@@ -2,12 +2,16 @@
 separate processes through a router or as peers, six or grouped), realtime 1 kHz loop jitter,
 deadline misses and overruns, bus round trip, recorder rate.
 
-Usage: .venv/bin/python bench/bench_session.py [--realtime-s 20]
+Usage: .venv/bin/python bench/bench_session.py [--realtime-s 20] [--repeat 1]
+
+``--repeat N`` runs each lockstep row N times and prints the median and the range: on this
+2-core VM one run scatters by about 5 %, as much as some of the differences measured.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -140,17 +144,25 @@ def recorder_rate(tmp: Path, n: int = 100_000) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--realtime-s", type=float, default=20.0)
+    ap.add_argument("--repeat", type=int, default=1, help="runs per lockstep row")
     a = ap.parse_args()
+
+    def show(what: str, run) -> None:
+        rtfs = [run() for _ in range(a.repeat)]
+        spread = f" (median of {a.repeat}: {min(rtfs):.2f}-{max(rtfs):.2f}x)" \
+            if a.repeat > 1 else ""
+        print(f"lockstep RTF, {what}: {statistics.median(rtfs):.2f}x{spread}", flush=True)
+
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         for bus in ("shared", "mesh"):
-            print(f"lockstep RTF, embedded, bus {bus}: {lockstep(tmp, bus):.2f}x")
+            show(f"embedded, bus {bus}", lambda bus=bus: lockstep(tmp, bus))
         layouts = (("six processes", NODE_NAMES),
                    ("four processes, recorder beside the backend", RIG_AND_CONTROL_HOSTS))
         for what, groups in layouts:
             for peers, how in ((False, "through a router"), (True, "as a peer mesh")):
-                rtf = multiprocess_rtf(tmp, peers=peers, groups=groups)
-                print(f"lockstep RTF, {what} {how}: {rtf:.2f}x")
+                show(f"{what} {how}", lambda peers=peers, groups=groups: multiprocess_rtf(
+                    tmp, peers=peers, groups=groups))
         for bus in ("shared", "mesh"):
             _print_lateness(f"bus {bus}", realtime(tmp, a.realtime_s, bus))
         for what, groups in layouts:
