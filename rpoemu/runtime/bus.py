@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 import queue
 import socket
+import sys
+import traceback
 from collections.abc import Callable
 from pathlib import Path
 
@@ -121,6 +123,11 @@ def mesh_configs(count: int) -> list[zenoh.Config]:
             for listen, connect in mesh_endpoints(count)]
 
 
+LocalDelivery = Callable[[str, Message, bytes], None]
+"""How a publisher hands a message to a subscriber in its own process: (key, message, the
+bytes that went on the bus)."""
+
+
 class Publisher:
     """A declared Zenoh publisher for one message type; stamps ``seq`` itself."""
 
@@ -128,17 +135,67 @@ class Publisher:
         self._pub = pub
         self.key = key
         self.seq = 0
+        self.local: tuple[LocalDelivery, ...] = ()
+        """Subscribers in this process (``LocalRoutes``), in declaration order."""
 
     def put(self, build: Callable[[int], Message]) -> bytes:
         """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned.
+        Subscribers in this process get the message itself first (``LocalRoutes``).
         :raises BusError: when the publisher or its session is gone"""
-        data = encode(build(self.seq))
+        msg = build(self.seq)
+        data = encode(msg)
         self.seq += 1
+        for deliver in self.local:
+            try:
+                deliver(self.key, msg, data)
+            except Exception:                 # as Zenoh does for a callback: report, go on
+                sys.stderr.write(f"callback error on {self.key}:\n")
+                traceback.print_exc()
         try:
             self._pub.put(data)
         except zenoh.ZError as err:
             raise BusError(f"put on {self.key}: {err}") from err
         return data
+
+
+class LocalRoutes:
+    """In-process delivery between the views of one shared session, as ROS 2's
+    intra-process communication: a subscriber in the same process gets the publisher's typed
+    message and its bytes directly (no decode, no pass through Zenoh's routing), and Zenoh
+    carries only what crosses to other sessions (``allowed_destination=Locality.REMOTE``).
+    The bytes are still encoded once per message: they are what the recorder logs and what
+    other sessions receive. Embedded, this took the period from ~82 to ~67 us
+    (docs/benchmarks.md, sixth pass).
+
+    A message built in the process is not validated again on its way to a local reader (its
+    builders are typed, and a test decodes every message of a session log); a message of the
+    wrong type on a key is counted as malformed, as a bad payload from outside would be."""
+
+    def __init__(self) -> None:
+        self._routes: list[tuple[zenoh.KeyExpr, LocalDelivery]] = []
+        self._publishers: list[Publisher] = []
+
+    def add_publisher(self, pub: Publisher) -> None:
+        ke = zenoh.KeyExpr(pub.key)
+        pub.local = tuple(d for k, d in self._routes if k.intersects(ke))
+        self._publishers.append(pub)
+
+    def remove_publisher(self, pub: Publisher) -> None:
+        if pub in self._publishers:
+            self._publishers.remove(pub)
+        pub.local = ()
+
+    def add_route(self, key: str, deliver: LocalDelivery) -> None:
+        ke = zenoh.KeyExpr(key)
+        self._routes.append((ke, deliver))
+        for pub in self._publishers:
+            if ke.intersects(zenoh.KeyExpr(pub.key)):
+                pub.local = (*pub.local, deliver)
+
+    def remove_route(self, deliver: LocalDelivery) -> None:
+        self._routes = [(k, d) for k, d in self._routes if d is not deliver]
+        for pub in self._publishers:
+            pub.local = tuple(d for d in pub.local if d is not deliver)
 
 
 RAW_QUEUE = 1_000_000
@@ -183,25 +240,32 @@ class Bus:
     reaches the backend's inbox, all in the backend's thread, with no thread hand-off (7.4x
     vs 3.6x lockstep, docs/benchmarks.md). Over TCP it would run on Zenoh's receive threads,
     which measured slower with six of them contending for one GIL, so it is off there.
+
+    ``local``: the views of one session share a ``LocalRoutes``, and their messages to each
+    other bypass Zenoh (and decoding) altogether; Zenoh then carries only the traffic with
+    other sessions. All views of a session share the same one or none: a view without it
+    would not see the messages of those with it.
     """
 
     def __init__(self, session: zenoh.Session, owns_session: bool = True,
-                 inline: bool = False) -> None:
+                 inline: bool = False, local: LocalRoutes | None = None) -> None:
         self.session = session
         self._owns = owns_session
         self._inline = inline
+        self._local = local
         self._declared: list = []
+        self._local_of: list[tuple[object, object]] = []   # (Zenoh entity, its local half)
 
     @classmethod
-    def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0
-             ) -> Bus:
+    def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0,
+             local: LocalRoutes | None = None) -> Bus:
         """Open a session and wait for its links (``wait_for_links``)."""
         connect, listen = _endpoints(config, "connect"), _endpoints(config, "listen")
         try:
             session = zenoh.open(config)
         except zenoh.ZError as err:        # a client finds no router: at once, not on retry
             raise BusError(f"cannot open a Zenoh session to {connect}: {err}") from err
-        bus = cls(session, inline=inline)
+        bus = cls(session, inline=inline, local=local)
         try:
             wait_for_links(session, connect, listen, link_timeout_s)
         except BusError:
@@ -210,10 +274,16 @@ class Bus:
         return bus
 
     def publisher(self, key: str) -> Publisher:
-        pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
-                                             congestion_control=zenoh.CongestionControl.BLOCK)
-        self._declared.append(pub)
-        return Publisher(pub, key)
+        dest = {} if self._local is None else {"allowed_destination": zenoh.Locality.REMOTE}
+        zpub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
+                                              congestion_control=zenoh.CongestionControl.BLOCK,
+                                              **dest)
+        self._declared.append(zpub)
+        pub = Publisher(zpub, key)
+        if self._local is not None:
+            self._local.add_publisher(pub)
+            self._local_of.append((zpub, pub))
+        return pub
 
     def subscribe(self, key: str, t: type[Message], sink: Callable[[Message], None],
                   on_malformed: Callable[[str], None] | None = None) -> Decoder:
@@ -228,26 +298,48 @@ class Bus:
                 return
             sink(msg)
 
+        def local(key_: str, msg: Message, data: bytes) -> None:
+            if type(msg) is t:
+                sink(msg)
+                return
+            dec.malformed += 1
+            dec.last_error = f"expected a {t.__name__}, got a {type(msg).__name__}"
+            if on_malformed is not None:
+                on_malformed(f"{key_}: {dec.last_error}")
+
         handler = zenoh.handlers.Callback(cb, indirect=False) if self._inline else cb
-        self._declared.append(self.session.declare_subscriber(key, handler))
+        self._declare_subscriber(key, handler, local)
         return dec
 
-    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None]) -> RawTap:
+    def _declare_subscriber(self, key: str, handler, local: LocalDelivery):
+        """Zenoh's subscriber and, with ``LocalRoutes``, the local half. Zenoh's delivers
+        whatever did not come through the routes: their publishers send to other sessions
+        only."""
+        sub = self.session.declare_subscriber(key, handler)
+        self._declared.append(sub)
+        if self._local is not None:
+            self._local.add_route(key, local)
+            self._local_of.append((sub, local))
+        return sub
+
+    def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None],
+                      local_sink: LocalDelivery | None = None) -> RawTap:
         """``sink(key, payload)`` for every sample on ``key``, undecoded (the recorder): on an
         inline bus in the delivering thread; otherwise queued on the Zenoh side (no Python
         per sample) until the owner calls ``drain`` from its own thread: a callback per
         sample would cost a hand-off to zenoh-python's callback thread each (the recorder
-        process measured ~15 us per message that way, ~13 us queued, docs/benchmarks.md)."""
+        process measured ~15 us per message that way, ~13 us queued, docs/benchmarks.md).
+        With ``LocalRoutes``, a message published in this process goes to ``local_sink``
+        (key, message, payload) if given, else to ``sink``, inside the publisher's ``put``."""
+        local = local_sink or (lambda key_, msg, data: sink(key_, data))
         if self._inline:
             def cb(sample) -> None:
                 sink(str(sample.key_expr), sample.payload.to_bytes())
 
-            sub = self.session.declare_subscriber(
-                key, zenoh.handlers.Callback(cb, indirect=False))
-            self._declared.append(sub)
+            sub = self._declare_subscriber(key, zenoh.handlers.Callback(cb, indirect=False),
+                                           local)
             return RawTap(sub, sink, queued=False)
-        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(RAW_QUEUE))
-        self._declared.append(sub)
+        sub = self._declare_subscriber(key, zenoh.handlers.FifoChannel(RAW_QUEUE), local)
         return RawTap(sub, sink, queued=True)
 
     def queue(self, key: str, t: type[Message], maxsize: int = 0,
@@ -271,6 +363,13 @@ class Bus:
         """Undeclare one publisher, subscriber or token (idempotent)."""
         if entity in self._declared:
             self._declared.remove(entity)
+        for pair in [p for p in self._local_of if p[0] is entity]:
+            self._local_of.remove(pair)
+            half = pair[1]
+            if isinstance(half, Publisher):
+                self._local.remove_publisher(half)
+            else:
+                self._local.remove_route(half)
         try:
             entity.undeclare()
         except (zenoh.ZError, RuntimeError):      # already gone, or busy in a callback

@@ -16,7 +16,7 @@ import threading
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
+from rpoemu.runtime.bus import Bus, LocalRoutes, load_zenoh_config, node_config, zenoh_config
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.setup import NODE_NAMES
@@ -69,8 +69,9 @@ def run_node(args) -> int:
     setup, report = build_setup(args)
     if not report.feasible:
         return 1
-    root = Bus.open(cfg)                 # linked to all its endpoints before any token is up
-    buses = [root, *(Bus(root.session, owns_session=False) for _ in names[1:])]
+    routes = LocalRoutes()               # the group's messages to each other skip Zenoh
+    root = Bus.open(cfg, local=routes)   # linked to all its endpoints before any token is up
+    buses = [root, *(Bus(root.session, owns_session=False, local=routes) for _ in names[1:])]
     nodes = {}
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, mesh_configs, zenoh_config
+from rpoemu.runtime.bus import Bus, LocalRoutes, mesh_configs, zenoh_config
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
@@ -37,7 +37,8 @@ def open_buses(layout: str) -> tuple[list[Bus], list]:
     """One bus per node: views of one shared session, or own peers in a mesh."""
     if layout == "shared":
         s = zenoh.open(zenoh_config("peer"))
-        return [Bus(s, owns_session=False, inline=True) for _ in NODE_NAMES], [s]
+        routes = LocalRoutes()
+        return [Bus(s, owns_session=False, inline=True, local=routes) for _ in NODE_NAMES], [s]
     if layout == "mesh":
         buses: list[Bus] = []
         try:

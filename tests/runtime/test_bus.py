@@ -13,12 +13,13 @@ from rpoemu.cli import main
 from rpoemu.errors import BusError
 from rpoemu.runtime.bus import (
     Bus,
+    LocalRoutes,
     free_ports,
     load_zenoh_config,
     outgoing_links,
     zenoh_config,
 )
-from rpoemu.runtime.messages import WheelCommand
+from rpoemu.runtime.messages import LegCommand, WheelCommand
 from tests.runtime.conftest import REPO
 
 KEY_STATE, KEY_CMD = "rpoemu/test/state", "rpoemu/test/cmd"
@@ -28,11 +29,13 @@ def _cmd(stamp_ns: int, seq: int = 0) -> WheelCommand:
     return WheelCommand(stamp_ns=stamp_ns, seq=seq, mode="voltage", values=[0.5] * 6)
 
 
-def _loop(inline: bool):
+def _loop(inline: bool, local: bool = False):
     """A 'backend' and a 'controller' on one shared session: the controller answers each
     message with a command stamped like it; the backend queues the commands."""
     session = zenoh.open(zenoh_config("peer"))
-    backend, controller = (Bus(session, owns_session=False, inline=inline) for _ in range(2))
+    routes = LocalRoutes() if local else None
+    backend, controller = (Bus(session, owns_session=False, inline=inline, local=routes)
+                           for _ in range(2))
     answers = controller.publisher(KEY_CMD)
     handled_in: list[int] = []
 
@@ -45,8 +48,9 @@ def _loop(inline: bool):
     return session, (backend, controller), backend.publisher(KEY_STATE), inbox, handled_in
 
 
-def test_inline_delivery_closes_the_loop_inside_put():
-    session, buses, states, inbox, handled_in = _loop(inline=True)
+@pytest.mark.parametrize("local", [False, True], ids=["zenoh", "local-routes"])
+def test_inline_delivery_closes_the_loop_inside_put(local):
+    session, buses, states, inbox, handled_in = _loop(inline=True, local=local)
     try:
         for k in range(50):
             states.put(lambda seq, k=k: _cmd(k * 1000, seq))
@@ -149,4 +153,108 @@ def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline):
             assert n == 300 and got == list(zip(keys, sent, strict=True))
     finally:
         bus.close()
+        session.close()
+
+
+def _wait_matching(pub, timeout_s: float = 10.0) -> None:
+    """Until Zenoh knows a subscriber in another session for this publisher."""
+    done = threading.Event()
+    while not pub._pub.matching_status.matching and not done.wait(0.01):
+        timeout_s -= 0.01
+        assert timeout_s > 0, f"no subscriber in another session for {pub.key}"
+
+
+def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest():
+    """Views of one session sharing ``LocalRoutes`` (the embedded session): a local reader
+    gets the very object the publisher built, once, not again through Zenoh; the recorder's
+    tap gets the bytes that went on the bus; another session still gets every message, and
+    what it publishes still reaches the local readers, decoded and validated."""
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    session = zenoh.open(zenoh_config("peer", listen=[ep]))
+    routes = LocalRoutes()
+    pub_view, sub_view = (Bus(session, owns_session=False, inline=True, local=routes)
+                          for _ in range(2))
+    other = Bus.open(zenoh_config("peer", connect=[ep]))
+    got, raw, bad = [], [], []
+    try:
+        dec = sub_view.subscribe(KEY_CMD, WheelCommand, got.append, bad.append)
+        sub_view.subscribe_raw("rpoemu/test/**", lambda key, data: raw.append((key, data)))
+        remote = other.queue(KEY_CMD, WheelCommand)
+        pub = pub_view.publisher(KEY_CMD)
+        _wait_matching(pub)
+        built, sent = [], []
+        for k in range(20):
+            def build(seq, k=k):
+                built.append(_cmd(k, seq))
+                return built[-1]
+            sent.append(pub.put(build))
+        assert len(got) == 20 and all(a is b for a, b in zip(got, built, strict=True))
+        assert raw == [(KEY_CMD, d) for d in sent]
+        assert [remote.get(timeout=5.0) for _ in range(20)] == built     # decoded there
+        from_other = other.publisher(KEY_CMD)
+        _wait_matching(from_other)
+        for k in range(5):
+            from_other.put(lambda seq, k=k: _cmd(100 + k, seq))
+        other.session.put(KEY_CMD, b'{"stamp_ns": "soon"}')
+        done, waited = threading.Event(), 0
+        while (len(got) < 25 or dec.malformed < 1) and waited < 500 and not done.wait(0.01):
+            waited += 1
+        done.wait(0.3)                                  # nothing else may come, not twice
+        assert [m.stamp_ns for m in got] == [*range(20), *range(100, 105)]
+        assert [k for k, _ in raw] == [KEY_CMD] * 26       # the tap logs the bad one too
+        assert dec.malformed == 1 and bad and "stamp_ns" in bad[0]
+        # the other session's reader has its own session's five, nothing from us twice
+        assert [remote.get(timeout=5.0).stamp_ns for _ in range(5)] == [*range(100, 105)]
+        assert remote.empty()
+    finally:
+        other.close()
+        pub_view.close()
+        sub_view.close()
+        session.close()
+
+
+def test_a_local_message_of_the_wrong_type_is_counted_as_malformed():
+    session = zenoh.open(zenoh_config("peer"))
+    routes = LocalRoutes()
+    a, b = (Bus(session, owns_session=False, inline=True, local=routes) for _ in range(2))
+    got, bad = [], []
+    try:
+        dec = b.subscribe(KEY_CMD, LegCommand, got.append, bad.append)
+        a.publisher(KEY_CMD).put(lambda seq: _cmd(1, seq))       # a WheelCommand
+        assert got == [] and dec.malformed == 1
+        assert bad == [f"{KEY_CMD}: expected a LegCommand, got a WheelCommand"]
+    finally:
+        a.close()
+        b.close()
+        session.close()
+
+
+def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(capsys):
+    """A reader declared after the publisher is routed to; an undeclared one no longer; a
+    reader that raises is reported (as Zenoh reports a callback's error) and the others and
+    the put go on."""
+    session = zenoh.open(zenoh_config("peer"))
+    routes = LocalRoutes()
+    a, b = (Bus(session, owns_session=False, inline=True, local=routes) for _ in range(2))
+    late, after = [], []
+    try:
+        pub = a.publisher(KEY_STATE)
+
+        def fail(msg) -> None:
+            raise RuntimeError("a reader's bug")
+
+        b.subscribe(KEY_STATE, WheelCommand, fail)
+        tap = b.subscribe_raw(KEY_STATE, lambda key, data: late.append(data))
+        b.subscribe(KEY_STATE, WheelCommand, after.append)
+        data = pub.put(lambda seq: _cmd(1, seq))
+        assert late == [data] and [m.stamp_ns for m in after] == [1]
+        assert f"callback error on {KEY_STATE}" in capsys.readouterr().err
+        b.undeclare(tap.subscriber)
+        pub.put(lambda seq: _cmd(2, seq))
+        assert late == [data] and [m.stamp_ns for m in after] == [1, 2]
+        a.undeclare(pub._pub)
+        assert pub.local == ()
+    finally:
+        a.close()
+        b.close()
         session.close()

@@ -49,7 +49,7 @@ class RecorderNode(Node):
         self._bad = itertools.count(1)
         self.error: RecordingError | None = None
         self._types: dict[str, type | None] = {}
-        self.tap = self.bus.subscribe_raw(self.keys.all, self.record)
+        self.tap = self.bus.subscribe_raw(self.keys.all, self.record, self.record_local)
         self.slice = 0 if self.setup.lockstep else REALTIME_SLICE
 
     def record(self, key: str, data: bytes) -> None:
@@ -66,6 +66,19 @@ class RecorderNode(Node):
                 self.writer.write(key + "#malformed", None, data, 0, 0, next(self._bad))
             else:
                 self.writer.write(key, t, data, head.stamp_ns, head.stamp_ns, head.seq)
+        except RecordingError as err:
+            self.error = self.error or err
+        if t is not Heartbeat:
+            self.recorded += 1
+
+    def record_local(self, key: str, msg, data: bytes) -> None:
+        """One message from a publisher in this process: its stamp needs no parsing."""
+        try:
+            t = self._types[key]
+        except KeyError:
+            t = self._types[key] = self.keys.type_of(key)
+        try:
+            self.writer.write(key, t, data, msg.stamp_ns, msg.stamp_ns, msg.seq)
         except RecordingError as err:
             self.error = self.error or err
         if t is not Heartbeat:
