@@ -16,8 +16,8 @@ import zenoh
 
 from rpoemu.runtime import convert
 from rpoemu.runtime.backend import backend_class
-from rpoemu.runtime.bus import zenoh_config
-from rpoemu.runtime.codec import Decoder, encode
+from rpoemu.runtime.bus import Bus, LocalRoutes, zenoh_config
+from rpoemu.runtime.codec import encode
 from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
 from rpoemu.runtime.controllers.stewart_ct import StewartController
 from rpoemu.runtime.mcap_log import LogWriter
@@ -28,7 +28,6 @@ from rpoemu.runtime.messages import (
     PlatformReference,
     WheelCommand,
 )
-from rpoemu.runtime.nodes.recorder import _stamp
 from rpoemu.runtime.nodes.reference import WINDOW_PERIODS
 from rpoemu.runtime.run import build_setup
 from rpoemu.runtime.signals import LegCommand as LegSignal
@@ -69,33 +68,38 @@ def main() -> None:
     lc = LegCommand(stamp_ns=0, seq=0, mode="current", values=[0.0] * 6)
     msgs = {"BaseState": bs, "PlatformState": ps, "BaseReference": br,
             "PlatformReference": pr, "WheelCommand": wc, "LegCommand": lc}
-    data = {k: encode(m) for k, m in msgs.items()}
-    dec = {k: Decoder(type(m)) for k, m in msgs.items()}
-    # messages per period (a reference window covers WINDOW_PERIODS) and their readers
+    # messages per period (a reference window covers WINDOW_PERIODS)
     per_period = {k: 1 / w if k.endswith("Reference") else 1 for k in msgs}
-    readers = {"BaseState": 1, "PlatformState": 1, "BaseReference": 1, "PlatformReference": 1,
-               "WheelCommand": 1, "LegCommand": 1}
     n_msgs = sum(per_period.values())
 
     rig = setup.rig
     bctrl = DynamicBaseController(rig.controller_base_model, rig.base_controller)
     sctrl = StewartController(rig.controller_platform_model, rig.platform_controller,
                               rig.simulation.gravity_m_s2)
-    bref, pref = convert.base_reference(br, 0), convert.platform_reference(pr, 0)
+    bwin, pwin = convert.reference_window(br), convert.reference_window(pr)
+    bref, pref = convert.base_reference(bwin, 0), convert.platform_reference(pwin, 0)
     bmeas, pmeas = convert.base_measurement(bs), convert.platform_measurement(ps)
 
+    # as on the embedded session: views of one session sharing LocalRoutes, one typed
+    # reader and the recorder's tap per key (both no-ops here)
     session = zenoh.open(zenoh_config("peer"))
-    # as on the shared bus: a controller's and the recorder's inline callbacks
-    session.declare_subscriber("bench/x", zenoh.handlers.Callback(
-        lambda smp: smp.payload.to_bytes(), indirect=False))
-    session.declare_subscriber("bench/**", zenoh.handlers.Callback(
-        lambda smp: (str(smp.key_expr), smp.payload.to_bytes()), indirect=False))
-    pub = session.declare_publisher("bench/x", encoding=zenoh.Encoding.APPLICATION_JSON)
-    put_us = us(lambda: pub.put(data["BaseState"]))
+    routes = LocalRoutes()
+    pub_bus, sub_bus = (Bus(session, owns_session=False, inline=True, local=routes)
+                        for _ in range(2))
+    sub_bus.subscribe_raw("bench/**", lambda key, data: None, lambda key, msg, data: None)
+    put_us = 0.0
+    for k, m in msgs.items():
+        key = f"bench/{k}"
+        sub_bus.subscribe(key, type(m), lambda msg: None)
+        pub = pub_bus.publisher(key)
+        put_us += us(lambda pub=pub, m=m: pub.put(lambda seq: m)) * per_period[k] / n_msgs
+    pub_bus.close()
+    sub_bus.close()
     session.close()
     log = LogWriter(tmp / "w.mcap", {"bench": "1"})
-    write_us = us(lambda: log.write("rpoemu/bench/base/state", BaseState,
-                                    data["BaseState"], 1, 1, 1), 100_000)
+    data = encode(bs)
+    write_us = us(lambda: log.write("rpoemu/bench/base/state", BaseState, data, 1, 1, 1),
+                  100_000)
     log.close()
 
     rows = [
@@ -104,20 +108,15 @@ def main() -> None:
         ("base controller step (Eq. 25 + 21)",
          us(lambda: bctrl.step(0, bref, bmeas), 5000), 1),
         ("Stewart controller step", us(lambda: sctrl.step(0, pref, pmeas), 5000), 1),
-        ("build BaseState from the plant sample", us(lambda: convert.base_state_msg(
-            0, 0, s.q_b, s.qd_b, s.currents_A, s.volts_V)), 1),
-        ("encode (6 types, mean per message)", sum(
-            us(lambda m=m: encode(m)) * per_period[k] for k, m in msgs.items()) / n_msgs,
-         n_msgs),
-        ("decode (6 types, mean per reader)", sum(
-            us(lambda k=k: dec[k](data[k])) * readers[k] * per_period[k] for k in msgs)
-         / sum(readers[k] * per_period[k] for k in msgs),
-         sum(readers[k] * per_period[k] for k in msgs)),
+        ("build BaseState and PlatformState from the backend's state", us(lambda: (
+            convert.base_state_msg(0, 0, s.q_b, s.qd_b, s.currents_A, s.volts_V),
+            convert.platform_state_msg(0, 0, s))), 1),
+        ("put: encode, local delivery to a reader and the tap (mean)", put_us, n_msgs),
         ("messages -> controller signals (4)", us(lambda: (
             convert.base_measurement(bs), convert.platform_measurement(ps),
-            convert.base_reference(br, 7), convert.platform_reference(pr, 7))), 1),
-        ("put, delivered to 2 inline callbacks (reader, recorder)", put_us, n_msgs),
-        ("recorder: stamp parse", us(lambda: _stamp.decode(data["BaseState"])), n_msgs),
+            convert.base_reference(bwin, 7), convert.platform_reference(pwin, 7))), 1),
+        ("reference windows -> arrays (per window)", us(lambda: (
+            convert.reference_window(br), convert.reference_window(pr))), 1 / w),
         ("recorder: MCAP write (lean writer, zstd on its thread)", write_us, n_msgs),
     ]
     total = 0.0

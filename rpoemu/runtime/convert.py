@@ -12,6 +12,7 @@ from rpoemu.runtime.signals import (
     LegMode,
     PlatformMeasurement,
     PlatformReference,
+    ReferenceWindow,
     WheelCommand,
     WheelMode,
 )
@@ -28,10 +29,11 @@ def _l(a) -> list[float]:
 
 
 def base_state_msg(stamp_ns: int, seq: int, q, qd, currents, volts) -> m.BaseState:
-    return m.BaseState(stamp_ns=stamp_ns, seq=seq, pose_m_rad=_l(q[:3]),
-                       velocity_m_s_rad_s=_l(qd[:3]), castor_angles_rad=_l(q[3:6]),
-                       castor_rates_rad_s=_l(qd[3:6]), wheel_angles_rad=_l(q[6:12]),
-                       wheel_speeds_rad_s=_l(qd[6:12]), motor_currents_A=_l(currents),
+    q, qd = _l(q), _l(qd)              # one conversion per vector, then list slices
+    return m.BaseState(stamp_ns=stamp_ns, seq=seq, pose_m_rad=q[:3],
+                       velocity_m_s_rad_s=qd[:3], castor_angles_rad=q[3:6],
+                       castor_rates_rad_s=qd[3:6], wheel_angles_rad=q[6:12],
+                       wheel_speeds_rad_s=qd[6:12], motor_currents_A=_l(currents),
                        motor_voltages_V=_l(volts))
 
 
@@ -55,16 +57,19 @@ def platform_measurement(p: m.PlatformState) -> PlatformMeasurement:
                                np.array(p.base_pose_m_rad), np.array(p.base_velocity_m_s_rad_s))
 
 
-def base_reference(r: m.BaseReference, i: int) -> BaseReference:
-    """Sample ``i`` of a reference window."""
-    return BaseReference(np.array(r.pose_m_rad[i]), np.array(r.velocity_m_s_rad_s[i]),
-                         np.array(r.acceleration_m_s2_rad_s2[i]))
+def reference_window(r: m.BaseReference | m.PlatformReference) -> ReferenceWindow:
+    return ReferenceWindow(np.array(r.pose_m_rad), np.array(r.velocity_m_s_rad_s),
+                           np.array(r.acceleration_m_s2_rad_s2))
 
 
-def platform_reference(r: m.PlatformReference, i: int) -> PlatformReference:
-    """Sample ``i`` of a reference window."""
-    return PlatformReference(np.array(r.pose_m_rad[i]), np.array(r.velocity_m_s_rad_s[i]),
-                             np.array(r.acceleration_m_s2_rad_s2[i]))
+def base_reference(w: ReferenceWindow, i: int) -> BaseReference:
+    """Sample ``i`` of a base reference window."""
+    return BaseReference(w.pos[i], w.vel[i], w.acc[i])
+
+
+def platform_reference(w: ReferenceWindow, i: int) -> PlatformReference:
+    """Sample ``i`` of a platform reference window."""
+    return PlatformReference(w.pos[i], w.vel[i], w.acc[i])
 
 
 def wheel_cmd_msg(stamp_ns: int, seq: int, c: WheelCommand) -> m.WheelCommand:

@@ -64,6 +64,16 @@ class LegMode(IntEnum):
 
 
 @dataclass(frozen=True)
+class ReferenceWindow:
+    """A reference window's samples as (n, 3) or (n, 6) arrays, row i for the window's
+    i-th period: converted once per window, not once per sample."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+
+
+@dataclass(frozen=True)
 class PlatformReference:
     """Top-plate reference q_m = [X, Y, Z, th1, th2, th3] (inertial) and derivatives."""
 

@@ -15,6 +15,7 @@ from rpoemu.runtime.messages import BaseReference, EStop, Heartbeat, SessionStat
 from rpoemu.runtime.nodes.backend import BackendNode
 from rpoemu.runtime.nodes.controllers import BaseControllerNode
 from rpoemu.runtime.nodes.reference import AHEAD_LOCKSTEP, WINDOW_PERIODS, ReferenceNode
+from rpoemu.runtime.signals import BaseReference as BaseRef
 
 KEY = "rpoemu/rig/alive/supervisor"
 
@@ -143,10 +144,11 @@ def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make
         node.handle("base_state", s)
     assert node.computed == n                      # the last two wait for the next window
     assert sorted(node.parts) == [(k0 + n) * p, (k0 + n + 1) * p]
-    # each command answers its own sample of the window
+    # each command answers its own sample of the window: the plan's, period k0 + j
     ctrl = DynamicBaseController(setup.rig.controller_base_model, setup.rig.base_controller)
     for j in range(n):
-        want = ctrl.step((k0 + j) * p, convert.base_reference(window, j),
+        k = k0 + j
+        want = ctrl.step(k * p, BaseRef(b.pos[k], b.vel[k], b.acc[k]),
                          convert.base_measurement(states[j]))
         got = cmds.get(timeout=5)
         assert got.stamp_ns == (k0 + j) * p and got.values == want.values.tolist()

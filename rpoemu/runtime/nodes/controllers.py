@@ -29,7 +29,7 @@ FIRST_STATE_GRACE_S = 2.0
 class _ControllerNode(Node):
     needs: tuple[str, ...] = ()
     """The inputs of one command, matched by stamp; the first is a reference window's topic,
-    whose samples each fill one stamp's slot as ``(window, i)``."""
+    whose samples each fill one stamp's slot as ``(window arrays, i)``."""
     direct = True
 
     def declare(self) -> None:
@@ -59,8 +59,9 @@ class _ControllerNode(Node):
                                    f"{msg.stamp_ns} ns does not fit this session's {period} ns "
                                    f"periods")
                 return
+            window = convert.reference_window(msg)
             for i in range(len(msg.pose_m_rad)):
-                self._fill(msg.stamp_of(i), topic, (msg, i))
+                self._fill(msg.stamp_of(i), topic, (window, i))
             return
         self.last_state_ns = monotonic_ns()
         self._fill(msg.stamp_ns, topic, msg)
@@ -115,11 +116,10 @@ class BaseControllerNode(_ControllerNode):
 
     def compute(self, parts: dict) -> None:
         (window, i), state = parts["base_ref"], parts["base_state"]
-        ref = window.pose_m_rad[i]
-        self.tracking_error_m = ((ref[0] - state.pose_m_rad[0]) ** 2
-                                 + (ref[1] - state.pose_m_rad[1]) ** 2) ** 0.5
-        cmd = self.ctrl.step(self.sim_ns, convert.base_reference(window, i),
-                             convert.base_measurement(state))
+        ref = convert.base_reference(window, i)
+        self.tracking_error_m = float(np.hypot(ref.Y_r[0] - state.pose_m_rad[0],
+                                               ref.Y_r[1] - state.pose_m_rad[1]))
+        cmd = self.ctrl.step(self.sim_ns, ref, convert.base_measurement(state))
         self.cmd_pub.put(lambda seq: convert.wheel_cmd_msg(self.sim_ns, seq, cmd))
 
 
