@@ -16,10 +16,11 @@ import zenoh
 
 from rpoemu.runtime import convert
 from rpoemu.runtime.backend import backend_class
-from rpoemu.runtime.bus import Bus, LocalRoutes, zenoh_config
+from rpoemu.runtime.bus import Bus, zenoh_config
 from rpoemu.runtime.codec import encode
 from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
 from rpoemu.runtime.controllers.stewart_ct import StewartController
+from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.mcap_log import LogWriter
 from rpoemu.runtime.messages import (
     BaseReference,

@@ -61,6 +61,11 @@ class ModelError(RpoemuError):
     """A dynamic model could not be evaluated at the given state."""
 
 
+class NonFiniteError(ModelError):
+    """A state or command holds NaN or an infinity (a diverged plant or controller): refused
+    where its message is built, so it is never sent."""
+
+
 class BackendError(RpoemuError):
     """Base of backend failures."""
 

@@ -21,6 +21,7 @@ import zenoh
 from rpoemu.errors import BusError, ConfigError
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.codec import Decoder, encode
+from rpoemu.runtime.local_routes import LocalDelivery, LocalRoutes, Route
 from rpoemu.runtime.messages import Message
 
 
@@ -123,11 +124,6 @@ def mesh_configs(count: int) -> list[zenoh.Config]:
             for listen, connect in mesh_endpoints(count)]
 
 
-LocalDelivery = Callable[[str, Message, bytes], None]
-"""How a publisher hands a message to a subscriber in its own process: (key, message, the
-bytes that went on the bus)."""
-
-
 class Publisher:
     """A declared Zenoh publisher for one message type; stamps ``seq`` itself."""
 
@@ -135,67 +131,29 @@ class Publisher:
         self._pub = pub
         self.key = key
         self.seq = 0
-        self.local: tuple[LocalDelivery, ...] = ()
+        self.local: tuple[Route, ...] = ()
         """Subscribers in this process (``LocalRoutes``), in declaration order."""
 
     def put(self, build: Callable[[int], Message]) -> bytes:
         """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned.
-        Subscribers in this process get the message itself first (``LocalRoutes``).
+        Zenoh sends them first, then the subscribers in this process get the message itself
+        (``LocalRoutes``): a message that one of them puts in turn follows this one on the
+        wire too.
         :raises BusError: when the publisher or its session is gone"""
         msg = build(self.seq)
         data = encode(msg)
         self.seq += 1
-        for deliver in self.local:
-            try:
-                deliver(self.key, msg, data)
-            except Exception:                 # as Zenoh does for a callback: report, go on
-                sys.stderr.write(f"callback error on {self.key}:\n")
-                traceback.print_exc()
         try:
             self._pub.put(data)
         except zenoh.ZError as err:
             raise BusError(f"put on {self.key}: {err}") from err
+        for route in self.local:
+            try:
+                route.deliver(self.key, msg, data)
+            except Exception:                 # as Zenoh does for a callback: report, go on
+                sys.stderr.write(f"callback error on {self.key}:\n")
+                traceback.print_exc()
         return data
-
-
-class LocalRoutes:
-    """In-process delivery between the views of one shared session, as ROS 2's
-    intra-process communication: a subscriber in the same process gets the publisher's typed
-    message and its bytes directly (no decode, no pass through Zenoh's routing), and Zenoh
-    carries only what crosses to other sessions (``allowed_destination=Locality.REMOTE``).
-    The bytes are still encoded once per message: they are what the recorder logs and what
-    other sessions receive. Embedded, this took the period from ~82 to ~67 us
-    (docs/benchmarks.md, sixth pass).
-
-    A message built in the process is not validated again on its way to a local reader (its
-    builders are typed, and a test decodes every message of a session log); a message of the
-    wrong type on a key is counted as malformed, as a bad payload from outside would be."""
-
-    def __init__(self) -> None:
-        self._routes: list[tuple[zenoh.KeyExpr, LocalDelivery]] = []
-        self._publishers: list[Publisher] = []
-
-    def add_publisher(self, pub: Publisher) -> None:
-        ke = zenoh.KeyExpr(pub.key)
-        pub.local = tuple(d for k, d in self._routes if k.intersects(ke))
-        self._publishers.append(pub)
-
-    def remove_publisher(self, pub: Publisher) -> None:
-        if pub in self._publishers:
-            self._publishers.remove(pub)
-        pub.local = ()
-
-    def add_route(self, key: str, deliver: LocalDelivery) -> None:
-        ke = zenoh.KeyExpr(key)
-        self._routes.append((ke, deliver))
-        for pub in self._publishers:
-            if ke.intersects(zenoh.KeyExpr(pub.key)):
-                pub.local = (*pub.local, deliver)
-
-    def remove_route(self, deliver: LocalDelivery) -> None:
-        self._routes = [(k, d) for k, d in self._routes if d is not deliver]
-        for pub in self._publishers:
-            pub.local = tuple(d for d in pub.local if d is not deliver)
 
 
 RAW_QUEUE = 1_000_000
@@ -203,16 +161,20 @@ RAW_QUEUE = 1_000_000
 
 
 class RawTap:
-    """What ``Bus.subscribe_raw`` returns: ``drain`` hands queued samples to the sink
-    (nothing to do for an inline tap), ``yield_every`` lets other threads have the GIL."""
+    """What ``Bus.subscribe_raw`` returns: ``drain`` hands queued samples to the sinks
+    (nothing to do for an inline tap), ``yield_every`` lets other threads have the GIL.
+    Queued, the messages of publishers in this process wait in ``local_queue``."""
 
-    def __init__(self, sub, sink: Callable[[str, bytes], None], queued: bool) -> None:
-        self.subscriber = sub
+    def __init__(self, sink: Callable[[str, bytes], None], local_sink: LocalDelivery,
+                 queued: bool) -> None:
+        self.subscriber = None
         self._sink = sink
+        self._local_sink = local_sink
         self._queued = queued
+        self.local_queue: queue.SimpleQueue = queue.SimpleQueue()
 
     def drain(self, yield_every: int = 0) -> int:
-        """Hand every queued sample to the sink; returns how many. ``yield_every``: give up
+        """Hand every queued sample to the sinks; returns how many. ``yield_every``: give up
         the GIL after so many (a realtime loop in the same process must not wait out a
         backlog)."""
         if not self._queued:
@@ -221,6 +183,12 @@ class RawTap:
         recv, sink = self.subscriber.try_recv, self._sink
         while (sample := recv()) is not None:
             sink(str(sample.key_expr), sample.payload.to_bytes())
+            n += 1
+            if yield_every and n % yield_every == 0:
+                sleep_s(0)
+        local, local_sink = self.local_queue, self._local_sink
+        while not local.empty():
+            local_sink(*local.get_nowait())
             n += 1
             if yield_every and n % yield_every == 0:
                 sleep_s(0)
@@ -233,18 +201,19 @@ class Bus:
     Sinks must not block: they enqueue for the node's thread, or (controllers) handle the
     message at once under the node's lock.
 
-    ``inline`` runs subscriber callbacks in the thread that delivers the sample (Zenoh's
-    ``Callback(indirect=False)``) instead of zenoh-python's own callback thread. On a session
-    shared by all nodes of a process, delivery is local, so the callback runs inside the
-    publisher's ``put``: a state put by the backend reaches the controller, whose command
-    reaches the backend's inbox, all in the backend's thread, with no thread hand-off (7.4x
-    vs 3.6x lockstep, docs/benchmarks.md). Over TCP it would run on Zenoh's receive threads,
-    which measured slower with six of them contending for one GIL, so it is off there.
-
     ``local``: the views of one session share a ``LocalRoutes``, and their messages to each
-    other bypass Zenoh (and decoding) altogether; Zenoh then carries only the traffic with
-    other sessions. All views of a session share the same one or none: a view without it
-    would not see the messages of those with it.
+    other are handed over inside the publisher's ``put``, typed, bypassing Zenoh and the
+    decoder: a state put by the backend reaches the controller, whose command reaches the
+    backend's inbox, all in the backend's thread, with no thread hand-off (docs/benchmarks.md,
+    second and sixth passes). Zenoh carries only the traffic with other sessions. All views
+    of a session share the same one or none: a view without it would not see the messages
+    of those with it.
+
+    ``inline`` runs the callbacks of samples from other sessions in the thread that delivers
+    them (Zenoh's ``Callback(indirect=False)``) instead of zenoh-python's own callback
+    thread, and makes raw taps write inline instead of queueing. Over TCP that thread is one
+    of Zenoh's receive threads, which measured slower with six of them contending for one
+    GIL, so node processes leave it off.
     """
 
     def __init__(self, session: zenoh.Session, owns_session: bool = True,
@@ -254,7 +223,7 @@ class Bus:
         self._inline = inline
         self._local = local
         self._declared: list = []
-        self._local_of: list[tuple[object, object]] = []   # (Zenoh entity, its local half)
+        self._local_of: list[tuple[object, Callable[[], None]]] = []  # entity, undo its half
 
     @classmethod
     def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0,
@@ -282,7 +251,7 @@ class Bus:
         pub = Publisher(zpub, key)
         if self._local is not None:
             self._local.add_publisher(pub)
-            self._local_of.append((zpub, pub))
+            self._local_of.append((zpub, lambda r=self._local: r.remove_publisher(pub)))
         return pub
 
     def subscribe(self, key: str, t: type[Message], sink: Callable[[Message], None],
@@ -311,15 +280,15 @@ class Bus:
         self._declare_subscriber(key, handler, local)
         return dec
 
-    def _declare_subscriber(self, key: str, handler, local: LocalDelivery):
+    def _declare_subscriber(self, key: str, handler, local: LocalDelivery) -> zenoh.Subscriber:
         """Zenoh's subscriber and, with ``LocalRoutes``, the local half. Zenoh's delivers
         whatever did not come through the routes: their publishers send to other sessions
         only."""
         sub = self.session.declare_subscriber(key, handler)
         self._declared.append(sub)
         if self._local is not None:
-            self._local.add_route(key, local)
-            self._local_of.append((sub, local))
+            route = self._local.add_route(key, local)
+            self._local_of.append((sub, lambda r=self._local: r.remove_route(route)))
         return sub
 
     def subscribe_raw(self, key: str, sink: Callable[[str, bytes], None],
@@ -330,17 +299,22 @@ class Bus:
         sample would cost a hand-off to zenoh-python's callback thread each (the recorder
         process measured ~15 us per message that way, ~13 us queued, docs/benchmarks.md).
         With ``LocalRoutes``, a message published in this process goes to ``local_sink``
-        (key, message, payload) if given, else to ``sink``, inside the publisher's ``put``."""
+        (key, message, payload) if given, else to ``sink``: inline, inside the publisher's
+        ``put``; queued, through ``RawTap.local_queue`` in the owner's ``drain``."""
         local = local_sink or (lambda key_, msg, data: sink(key_, data))
+        tap = RawTap(sink, local, queued=not self._inline)
         if self._inline:
             def cb(sample) -> None:
                 sink(str(sample.key_expr), sample.payload.to_bytes())
 
-            sub = self._declare_subscriber(key, zenoh.handlers.Callback(cb, indirect=False),
-                                           local)
-            return RawTap(sub, sink, queued=False)
-        sub = self._declare_subscriber(key, zenoh.handlers.FifoChannel(RAW_QUEUE), local)
-        return RawTap(sub, sink, queued=True)
+            handler, local_half = zenoh.handlers.Callback(cb, indirect=False), local
+        else:
+            handler = zenoh.handlers.FifoChannel(RAW_QUEUE)
+
+            def local_half(key_: str, msg: Message, data: bytes) -> None:
+                tap.local_queue.put((key_, msg, data))
+        tap.subscriber = self._declare_subscriber(key, handler, local_half)
+        return tap
 
     def queue(self, key: str, t: type[Message], maxsize: int = 0,
               on_malformed: Callable[[str], None] | None = None) -> queue.Queue:
@@ -365,11 +339,7 @@ class Bus:
             self._declared.remove(entity)
         for pair in [p for p in self._local_of if p[0] is entity]:
             self._local_of.remove(pair)
-            half = pair[1]
-            if isinstance(half, Publisher):
-                self._local.remove_publisher(half)
-            else:
-                self._local.remove_route(half)
+            pair[1]()
         try:
             entity.undeclare()
         except (zenoh.ZError, RuntimeError):      # already gone, or busy in a callback

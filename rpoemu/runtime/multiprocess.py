@@ -16,7 +16,8 @@ import threading
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, LocalRoutes, load_zenoh_config, node_config, zenoh_config
+from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
+from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.setup import NODE_NAMES

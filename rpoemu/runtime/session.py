@@ -1,8 +1,9 @@
 """Run a whole emulation session in one process, every node in its own thread, no router.
 
 Two ways to put the nodes on the bus (``BUS_LAYOUTS``):
-- ``shared`` (the default): one Zenoh session for all nodes, callbacks inline, so the control
-  loop's messages are delivered inside the publisher's ``put`` (no TCP, no thread hand-off);
+- ``shared`` (the default): one Zenoh session for all nodes, sharing ``LocalRoutes``, so the
+  control loop's messages are handed over, typed, inside the publisher's ``put`` (no TCP, no
+  decode, no thread hand-off);
 - ``mesh``: every node its own Zenoh session, a full mesh of peers on 127.0.0.1, so every
   message crosses a loopback TCP link as it would between machines (about 2x slower).
 The keys, messages and bytes are the same; a test checks the logs are identical."""
@@ -16,8 +17,9 @@ from pathlib import Path
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, LocalRoutes, mesh_configs, zenoh_config
+from rpoemu.runtime.bus import Bus, mesh_configs, zenoh_config
 from rpoemu.runtime.clock import monotonic_ns
+from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import queue
 import threading
+import time
 
 import pytest
 import zenoh
@@ -13,12 +14,12 @@ from rpoemu.cli import main
 from rpoemu.errors import BusError
 from rpoemu.runtime.bus import (
     Bus,
-    LocalRoutes,
     free_ports,
     load_zenoh_config,
     outgoing_links,
     zenoh_config,
 )
+from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.messages import LegCommand, WheelCommand
 from tests.runtime.conftest import REPO
 
@@ -131,12 +132,23 @@ def test_a_put_after_the_bus_closed_is_a_typed_error_naming_the_key():
     session.close()
 
 
-@pytest.mark.parametrize("inline", [True, False])
-def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline):
+def _until(done, timeout_s: float = 10.0) -> bool:
+    """Poll ``done()`` every 10 ms until it is true or the time is up; its last value."""
+    deadline = time.monotonic() + timeout_s
+    while not done() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return done()
+
+
+@pytest.mark.parametrize("local", [False, True], ids=["zenoh", "local-routes"])
+@pytest.mark.parametrize("inline", [True, False], ids=["inline", "queued"])
+def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline, local):
     """Inline: the sink runs inside put. Queued: nothing reaches Python until ``drain``, then
-    every sample in order, exact bytes (how the recorder gets its input)."""
+    every sample in order, exact bytes (how the recorder gets its input), through Zenoh's
+    queue or, with local routes, the tap's own."""
     session = zenoh.open(zenoh_config("peer"))
-    bus = Bus(session, owns_session=False, inline=inline)
+    bus = Bus(session, owns_session=False, inline=inline,
+              local=LocalRoutes() if local else None)
     got: list[tuple[str, bytes]] = []
     try:
         tap = bus.subscribe_raw("rpoemu/test/**", lambda key, data: got.append((key, data)))
@@ -146,22 +158,32 @@ def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline):
         if inline:
             assert got == list(zip(keys, sent, strict=True)) and tap.drain() == 0
         else:
-            assert got == []                          # queued on the Zenoh side
-            n, waited = 0, threading.Event()
-            while n < 300 and not waited.wait(0.01):
-                n += tap.drain(yield_every=16)
-            assert n == 300 and got == list(zip(keys, sent, strict=True))
+            assert got == []                          # queued, not in the publisher's thread
+            n = [0]
+
+            def drained() -> bool:
+                n[0] += tap.drain(yield_every=16)
+                return n[0] >= 300
+            assert _until(drained) and n[0] == 300
+            assert got == list(zip(keys, sent, strict=True))
     finally:
         bus.close()
         session.close()
 
 
 def _wait_matching(pub, timeout_s: float = 10.0) -> None:
-    """Until Zenoh knows a subscriber in another session for this publisher."""
-    done = threading.Event()
-    while not pub._pub.matching_status.matching and not done.wait(0.01):
-        timeout_s -= 0.01
-        assert timeout_s > 0, f"no subscriber in another session for {pub.key}"
+    """Until Zenoh knows a subscriber in another session for this Zenoh publisher."""
+    assert _until(lambda: pub.matching_status.matching, timeout_s), \
+        f"no subscriber in another session for {pub.key_expr}"
+
+
+def _linked_pair():
+    """A session whose views share LocalRoutes, and another session linked to it."""
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    session = zenoh.open(zenoh_config("peer", listen=[ep]))
+    routes = LocalRoutes()
+    views = [Bus(session, owns_session=False, inline=True, local=routes) for _ in range(2)]
+    return session, views, Bus.open(zenoh_config("peer", connect=[ep]))
 
 
 def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest():
@@ -169,19 +191,14 @@ def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest(
     gets the very object the publisher built, once, not again through Zenoh; the recorder's
     tap gets the bytes that went on the bus; another session still gets every message, and
     what it publishes still reaches the local readers, decoded and validated."""
-    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-    session = zenoh.open(zenoh_config("peer", listen=[ep]))
-    routes = LocalRoutes()
-    pub_view, sub_view = (Bus(session, owns_session=False, inline=True, local=routes)
-                          for _ in range(2))
-    other = Bus.open(zenoh_config("peer", connect=[ep]))
+    session, (pub_view, sub_view), other = _linked_pair()
     got, raw, bad = [], [], []
     try:
         dec = sub_view.subscribe(KEY_CMD, WheelCommand, got.append, bad.append)
         sub_view.subscribe_raw("rpoemu/test/**", lambda key, data: raw.append((key, data)))
         remote = other.queue(KEY_CMD, WheelCommand)
         pub = pub_view.publisher(KEY_CMD)
-        _wait_matching(pub)
+        _wait_matching(pub._pub)
         built, sent = [], []
         for k in range(20):
             def build(seq, k=k):
@@ -191,15 +208,15 @@ def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest(
         assert len(got) == 20 and all(a is b for a, b in zip(got, built, strict=True))
         assert raw == [(KEY_CMD, d) for d in sent]
         assert [remote.get(timeout=5.0) for _ in range(20)] == built     # decoded there
+        # the other session knows our subscribers (its probe, to other sessions only, does)
+        _wait_matching(other.session.declare_publisher(
+            KEY_CMD, allowed_destination=zenoh.Locality.REMOTE))
         from_other = other.publisher(KEY_CMD)
-        _wait_matching(from_other)
         for k in range(5):
             from_other.put(lambda seq, k=k: _cmd(100 + k, seq))
         other.session.put(KEY_CMD, b'{"stamp_ns": "soon"}')
-        done, waited = threading.Event(), 0
-        while (len(got) < 25 or dec.malformed < 1) and waited < 500 and not done.wait(0.01):
-            waited += 1
-        done.wait(0.3)                                  # nothing else may come, not twice
+        assert _until(lambda: len(got) >= 25 and dec.malformed >= 1)
+        time.sleep(0.3)                                  # nothing else may come, not twice
         assert [m.stamp_ns for m in got] == [*range(20), *range(100, 105)]
         assert [k for k, _ in raw] == [KEY_CMD] * 26       # the tap logs the bad one too
         assert dec.malformed == 1 and bad and "stamp_ns" in bad[0]
@@ -230,31 +247,39 @@ def test_a_local_message_of_the_wrong_type_is_counted_as_malformed():
 
 
 def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(capsys):
-    """A reader declared after the publisher is routed to; an undeclared one no longer; a
-    reader that raises is reported (as Zenoh reports a callback's error) and the others and
-    the put go on."""
-    session = zenoh.open(zenoh_config("peer"))
-    routes = LocalRoutes()
-    a, b = (Bus(session, owns_session=False, inline=True, local=routes) for _ in range(2))
+    """A reader declared after the publisher is routed to; an undeclared one no longer, and
+    only it (two taps with the very same sink); a reader that raises is reported (as Zenoh
+    reports a callback's error) and the others, and the other sessions, still get the
+    message."""
+    session, (a, b), other = _linked_pair()
     late, after = [], []
     try:
+        remote = other.queue(KEY_STATE, WheelCommand)
         pub = a.publisher(KEY_STATE)
+        _wait_matching(pub._pub)
 
         def fail(msg) -> None:
             raise RuntimeError("a reader's bug")
 
         b.subscribe(KEY_STATE, WheelCommand, fail)
-        tap = b.subscribe_raw(KEY_STATE, lambda key, data: late.append(data))
+        def sink(key: str, msg, data: bytes) -> None:
+            late.append(key)
+
+        tap = b.subscribe_raw(KEY_STATE, late.append, sink)
+        b.subscribe_raw(KEY_STATE, late.append, sink)             # the same sink, twice
         b.subscribe(KEY_STATE, WheelCommand, after.append)
         data = pub.put(lambda seq: _cmd(1, seq))
-        assert late == [data] and [m.stamp_ns for m in after] == [1]
+        assert late == [KEY_STATE, KEY_STATE] and [m.stamp_ns for m in after] == [1]
         assert f"callback error on {KEY_STATE}" in capsys.readouterr().err
+        assert remote.get(timeout=5.0).stamp_ns == 1
         b.undeclare(tap.subscriber)
         pub.put(lambda seq: _cmd(2, seq))
-        assert late == [data] and [m.stamp_ns for m in after] == [1, 2]
+        assert late == [KEY_STATE] * 3 and [m.stamp_ns for m in after] == [1, 2]
+        assert remote.get(timeout=5.0).stamp_ns == 2 and data
         a.undeclare(pub._pub)
         assert pub.local == ()
     finally:
+        other.close()
         a.close()
         b.close()
         session.close()

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import msgspec
+import numpy as np
 import pytest
 
 from rpoemu.runtime.codec import Decoder, encode
@@ -80,3 +81,30 @@ def test_no_key_literal_outside_keys_module():
         if path.name == "keys.py":
             continue
         assert not re.search(r"[\"']rpoemu/", path.read_text()), path
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_state_and_command_builders_refuse_what_json_cannot_carry(bad):
+    """msgspec writes NaN and infinities as null; the builders refuse them, naming the type
+    and the stamp, before anything is encoded or sent."""
+    from rpoemu.errors import NonFiniteError
+    from rpoemu.runtime import convert
+    from rpoemu.runtime.backend import BackendState
+    from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+
+    ok6, bad6 = np.zeros(6), np.array([0.0, 1.0, bad, 0.0, 0.0, 0.0])
+    q = np.zeros(12)
+    qd = q.copy()
+    qd[7] = bad
+    state = BackendState(q, np.zeros(12), ok6, ok6, bad6, ok6, ok6, ok6, ok6, np.zeros(3))
+    cases = [
+        ("BaseState", lambda: convert.base_state_msg(7, 0, q, qd, ok6, ok6)),
+        ("PlatformState", lambda: convert.platform_state_msg(7, 0, state)),
+        ("WheelCommand", lambda: convert.wheel_cmd_msg(7, 0, WheelCommand(WheelMode.VOLTAGE,
+                                                                          bad6))),
+        ("LegCommand", lambda: convert.leg_cmd_msg(7, 0, LegCommand(LegMode.CURRENT, bad6))),
+    ]
+    for name, build in cases:
+        with pytest.raises(NonFiniteError, match=f"{name} at 7 ns"):
+            build()
+    assert convert.wheel_cmd_msg(7, 0, WheelCommand(WheelMode.VOLTAGE, ok6)).values == [0.0] * 6

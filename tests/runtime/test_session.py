@@ -88,6 +88,19 @@ class _SilentBaseController(BaseControllerNode):
             super().compute(parts)
 
 
+class _DivergingBaseController(BaseControllerNode):
+    """A controller whose law blows up after 0.3 s of session time (NaN volts)."""
+
+    def reset(self) -> None:
+        super().reset()
+        step = self.ctrl.step
+
+        def diverging(t_ns, ref, meas):
+            cmd = step(t_ns, ref, meas)
+            return cmd if t_ns < 300_000_000 else type(cmd)(cmd.mode, np.full(6, np.nan))
+        self.ctrl.step = diverging
+
+
 class _StalledBackend(BackendNode):
     """A faulty backend: alive (its token stays), but hangs after 0.3 s of session time."""
 
@@ -134,6 +147,25 @@ def test_backend_without_commands_holds_zero_torque_and_reports(make_setup):
     volts = [m.motor_voltages_V for t, s, lt, d, m in read_log(r.mcap)
              if s == "rpoemu.BaseState" and lt > 0.4e9]
     assert volts and np.allclose(volts, 0.0)
+
+
+def test_a_nan_command_is_refused_at_its_source_and_the_session_brakes(make_setup):
+    """JSON has no NaN (msgspec writes null): the command is not sent at all, whether its
+    readers are in the process or not; the controller faults, the session stops on the
+    e-stop, and the log holds only valid messages."""
+    setup = make_setup(duration=3.0)
+    r = _run_with(setup, {"base_controller": _DivergingBaseController})
+    assert r.state == "faulted" and "NonFiniteError" in r.reason and "WheelCommand" in r.reason
+    s = summarize(r.mcap)
+    assert s["malformed"] == 0
+    log = list(read_log(r.mcap))
+    cmds = [m.stamp_ns for _, sc, _, _, m in log if sc == "rpoemu.WheelCommand"]
+    assert cmds and max(cmds) < 300_000_000                   # nothing after the blow-up
+    assert any(sc == "rpoemu.EStop" for _, sc, _, _, _ in log)
+    stop = next(m for _, sc, _, _, m in log if sc == "rpoemu.SessionEvent" and
+                m.kind == "estop")
+    states = [m for _, sc, lt, _, m in log if sc == "rpoemu.BaseState" and lt > stop.stamp_ns]
+    assert states and all(v == [0.0] * 6 for v in (m.motor_voltages_V for m in states))
 
 
 def test_controller_without_state_stops_the_session(make_setup):

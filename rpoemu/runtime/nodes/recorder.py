@@ -2,12 +2,15 @@
 
 log_time is the message's own stamp (the session clock), so two runs give the same log; a
 payload without a readable stamp goes to a raw ``#malformed`` channel and is counted (full
-validation is the consumers' job: they count what they cannot decode). On the shared bus each
-message is written in the publisher's thread, inside its ``put`` (packing it into the open
-chunk is ~1 us); on a bus of its own, samples queue on the Zenoh side and the node's thread
-writes them in batches (``Bus.subscribe_raw``). Compression and the file write run on the
-log's writer thread (:mod:`rpoemu.runtime.mcap_writer`). The file is flushed about every
-half second of wall time, so a crash loses at most that."""
+validation is the consumers' job: they count what they cannot decode). On the embedded
+session's shared bus each message is written in the publisher's thread, inside its ``put``
+(packing it into the open chunk is ~1 us), its stamp taken from the message itself. In a node
+process, the messages of the other processes queue on the Zenoh side and those of its own
+group's publishers in a local queue, and the node's thread writes both in batches
+(``Bus.subscribe_raw``): a stalled disk then stalls the recorder, not the backend's loop.
+Compression and the file write run on the log's writer thread
+(:mod:`rpoemu.runtime.mcap_writer`). The file is flushed about every half second of wall
+time, so a crash loses at most that."""
 
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ import msgspec
 from rpoemu.errors import RecordingError
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.mcap_log import LogWriter
-from rpoemu.runtime.messages import Heartbeat
+from rpoemu.runtime.messages import Heartbeat, Message
 from rpoemu.runtime.nodes.base import Node
 
 FLUSH_NS = 500_000_000
@@ -53,32 +56,28 @@ class RecorderNode(Node):
         self.slice = 0 if self.setup.lockstep else REALTIME_SLICE
 
     def record(self, key: str, data: bytes) -> None:
-        """One sample (in the delivering or the draining thread); a write error faults the
-        node from ``tick``."""
+        """One sample from another process (in the delivering or the draining thread): its
+        stamp is parsed from the bytes."""
         try:
-            t = self._types[key]
-        except KeyError:
-            t = self._types[key] = self.keys.type_of(key)
-        try:
-            try:
-                head = _stamp.decode(data)      # the consumers validate; we only need stamps
-            except msgspec.DecodeError:
-                self.writer.write(key + "#malformed", None, data, 0, 0, next(self._bad))
-            else:
-                self.writer.write(key, t, data, head.stamp_ns, head.stamp_ns, head.seq)
-        except RecordingError as err:
-            self.error = self.error or err
-        if t is not Heartbeat:
-            self.recorded += 1
+            head = _stamp.decode(data)          # the consumers validate; we only need stamps
+        except msgspec.DecodeError:
+            self._write(key + "#malformed", data, 0, next(self._bad), raw=True)
+        else:
+            self._write(key, data, head.stamp_ns, head.seq)
 
-    def record_local(self, key: str, msg, data: bytes) -> None:
+    def record_local(self, key: str, msg: Message, data: bytes) -> None:
         """One message from a publisher in this process: its stamp needs no parsing."""
+        self._write(key, data, msg.stamp_ns, msg.seq)
+
+    def _write(self, key: str, data: bytes, stamp_ns: int, seq: int, raw: bool = False
+               ) -> None:
+        """A write error faults the node from ``tick``."""
         try:
             t = self._types[key]
         except KeyError:
-            t = self._types[key] = self.keys.type_of(key)
+            t = self._types[key] = None if raw else self.keys.type_of(key)
         try:
-            self.writer.write(key, t, data, msg.stamp_ns, msg.stamp_ns, msg.seq)
+            self.writer.write(key, t, data, stamp_ns, stamp_ns, seq)
         except RecordingError as err:
             self.error = self.error or err
         if t is not Heartbeat:
