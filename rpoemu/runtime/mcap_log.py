@@ -19,11 +19,11 @@ from rpoemu.runtime.codec import Decoder
 from rpoemu.runtime.mcap_writer import McapWriter
 from rpoemu.runtime.messages import MESSAGE_TYPES, Message, json_schema, schema_name
 
-CHUNK_BYTES = 1024 * 1024
-"""Uncompressed bytes per chunk. A lockstep session fills ~50 MB/s: at 256 KB the writer
-thread woke ~200 times a second, each time taking the GIL from the loop (embedded 65.0
-against 63.3 us per period at 1 MB, docs/benchmarks.md). A flush (every 0.5 s) closes a
-chunk early, so it bounds what a crash loses, whatever this size."""
+CHUNK_BYTES = 256 * 1024
+"""Uncompressed bytes per chunk. 1 MiB made embedded lockstep ~2 % faster (the writer thread
+woke 4x less often), but realtime lateness peaks grew from ~1.2 to ~2.2 ms across processes:
+the writer's work per chunk runs in one burst (docs/benchmarks.md, sixth pass). A flush
+(every 0.5 s) closes a chunk early, so it bounds what a crash loses, whatever this size."""
 
 
 class LogWriter:
