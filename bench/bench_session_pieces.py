@@ -121,11 +121,11 @@ def main() -> None:
         ("recorder: MCAP write (lean writer, zstd on its thread)", write_us, n_msgs),
     ]
     total = 0.0
-    print(f"{'piece':56s} {'us each':>8s} {'x/period':>8s} {'us/period':>9s}")
+    print(f"{'piece':62s} {'us each':>8s} {'x/period':>8s} {'us/period':>9s}")
     for label, each, times in rows:
         total += each * times
-        print(f"{label:56s} {each:8.2f} {times:8.2f} {each * times:9.1f}")
-    print(f"{'sum (one thread, no contention)':56s} {'':8s} {'':8s} {total:9.1f}"
+        print(f"{label:62s} {each:8.2f} {times:8.2f} {each * times:9.1f}")
+    print(f"{'sum (one thread, no contention)':62s} {'':8s} {'':8s} {total:9.1f}"
           f"  -> at most {1e3 / total:.1f}x real time")
 
 

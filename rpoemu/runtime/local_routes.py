@@ -5,7 +5,7 @@ publisher's typed message and its bytes directly, with no decode and no pass thr
 routing, and Zenoh carries only what goes to other sessions (the publishers are declared with
 ``allowed_destination=Locality.REMOTE``). The bytes are still encoded once per message: they
 are what the recorder logs and what other sessions receive. Embedded, this took the period
-from ~82 to ~67 us (docs/benchmarks.md, sixth pass).
+from ~82 to ~66 us (docs/benchmarks.md, sixth pass).
 
 A message built in the process is not decoded on its way to a local reader. Its builders
 are typed and refuse non-finite values (:mod:`rpoemu.runtime.convert`), which a decoder
