@@ -6,14 +6,15 @@
      +-- ConfigError          a rig or session file is malformed (file, key, line, reason)
      +-- TrajectoryError      a trajectory file is malformed (file, line, field, reason)
      +-- ModelError           a model cannot be evaluated (singular mass matrix, bad state)
+     |    +-- NonFiniteError   a state or command with NaN or infinities (never sent)
      +-- BackendError
      |    +-- BackendNotAvailableError (also NotImplementedError)
      |    +-- BackendInitError
      |    +-- BackendOperationError
      +-- BusError             the Zenoh bus could not be brought up (links to endpoints)
- +-- RecordingError       the MCAP log could not be written (disk full, file gone)
+     +-- RecordingError       the MCAP log could not be written (disk full, file gone)
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
-      +-- NotArmedError    hardware was asked to move without --arm and the rig name
+          +-- NotArmedError   hardware was asked to move without --arm and the rig name
 
 The CLI maps ConfigError and TrajectoryError to exit code 2 (bad input). Foreign exceptions
 are re-raised ``from`` the original so the cause stays visible.

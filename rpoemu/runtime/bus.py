@@ -158,6 +158,10 @@ class Publisher:
 
 RAW_QUEUE = 1_000_000
 """Samples a raw tap holds before Zenoh blocks the publishers (BLOCK congestion control)."""
+LOCAL_QUEUE = 200_000
+"""Messages of publishers in the process a queued tap holds (each with its typed message,
+~2 KB: ~0.4 GB); past it they are dropped and counted, never blocking the publisher: the
+backend's loop must keep running, and the recorder reports the loss (``RawTap.dropped``)."""
 
 
 class RawTap:
@@ -172,6 +176,14 @@ class RawTap:
         self._local_sink = local_sink
         self._queued = queued
         self.local_queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.dropped = 0
+        """Local messages refused because ``local_queue`` held LOCAL_QUEUE already."""
+
+    def enqueue_local(self, key: str, msg: Message, data: bytes) -> None:
+        if self.local_queue.qsize() >= LOCAL_QUEUE:
+            self.dropped += 1
+            return
+        self.local_queue.put((key, msg, data))
 
     def drain(self, yield_every: int = 0) -> int:
         """Hand every queued sample to the sinks; returns how many. ``yield_every``: give up
@@ -186,13 +198,16 @@ class RawTap:
             n += 1
             if yield_every and n % yield_every == 0:
                 sleep_s(0)
-        local, local_sink = self.local_queue, self._local_sink
-        while not local.empty():
-            local_sink(*local.get_nowait())
+        get, local_sink = self.local_queue.get_nowait, self._local_sink
+        while True:
+            try:
+                item = get()
+            except queue.Empty:
+                return n
+            local_sink(*item)
             n += 1
             if yield_every and n % yield_every == 0:
                 sleep_s(0)
-        return n
 
 
 class Bus:
@@ -309,10 +324,7 @@ class Bus:
 
             handler, local_half = zenoh.handlers.Callback(cb, indirect=False), local
         else:
-            handler = zenoh.handlers.FifoChannel(RAW_QUEUE)
-
-            def local_half(key_: str, msg: Message, data: bytes) -> None:
-                tap.local_queue.put((key_, msg, data))
+            handler, local_half = zenoh.handlers.FifoChannel(RAW_QUEUE), tap.enqueue_local
         tap.subscriber = self._declare_subscriber(key, handler, local_half)
         return tap
 

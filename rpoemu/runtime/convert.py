@@ -36,11 +36,12 @@ def _refuse(what: str, stamp_ns: int, *vectors: list[float]) -> None:
 
     JSON has neither: msgspec writes ``null``, which every decoder refuses, so across
     processes such a command was a missed period, while a reader in the same process
-    (``LocalRoutes``) would get the NaN itself. Refused before anything is sent, the
-    publishing node faults and the session stops on the e-stop. The callers test the sum of
-    the vectors that define the motion (a NaN or an infinity survives a sum; a finite overflow
-    is refused too): the other fields follow from them, and a NaN anywhere in the plant
-    reaches them within a step."""
+    (``LocalRoutes``) would get the NaN itself. Refused before it is sent, the publishing
+    node faults: a controller's fault stops the session on the e-stop, a backend's quick-stops
+    its drives. The callers test the sum of the vectors that define the motion (a NaN or an
+    infinity survives a sum; a finite overflow is refused too): a derived field (a current, a
+    force) is not tested and goes out as ``null`` (every reader counts it malformed), but a
+    NaN anywhere in the plant reaches the motion within a step."""
     raise NonFiniteError(f"{what} at {stamp_ns} ns has non-finite values {list(vectors)}: "
                          "not sent (a diverged plant or controller)")
 

@@ -8,8 +8,9 @@ are what the recorder logs and what other sessions receive. Embedded, this took 
 from ~82 to ~66 us (docs/benchmarks.md, sixth pass).
 
 A message built in the process is not decoded on its way to a local reader. Its builders
-are typed and refuse non-finite values (:mod:`rpoemu.runtime.convert`), which a decoder
-would otherwise have refused as ``null``; a message of the wrong type on a key is counted as
+are typed and refuse non-finite poses, rates and commands (:mod:`rpoemu.runtime.convert`),
+which a decoder would otherwise have refused as ``null``; a message of the wrong type on a
+key is counted as
 malformed, as a bad payload from outside would be. Readers share the publisher's message and
 must not change it.
 

@@ -19,6 +19,7 @@ from rpoemu.runtime.bus import (
     outgoing_links,
     zenoh_config,
 )
+from rpoemu.runtime.codec import encode
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.messages import LegCommand, WheelCommand
 from tests.runtime.conftest import REPO
@@ -171,6 +172,26 @@ def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline, l
         session.close()
 
 
+def test_a_queued_tap_drops_and_counts_local_messages_past_its_bound(monkeypatch):
+    """A stalled recorder must not stall the publisher (the backend's loop): past
+    LOCAL_QUEUE, local messages are dropped and counted (the recorder faults on it)."""
+    from rpoemu.runtime import bus as bus_module
+
+    monkeypatch.setattr(bus_module, "LOCAL_QUEUE", 5)
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False, local=LocalRoutes())
+    got: list[str] = []
+    try:
+        tap = bus.subscribe_raw("rpoemu/test/**", lambda key, data: got.append(key))
+        pub = bus.publisher(KEY_CMD)
+        for k in range(8):
+            pub.put(lambda seq, k=k: _cmd(k, seq))
+        assert (tap.drain(), tap.dropped, got) == (5, 3, [KEY_CMD] * 5)
+    finally:
+        bus.close()
+        session.close()
+
+
 def _wait_matching(pub, timeout_s: float = 10.0) -> None:
     """Until Zenoh knows a subscriber in another session for this Zenoh publisher."""
     assert _until(lambda: pub.matching_status.matching, timeout_s), \
@@ -265,8 +286,11 @@ def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(ca
         def sink(key: str, msg, data: bytes) -> None:
             late.append(key)
 
-        tap = b.subscribe_raw(KEY_STATE, late.append, sink)
-        b.subscribe_raw(KEY_STATE, late.append, sink)             # the same sink, twice
+        def from_outside(key: str, data: bytes) -> None:
+            late.append(f"outside {key}")
+
+        tap = b.subscribe_raw(KEY_STATE, from_outside, sink)
+        b.subscribe_raw(KEY_STATE, from_outside, sink)            # the same sink, twice
         b.subscribe(KEY_STATE, WheelCommand, after.append)
         data = pub.put(lambda seq: _cmd(1, seq))
         assert late == [KEY_STATE, KEY_STATE] and [m.stamp_ns for m in after] == [1]
@@ -275,7 +299,7 @@ def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(ca
         b.undeclare(tap.subscriber)
         pub.put(lambda seq: _cmd(2, seq))
         assert late == [KEY_STATE] * 3 and [m.stamp_ns for m in after] == [1, 2]
-        assert remote.get(timeout=5.0).stamp_ns == 2 and data
+        assert remote.get(timeout=5.0).stamp_ns == 2 and data == encode(_cmd(1, 0))
         a.undeclare(pub._pub)
         assert pub.local == ()
     finally:

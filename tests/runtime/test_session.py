@@ -158,6 +158,8 @@ def test_a_nan_command_is_refused_at_its_source_and_the_session_brakes(make_setu
     assert r.state == "faulted" and "NonFiniteError" in r.reason and "WheelCommand" in r.reason
     s = summarize(r.mcap)
     assert s["malformed"] == 0
+    # one report: the states that keep coming while the backend brakes do not fault again
+    assert [e["node"] for e in s["events"] if e["kind"] == "fault"] == ["base_controller"]
     log = list(read_log(r.mcap))
     cmds = [m.stamp_ns for _, sc, _, _, m in log if sc == "rpoemu.WheelCommand"]
     assert cmds and max(cmds) < 300_000_000                   # nothing after the blow-up

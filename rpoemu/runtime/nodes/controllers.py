@@ -51,6 +51,8 @@ class _ControllerNode(Node):
             if msg.state == "running":
                 self.last_state_ns = monotonic_ns()
             return
+        if self.tripped:            # after a fault: the states that keep coming while the
+            return                  # backend brakes would each fault again (501 events)
         if topic == self.needs[0]:
             period = self.setup.period_ns
             if msg.period_ns != period or msg.stamp_ns % period:
@@ -78,6 +80,10 @@ class _ControllerNode(Node):
                 cut = stamp_ns - 100 * self.setup.period_ns
                 for old in [s for s in self.parts if s < cut]:
                     del self.parts[old]
+
+    def fault(self, err: Exception, detail: str = "") -> None:
+        self.tripped = True         # one report; the supervisor stops the session on it
+        super().fault(err, detail)
 
     def tick(self) -> None:
         if self.session_state != "running" or self.tripped:

@@ -85,6 +85,9 @@ class RecorderNode(Node):
 
     def tick(self) -> None:
         self.tap.drain(self.slice)
+        if self.tap.dropped and self.error is None:
+            self.error = RecordingError(f"{self.tap.dropped} messages dropped: the recorder "
+                                        "fell behind by its whole local queue")
         if self.error is not None:
             raise self.error
         if self.recorded != self._recorded_at_tick:
