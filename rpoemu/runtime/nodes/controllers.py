@@ -5,6 +5,8 @@ stops the session with an e-stop."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rpoemu.runtime import convert
@@ -123,8 +125,8 @@ class BaseControllerNode(_ControllerNode):
     def compute(self, parts: dict) -> None:
         (window, i), state = parts["base_ref"], parts["base_state"]
         ref = convert.base_reference(window, i)
-        self.tracking_error_m = float(np.hypot(ref.Y_r[0] - state.pose_m_rad[0],
-                                               ref.Y_r[1] - state.pose_m_rad[1]))
+        self.tracking_error_m = math.hypot(ref.Y_r[0] - state.pose_m_rad[0],
+                                           ref.Y_r[1] - state.pose_m_rad[1])
         cmd = self.ctrl.step(self.sim_ns, ref, convert.base_measurement(state))
         self.cmd_pub.put(lambda seq: convert.wheel_cmd_msg(self.sim_ns, seq, cmd))
 
