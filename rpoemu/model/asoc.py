@@ -40,6 +40,13 @@ def castor_trig(q, geo):
     Eq. 4); the sums come from angle-addition formulas on precomputed cos/sin phi_i.
     """
     T = np.empty((3, 6))
+    castor_trig_into(q, geo, T)
+    return T
+
+
+@njit(cache=True, inline='always')
+def castor_trig_into(q, geo, T):
+    """:func:`castor_trig` written into T (3, 6)."""
     sp, cp = np.sin(q[2]), np.cos(q[2])
     for i in range(3):
         st, ct = np.sin(q[3 + i]), np.cos(q[3 + i])
@@ -50,7 +57,6 @@ def castor_trig(q, geo):
         T[i, 3] = cp * ct - sp * st
         T[i, 4] = st * cf - ct * sf
         T[i, 5] = ct * cf + st * sf
-    return T
 
 
 @njit(cache=True)
@@ -143,8 +149,16 @@ def null_space_T(T, geo):
     The top block is the identity, so J S = I (Eq. 23): the decoupling matrix phi has
     determinant 1, as the paper notes.
     """
+    S = np.empty((NQ, NV))
+    null_space_T_into(T, geo, S)
+    return S
+
+
+@njit(cache=True, inline='always')
+def null_space_T_into(T, geo, S):
+    """:func:`null_space_T` written into S (12, 3)."""
     R, rho, d, Rw = geo[G_R], geo[G_RHO], geo[G_D], geo[G_RW]
-    S = np.zeros((NQ, NV))
+    S[:3] = 0.0
     S[0, 0] = 1.0
     S[1, 1] = 1.0
     S[2, 2] = 1.0
@@ -163,7 +177,6 @@ def null_space_T(T, geo):
         S[7 + 2 * i, 0] = (c1x + k * c2x) / Rw   # Eqs. 8, 14
         S[7 + 2 * i, 1] = (c1y + k * c2y) / Rw
         S[7 + 2 * i, 2] = (c1p + k * c2p) / Rw
-    return S
 
 
 @njit(cache=True)
@@ -175,8 +188,16 @@ def null_space_bias(q, v, geo):
 @njit(cache=True)
 def null_space_bias_T(T, v, geo):
     """Sdot(q, qdot) v with qdot = S v: the velocity-product part of qddot (Eq. 19)."""
+    out = np.empty(NQ)
+    null_space_bias_T_into(T, v, geo, out)
+    return out
+
+
+@njit(cache=True, inline='always')
+def null_space_bias_T_into(T, v, geo, out):
+    """:func:`null_space_bias_T` written into out (12,)."""
     R, rho, d, Rw = geo[G_R], geo[G_RHO], geo[G_D], geo[G_RW]
-    out = np.zeros(NQ)
+    out[:6] = 0.0
     psid = v[2]
     for i in range(3):
         sb, cb, sg, cg, s_tp, c_tp = T[i, 0], T[i, 1], T[i, 2], T[i, 3], T[i, 4], T[i, 5]
@@ -190,7 +211,6 @@ def null_space_bias_T(T, v, geo):
         out[3 + i] = thdd
         out[6 + 2 * i] = (vc1d - d * thdd) / Rw
         out[7 + 2 * i] = (vc1d + d * thdd) / Rw
-    return out
 
 
 @njit(cache=True)

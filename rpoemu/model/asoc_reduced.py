@@ -16,10 +16,10 @@ from rpoemu.model.asoc import (
     I_IYAW,
     I_MB,
     castor_trig,
-    null_space_bias_T,
-    null_space_T,
+    null_space_bias_T_into,
+    null_space_T_into,
 )
-from rpoemu.model.small_linalg import solve3
+from rpoemu.model.small_linalg import matvec, solve3
 
 
 @njit(cache=True)
@@ -43,9 +43,17 @@ def reduced_dynamics_T(T, v, geo, pts, inert):
     G^T (m a0 + Omega_dot0 g - Omega^2 r) + w (g . a0 + Omega_dot0 I_P), r = A c1 + B c2.
     Returns (Mv (3,3), nv (3,), S (12,3), Sdot v (12,)).
     """
+    Mv, nv, S, Sdv = np.empty((3, 3)), np.empty(3), np.empty((12, 3)), np.empty(12)
+    reduced_dynamics_T_into(T, v, geo, pts, inert, Mv, nv, S, Sdv)
+    return Mv, nv, S, Sdv
+
+
+@njit(cache=True, inline='always')
+def reduced_dynamics_T_into(T, v, geo, pts, inert, Mv, nv, S, Sdv):
+    """:func:`reduced_dynamics_T` written into Mv, nv, S and Sdv."""
     R = geo[G_R]
-    S = null_space_T(T, geo)
-    Sdv = null_space_bias_T(T, v, geo)
+    null_space_T_into(T, geo, S)
+    null_space_bias_T_into(T, v, geo, Sdv)
     m = A = B = J = 0.0
     for k in range(pts.shape[0]):
         m += pts[k, 2]
@@ -53,8 +61,8 @@ def reduced_dynamics_T(T, v, geo, pts, inert):
         B += pts[k, 2] * pts[k, 1]
         J += pts[k, 2] * (pts[k, 0] ** 2 + pts[k, 1] ** 2)
     IP = J + inert[I_IYAW]
-    Mv = np.zeros((3, 3))
-    nv = np.zeros(3)
+    Mv[:] = 0.0
+    nv[:] = 0.0
     Mv[0, 0] = inert[I_MB]
     Mv[1, 1] = inert[I_MB]
     Mv[2, 2] = inert[I_IB]
@@ -86,7 +94,6 @@ def reduced_dynamics_T(T, v, geo, pts, inert):
                 nv[r] += Is * S[j, r] * Sdv[j]
                 for c in range(3):
                     Mv[r, c] += Is * S[j, r] * S[j, c]
-    return Mv, nv, S, Sdv
 
 
 @njit(cache=True)
@@ -97,6 +104,12 @@ def min_norm_wheel_torques(q, v, vdot_des, geo, pts, inert):
     solution (S^T B)^T ((S^T B)(S^T B)^T)^-1 (.) is the one of least ||u||_2.
     """
     Mv, nv, S, _ = reduced_dynamics(q, v, geo, pts, inert)
-    rhs = Mv @ vdot_des + nv
-    A = np.ascontiguousarray(S[6:, :].T)  # S^T B
-    return A.T @ solve3(A @ A.T, rhs)
+    rhs = matvec(Mv, vdot_des)
+    AAt = np.zeros((3, 3))                # (S^T B)(S^T B)^T; S^T B = S[6:]^T
+    for r in range(3):
+        rhs[r] += nv[r]
+        for c in range(3):
+            for k in range(6, 12):
+                AAt[r, c] += S[k, r] * S[k, c]
+    y = solve3(AAt, rhs)
+    return matvec(S[6:], y)               # (S^T B)^T y

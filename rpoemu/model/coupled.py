@@ -22,7 +22,7 @@ from numba import njit
 
 from rpoemu.model.asoc import constraint_bias, constraint_matrix, coriolis, mass_matrix
 from rpoemu.model.asoc_reduced import reduced_dynamics
-from rpoemu.model.small_linalg import matTvec, matvec, solve_spd
+from rpoemu.model.small_linalg import solve_spd_inplace
 from rpoemu.model.stewart_dynamics import platform_terms
 
 
@@ -44,14 +44,37 @@ def coupled_solve_reduced(Mm, hm, JL, f_legs, Mv, nv, S, Q_t):
     Platform rows (Eq. 29) and the base projected on its null space (Eq. 19, with -Q_d on
     x, y, psi; S^T E = I because S's top block is the identity) share qdd_b = vdot.
     """
-    Ql = matTvec(JL, f_legs)
-    A = Mm.copy()
-    A[6:, 6:] += Mv
-    rhs = Ql - hm
-    rhs[6:] += matTvec(S, Q_t) - nv
-    z = solve_spd(A, rhs)
-    Qd_int = matvec(Mm[6:, :], z) + hm[6:] - Ql[6:]                  # Eq. 29, base-plate rows
-    return z[:6], z[6:], Qd_int
+    z, Q_d = np.empty(9), np.empty(3)
+    coupled_solve_reduced_into(Mm, hm, JL, f_legs, Mv, nv, S, Q_t, np.empty((9, 9)), z, Q_d)
+    return z[:6], z[6:], Q_d
+
+
+@njit(cache=True, inline='always')
+def coupled_solve_reduced_into(Mm, hm, JL, f_legs, Mv, nv, S, Q_t, A, z, Q_d):
+    """:func:`coupled_solve_reduced` into z = [qdd_m, vdot] (9,) and Q_d (3,); A (9, 9) is
+    scratch."""
+    A[:] = Mm
+    for r in range(3):
+        for c in range(3):
+            A[6 + r, 6 + c] += Mv[r, c]
+    for k in range(9):
+        acc = -hm[k]
+        for i in range(6):
+            acc += JL[i, k] * f_legs[i]                  # J_L^T f
+        z[k] = acc
+    for c in range(3):
+        acc = -nv[c]
+        for r in range(S.shape[0]):
+            acc += S[r, c] * Q_t[r]                      # S^T Q_t
+        z[6 + c] += acc
+    solve_spd_inplace(A, z)
+    for r in range(3):                                   # Eq. 29, base-plate rows
+        acc = hm[6 + r]
+        for k in range(9):
+            acc += Mm[6 + r, k] * z[k]
+        for i in range(6):
+            acc -= JL[i, 6 + r] * f_legs[i]
+        Q_d[r] = acc
 
 
 @njit(cache=True)

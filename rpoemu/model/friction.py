@@ -44,9 +44,17 @@ def friction_forces_T(T, qd, geo, fric):
     (theta) coordinates. The scrubbing torque acts on the castor's absolute yaw
     psi + theta_i, so by virtual work it enters both Q_psi and Q_theta_i.
     """
-    Q = np.zeros(NQ)
+    Q = np.empty(NQ)
+    friction_forces_T_into(T, qd, geo, fric, Q)
+    return Q
+
+
+@njit(cache=True, inline='always')
+def friction_forces_T_into(T, qd, geo, fric, Q):
+    """:func:`friction_forces_T` written into Q (12,)."""
+    Q[:] = 0.0
     if fric[F_ON] == 0.0:
-        return Q
+        return
     for k in range(6):
         Q[6 + k] = -fric[F_CW] * qd[6 + k]
     d = geo[2]
@@ -58,4 +66,3 @@ def friction_forces_T(T, qd, geo, fric):
         ms = scrub_torque(vc1, qd[2] + qd[3 + i], d, fric)
         Q[2] += ms
         Q[3 + i] += ms
-    return Q

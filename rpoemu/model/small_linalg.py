@@ -66,27 +66,58 @@ def matTmul(A, B):
 @njit(cache=True)
 def solve_spd(A, b):
     """Solve A x = b for symmetric positive-definite A by Cholesky, in loops (n <= ~20)."""
+    x = b.copy()
+    solve_spd_inplace(A.copy(), x)
+    return x
+
+
+@njit(cache=True, inline='always')
+def solve_spd_inplace(A, b):
+    """:func:`solve_spd` with no allocation: A's lower triangle becomes its Cholesky factor
+    (the upper is not read) and b the solution."""
     n = A.shape[0]
-    Lc = np.zeros((n, n))
     for i in range(n):
         for j in range(i + 1):
             s = A[i, j]
             for k in range(j):
-                s -= Lc[i, k] * Lc[j, k]
-            if i == j:
-                Lc[i, i] = np.sqrt(s)
-            else:
-                Lc[i, j] = s / Lc[j, j]
-    y = np.empty(n)
-    for i in range(n):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = np.sqrt(s) if i == j else s / A[j, j]
+    for i in range(n):              # L y = b
         s = b[i]
         for k in range(i):
-            s -= Lc[i, k] * y[k]
-        y[i] = s / Lc[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        s = y[i]
+            s -= A[i, k] * b[k]
+        b[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s = b[i]
         for k in range(i + 1, n):
-            s -= Lc[k, i] * x[k]
-        x[i] = s / Lc[i, i]
-    return x
+            s -= A[k, i] * b[k]
+        b[i] = s / A[i, i]
+
+
+@njit(cache=True)
+def solve_inplace(A, b):
+    """Solve A x = b by Gaussian elimination with partial pivoting, in loops: A is destroyed,
+    b becomes x. For the 6x6 systems of the hot path, where numba's ``np.linalg.solve``
+    (LAPACK, with its copies) costs more than the arithmetic."""
+    n = A.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if p != c:
+            for k in range(c, n):
+                A[c, k], A[p, k] = A[p, k], A[c, k]
+            b[c], b[p] = b[p], b[c]
+        inv = 1.0 / A[c, c]
+        for r in range(c + 1, n):
+            m = A[r, c] * inv
+            if m != 0.0:
+                for k in range(c + 1, n):
+                    A[r, k] -= m * A[c, k]
+                b[r] -= m * b[c]
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for k in range(r + 1, n):
+            acc -= A[r, k] * b[k]
+        b[r] = acc / A[r, r]

@@ -26,8 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rpoemu.model.small_linalg import matmul, matTmul, matvec
-from rpoemu.model.stewart_kinematics import omega_map, rotation
+from rpoemu.model.stewart_kinematics import rotation
 from rpoemu.rig import PlatformParams
 
 # Packed inertia: [m_plate, Ixx, Iyy, Izz, m1, I1t, e1, m2, I2t, e2, m_ref]
@@ -64,28 +63,86 @@ def pack_platform(p: PlatformParams) -> PackedPlatform:
                           g.mount_height_m + g.nominal_height_m)
 
 
-@njit(cache=True)
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-@njit(cache=True)
-def _acc_quad(M, r0, c0, A, X, B, upper):
-    """M[r0:, c0:] += A^T X B for 3-row A and B, column by column as A^T (X b_c): 3 products
-    per entry instead of 9. ``upper``: the block is symmetric (A = B, X symmetric), so only
-    its upper triangle is summed here (the caller mirrors it)."""
+@njit(cache=True, inline='always')
+def _acc_proj(M, r0, c0, A, cN, cP, n, B, upper):
+    """M[r0:, c0:] += A^T X B for 3-row A and B and X = cN N + cP P = cN I + (cP - cN) n n^T,
+    column by column as A^T (X b_c) with X b_c = cN b_c + (cP - cN) (n . b_c) n. ``upper``:
+    the block is symmetric (A = B), so only its upper triangle is summed here (the caller
+    mirrors it)."""
+    dc = cP - cN
     for c in range(B.shape[1]):
         b0, b1, b2 = B[0, c], B[1, c], B[2, c]
-        x0 = X[0, 0] * b0 + X[0, 1] * b1 + X[0, 2] * b2
-        x1 = X[1, 0] * b0 + X[1, 1] * b1 + X[1, 2] * b2
-        x2 = X[2, 0] * b0 + X[2, 1] * b1 + X[2, 2] * b2
+        s = dc * (n[0] * b0 + n[1] * b1 + n[2] * b2)
+        x0, x1, x2 = cN * b0 + s * n[0], cN * b1 + s * n[1], cN * b2 + s * n[2]
         for r in range(c + 1 if upper else A.shape[1]):
             M[r0 + r, c0 + c] += A[0, r] * x0 + A[1, r] * x1 + A[2, r] * x2
 
 
 @njit(cache=True)
+def _cross3(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def _plate_rotation_terms(M, h, th, thd, inert):
+    """The plate's rotation: M[3:6, 3:6] += E^T Iw E, h[3:6] += E^T (Iw al0 + w x Iw w), with
+    Iw = R diag(I) R^T, w = E thdot and al0 = Edot thdot. In scalars: at this size the
+    temporaries of array helpers cost as much as the arithmetic. Returns (R, E) as row tuples."""
+    c1, s1 = math.cos(th[0]), math.sin(th[0])
+    c2, s2 = math.cos(th[1]), math.sin(th[1])
+    c3, s3 = math.cos(th[2]), math.sin(th[2])
+    R = ((c3 * c2, c3 * s2 * s1 - s3 * c1, c3 * s2 * c1 + s3 * s1),      # Rz Ry Rx
+         (s3 * c2, s3 * s2 * s1 + c3 * c1, s3 * s2 * c1 - c3 * s1),
+         (-s2, c2 * s1, c2 * c1))
+    E = ((c3 * c2, -s3, 0.0), (s3 * c2, c3, 0.0), (-s2, 0.0, 1.0))        # omega = E thdot
+    w = (E[0][0] * thd[0] + E[0][1] * thd[1], E[1][0] * thd[0] + E[1][1] * thd[1],
+         E[2][0] * thd[0] + thd[2])
+    al0 = ((-thd[2] * s3 * c2 - thd[1] * c3 * s2) * thd[0] - thd[2] * c3 * thd[1],
+           (thd[2] * c3 * c2 - thd[1] * s3 * s2) * thd[0] - thd[2] * s3 * thd[1],
+           -thd[1] * c2 * thd[0])
+    Ip = (inert[1], inert[2], inert[3])
+    Iw = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            Iw[a, b] = Ip[0] * R[a][0] * R[b][0] + Ip[1] * R[a][1] * R[b][1] \
+                + Ip[2] * R[a][2] * R[b][2]
+    IwE = np.empty((3, 3))
+    for a in range(3):
+        for c in range(3):
+            IwE[a, c] = Iw[a, 0] * E[0][c] + Iw[a, 1] * E[1][c] + Iw[a, 2] * E[2][c]
+    for r in range(3):
+        for c in range(3):
+            M[3 + r, 3 + c] += E[0][r] * IwE[0, c] + E[1][r] * IwE[1, c] + E[2][r] * IwE[2, c]
+    Iww = (Iw[0, 0] * w[0] + Iw[0, 1] * w[1] + Iw[0, 2] * w[2],
+           Iw[1, 0] * w[0] + Iw[1, 1] * w[1] + Iw[1, 2] * w[2],
+           Iw[2, 0] * w[0] + Iw[2, 1] * w[1] + Iw[2, 2] * w[2])
+    cw = _cross3(w[0], w[1], w[2], Iww[0], Iww[1], Iww[2])
+    t = (Iw[0, 0] * al0[0] + Iw[0, 1] * al0[1] + Iw[0, 2] * al0[2] + cw[0],
+         Iw[1, 0] * al0[0] + Iw[1, 1] * al0[1] + Iw[1, 2] * al0[2] + cw[1],
+         Iw[2, 0] * al0[0] + Iw[2, 1] * al0[1] + Iw[2, 2] * al0[2] + cw[2])
+    for r in range(3):
+        h[3 + r] += E[0][r] * t[0] + E[1][r] * t[1] + E[2][r] * t[2]
+    return R, E, w, al0
+
+
+@njit(cache=True)
 def platform_terms(Q, Qd, base_joints, top_joints, inert, g):
-    """M (9x9), h (9,), J_L (6x9), L (6,), Ldot (6,) of Eq. 29 at (Q, Qdot).
+    """M (9x9), h (9,), J_L (6x9), L (6,), Ldot (6,) of Eq. 29 at (Q, Qdot); see
+    :func:`platform_terms_into`."""
+    M = np.empty((NQP, NQP))
+    h = np.empty(NQP)
+    JL = np.empty((6, NQP))
+    L = np.empty(6)
+    Ld = np.empty(6)
+    platform_terms_into(Q, Qd, base_joints, top_joints, inert, g, M, h, JL, L, Ld,
+                        np.empty((3, 6)), np.empty((3, 3)))
+    return M, h, JL, L, Ld
+
+
+@njit(cache=True, inline='always')
+def platform_terms_into(Q, Qd, base_joints, top_joints, inert, g, M, h, JL, L, Ld, JP, JB):
+    """Eq. 29's M, h, J_L, L, Ldot written into the given arrays; JP (3x6) and JB (3x3) are
+    scratch for the joints' Jacobians (the plant passes its own, allocating nothing).
 
     Leg bodies in closed form: with d = P - B, every leg Jacobian is A J_P + C J_B for
     3x3 A, C in the span of the projectors N = I - n n^T and P = n n^T (NP = 0):
@@ -93,143 +150,87 @@ def platform_terms(Q, Qd, base_joints, top_joints, inert, g):
     leg rotation (n_dot = N d_dot / L) A = N/L, C = -N/L; rotor (L_dot = n . d_dot)
     A = P, C = -P. So sum m J^T J = J_P^T X J_P + J_P^T Y J_B + J_B^T Y J_P + J_B^T Z J_B with
     X, Y, Z = (coefficient on N) N + (coefficient on P) P, and sum m J^T a0 likewise.
+    3-vectors are scalar tuples: 1.73 -> 0.80 us per call against arrays (docs/benchmarks.md).
     """
-    M = np.zeros((NQP, NQP))
-    h = np.zeros(NQP)
-    JL = np.zeros((6, NQP))
-    L = np.empty(6)
-    Ld = np.empty(6)
+    M[:] = 0.0
+    h[:] = 0.0
     mp, m1, It, e1, m2, e2, mref = (inert[0], inert[4], inert[5] + inert[8], inert[6], inert[7],
                                     inert[9], inert[10])
-    th, thd = Q[3:6], Qd[3:6]
-    R = rotation(th)
-    E = omega_map(th)
-    w = matvec(E, thd)
-    # velocity-product part of the plate's angular acceleration, Edot thdot
-    c2, s2 = np.cos(th[1]), np.sin(th[1])
-    c3, s3 = np.cos(th[2]), np.sin(th[2])
-    al0 = np.empty(3)
-    al0[0] = (-thd[2] * s3 * c2 - thd[1] * c3 * s2) * thd[0] - thd[2] * c3 * thd[1]
-    al0[1] = (thd[2] * c3 * c2 - thd[1] * s3 * s2) * thd[0] - thd[2] * s3 * thd[1]
-    al0[2] = -thd[1] * c2 * thd[0]
-    # plate: translation, gravity, rotation (M += E^T Iw E, h += E^T (Iw al0 + w x Iw w))
     for k in range(3):
         M[k, k] += mp
     h[2] += mp * g
-    Iw = matmul(R * inert[1:4], R.T)                # R diag(I) R^T
-    M[3:6, 3:6] += matTmul(E, matmul(Iw, E))
-    cw = _cross(w, matvec(Iw, w))
-    tw = matvec(Iw, al0)
-    for r in range(3):
-        h[3 + r] += E[0, r] * (tw[0] + cw[0]) + E[1, r] * (tw[1] + cw[1]) \
-            + E[2, r] * (tw[2] + cw[2])
-    cps, sps = np.cos(Q[8]), np.sin(Q[8])
-    JP = np.zeros((3, 6))       # dP/dq_m = [I, (E e_c) x r]
-    JB = np.zeros((3, 3))       # dB/dq_b = [e_x, e_y, z x (Rz b)]
+    R, E, w, al0 = _plate_rotation_terms(M, h, Q[3:6], Qd[3:6], inert)
+    cps, sps = math.cos(Q[8]), math.sin(Q[8])
+    JP[:] = 0.0                 # dP/dq_m = [I, (E e_c) x r]
+    JB[:] = 0.0                 # dB/dq_b = [e_x, e_y, z x (Rz b)]
     for k in range(3):
         JP[k, k] = 1.0
     JB[0, 0] = 1.0
     JB[1, 1] = 1.0
-    X = np.empty((3, 3))
-    Y = np.empty((3, 3))
-    Z = np.empty((3, 3))
-    u = np.empty(3)
-    v = np.empty(3)
-    n = np.empty(3)
-    nd = np.empty(3)
-    ndd0 = np.empty(3)
-    a_cyl = np.empty(3)
-    a_pis = np.empty(3)
     psid2 = Qd[8] * Qd[8]
     for i in range(6):
         b = base_joints[i]
         bw0, bw1 = cps * b[0] - sps * b[1], sps * b[0] + cps * b[1]
         JB[0, 2], JB[1, 2] = -bw1, bw0
         t = top_joints[i]
-        r = (R[0, 0] * t[0] + R[0, 1] * t[1] + R[0, 2] * t[2],
-             R[1, 0] * t[0] + R[1, 1] * t[1] + R[1, 2] * t[2],
-             R[2, 0] * t[0] + R[2, 1] * t[1] + R[2, 2] * t[2])
+        r = (R[0][0] * t[0] + R[0][1] * t[1] + R[0][2] * t[2],
+             R[1][0] * t[0] + R[1][1] * t[1] + R[1][2] * t[2],
+             R[2][0] * t[0] + R[2][1] * t[1] + R[2][2] * t[2])
         for c in range(3):
-            ex = _cross(E[:, c], r)
-            JP[0, 3 + c], JP[1, 3 + c], JP[2, 3 + c] = ex[0], ex[1], ex[2]
-        wr = _cross(w, r)
-        wwr = _cross(w, wr)
-        ar = _cross(al0, r)
+            JP[0, 3 + c], JP[1, 3 + c], JP[2, 3 + c] = _cross3(E[0][c], E[1][c], E[2][c],
+                                                               r[0], r[1], r[2])
+        wr = _cross3(w[0], w[1], w[2], r[0], r[1], r[2])
+        wwr = _cross3(w[0], w[1], w[2], wr[0], wr[1], wr[2])
+        ar = _cross3(al0[0], al0[1], al0[2], r[0], r[1], r[2])
         d = (Q[0] + r[0] - Q[6] - bw0, Q[1] + r[1] - Q[7] - bw1, Q[2] + r[2] - b[2])
         dd = (Qd[0] + wr[0] - (Qd[6] - Qd[8] * bw1), Qd[1] + wr[1] - (Qd[7] + Qd[8] * bw0),
               Qd[2] + wr[2])
         aB0 = (-psid2 * bw0, -psid2 * bw1, 0.0)
         aP0 = (ar[0] + wwr[0], ar[1] + wwr[1], ar[2] + wwr[2])
         Li = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
-        for k in range(3):
-            n[k] = d[k] / Li
+        n = (d[0] / Li, d[1] / Li, d[2] / Li)
         Ldi = n[0] * dd[0] + n[1] * dd[1] + n[2] * dd[2]
-        nd2 = 0.0
-        for k in range(3):
-            nd[k] = (dd[k] - Ldi * n[k]) / Li
-            nd2 += nd[k] * nd[k]
-        Ldd0 = Li * nd2
-        for k in range(3):
-            Ldd0 += n[k] * (aP0[k] - aB0[k])
-        for k in range(3):
-            ndd0[k] = (aP0[k] - aB0[k] - Ldd0 * n[k] - 2.0 * Ldi * nd[k]) / Li
+        nd = ((dd[0] - Ldi * n[0]) / Li, (dd[1] - Ldi * n[1]) / Li, (dd[2] - Ldi * n[2]) / Li)
+        dA = (aP0[0] - aB0[0], aP0[1] - aB0[1], aP0[2] - aB0[2])
+        Ldd0 = Li * (nd[0] ** 2 + nd[1] ** 2 + nd[2] ** 2) + n[0] * dA[0] + n[1] * dA[1] \
+            + n[2] * dA[2]
+        ndd0 = ((dA[0] - Ldd0 * n[0] - 2.0 * Ldi * nd[0]) / Li,
+                (dA[1] - Ldd0 * n[1] - 2.0 * Ldi * nd[1]) / Li,
+                (dA[2] - Ldd0 * n[2] - 2.0 * Ldi * nd[2]) / Li)
         L[i], Ld[i] = Li, Ldi
         s1, s2 = e1 / Li, e2 / Li
         xN = m1 * s1 * s1 + m2 * (1 - s2) ** 2 + It / Li**2
-        xP = m2 + mref
         yN = m1 * s1 * (1 - s1) + m2 * (1 - s2) * s2 - It / Li**2
-        yP = -mref
         zN = m1 * (1 - s1) ** 2 + m2 * s2 * s2 + It / Li**2
-        zP = m1 + mref
-        for k in range(3):
-            a_cyl[k] = aB0[k] + e1 * ndd0[k]
-            a_pis[k] = aP0[k] - e2 * ndd0[k]
-        a_cyl[2] += g
-        a_pis[2] += g
+        a_cyl = (aB0[0] + e1 * ndd0[0], aB0[1] + e1 * ndd0[1], aB0[2] + e1 * ndd0[2] + g)
+        a_pis = (aP0[0] - e2 * ndd0[0], aP0[1] - e2 * ndd0[1], aP0[2] - e2 * ndd0[2] + g)
         # u = N uN + P uP and v = N vN + P vP, the leg's share of sum m J^T a0
-        nuN = nuP = nvN = nvP = 0.0
-        for k in range(3):
-            uN = m1 * s1 * a_cyl[k] + m2 * (1 - s2) * a_pis[k] + (It / Li) * ndd0[k]
-            uP = m2 * a_pis[k] + mref * Ldd0 * n[k]
-            vN = m1 * (1 - s1) * a_cyl[k] + m2 * s2 * a_pis[k] - (It / Li) * ndd0[k]
-            vP = m1 * a_cyl[k] - mref * Ldd0 * n[k]
-            u[k], v[k] = uN, vN
-            nuN += n[k] * uN
-            nuP += n[k] * uP
-            nvN += n[k] * vN
-            nvP += n[k] * vP
-        for a in range(3):
-            u[a] += n[a] * (nuP - nuN)
-            v[a] += n[a] * (nvP - nvN)
-            for c in range(3):
-                nn = n[a] * n[c]
-                idn = 1.0 if a == c else 0.0
-                X[a, c] = xN * (idn - nn) + xP * nn
-                Y[a, c] = yN * (idn - nn) + yP * nn
-                Z[a, c] = zN * (idn - nn) + zP * nn
-        _acc_quad(M, 0, 0, JP, X, JP, True)
-        _acc_quad(M, 0, 6, JP, Y, JB, False)
-        _acc_quad(M, 6, 6, JB, Z, JB, True)
+        cu1, cu2, cv1, cv2, cI = m1 * s1, m2 * (1 - s2), m1 * (1 - s1), m2 * s2, It / Li
+        uN = (cu1 * a_cyl[0] + cu2 * a_pis[0] + cI * ndd0[0],
+              cu1 * a_cyl[1] + cu2 * a_pis[1] + cI * ndd0[1],
+              cu1 * a_cyl[2] + cu2 * a_pis[2] + cI * ndd0[2])
+        vN = (cv1 * a_cyl[0] + cv2 * a_pis[0] - cI * ndd0[0],
+              cv1 * a_cyl[1] + cv2 * a_pis[1] - cI * ndd0[1],
+              cv1 * a_cyl[2] + cv2 * a_pis[2] - cI * ndd0[2])
+        nuN = n[0] * uN[0] + n[1] * uN[1] + n[2] * uN[2]
+        nvN = n[0] * vN[0] + n[1] * vN[1] + n[2] * vN[2]
+        nuP = m2 * (n[0] * a_pis[0] + n[1] * a_pis[1] + n[2] * a_pis[2]) + mref * Ldd0
+        nvP = m1 * (n[0] * a_cyl[0] + n[1] * a_cyl[1] + n[2] * a_cyl[2]) - mref * Ldd0
+        du, dv = nuP - nuN, nvP - nvN
+        u = (uN[0] + n[0] * du, uN[1] + n[1] * du, uN[2] + n[2] * du)
+        v = (vN[0] + n[0] * dv, vN[1] + n[1] * dv, vN[2] + n[2] * dv)
+        _acc_proj(M, 0, 0, JP, xN, m2 + mref, n, JP, True)     # X: cylinder, piston, rotor
+        _acc_proj(M, 0, 6, JP, yN, -mref, n, JB, False)        # Y
+        _acc_proj(M, 6, 6, JB, zN, m1 + mref, n, JB, True)     # Z
         for r_ in range(6):
-            acc = 0.0
-            accL = 0.0
-            for k in range(3):
-                acc += JP[k, r_] * u[k]
-                accL += JP[k, r_] * n[k]
-            h[r_] += acc
-            JL[i, r_] = accL
+            h[r_] += JP[0, r_] * u[0] + JP[1, r_] * u[1] + JP[2, r_] * u[2]
+            JL[i, r_] = JP[0, r_] * n[0] + JP[1, r_] * n[1] + JP[2, r_] * n[2]
         for r_ in range(3):
-            acc = 0.0
-            accL = 0.0
-            for k in range(3):
-                acc += JB[k, r_] * v[k]
-                accL += JB[k, r_] * n[k]
-            h[6 + r_] += acc
-            JL[i, 6 + r_] = -accL
+            h[6 + r_] += JB[0, r_] * v[0] + JB[1, r_] * v[1] + JB[2, r_] * v[2]
+            JL[i, 6 + r_] = -(JB[0, r_] * n[0] + JB[1, r_] * n[1] + JB[2, r_] * n[2])
     for r_ in range(NQP):          # the lower triangle (and the J_B^T Y J_P block) by symmetry
         for c in range(r_ + 1, NQP):
             M[c, r_] = M[r_, c]
-    return M, h, JL, L, Ld
 
 
 @njit(cache=True)
@@ -253,10 +254,16 @@ def actuator_forces(currents, Ld, act):
     """Leg forces from commanded drive currents: limited by the drive's current limit and
     by the supply voltage at the present leg speed (back-EMF), then f = K_f i."""
     f = np.empty(6)
+    actuator_forces_into(currents, Ld, act, f)
+    return f
+
+
+@njit(cache=True, inline='always')
+def actuator_forces_into(currents, Ld, act, f):
+    """:func:`actuator_forces` written into f (6,)."""
     for i in range(6):
         w = act[5] * Ld[i]                      # motor speed, rad/s
         lo = max(-act[1], (-act[2] - act[4] * w) / act[3])
         hi = min(act[1], (act[2] - act[4] * w) / act[3])
         c = min(max(currents[i], lo), hi)
         f[i] = act[0] * c
-    return f

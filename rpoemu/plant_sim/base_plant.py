@@ -16,7 +16,7 @@ from numba import njit
 
 from rpoemu.model.asoc import NQ, NU, castor_trig, full_accel, null_space
 from rpoemu.model.asoc_reduced import reduced_dynamics_T
-from rpoemu.model.friction import friction_forces, friction_forces_T
+from rpoemu.model.friction import friction_forces, friction_forces_T_into
 from rpoemu.model.params import PackedBase, pack_base
 from rpoemu.model.small_linalg import matTvec, matvec, solve3
 from rpoemu.model.smartmotor import quantize_voltage, servo_step, wheel_torque, winding_current
@@ -27,12 +27,19 @@ from rpoemu.runtime.signals import WheelMode
 @njit(cache=True)
 def base_generalized_forces(T, qd, volts, currents, enabled, p_geo, p_motor, p_fric):
     """Q_t: friction (Eqs. 41-42) plus wheel torques from the motor currents (Eq. 15, B u)."""
-    Q = friction_forces_T(T, qd, p_geo, p_fric)
+    Q = np.empty(NQ)
+    base_generalized_forces_into(T, qd, volts, currents, enabled, p_geo, p_motor, p_fric, Q)
+    return Q
+
+
+@njit(cache=True, inline='always')
+def base_generalized_forces_into(T, qd, volts, currents, enabled, p_geo, p_motor, p_fric, Q):
+    """:func:`base_generalized_forces` written into Q (12,)."""
+    friction_forces_T_into(T, qd, p_geo, p_fric, Q)
     for k in range(NU):
         i = winding_current(volts[k], qd[6 + k], p_motor) if enabled else 0.0
         currents[k] = i
         Q[6 + k] += wheel_torque(i, p_motor)
-    return Q
 
 
 @njit(cache=True)

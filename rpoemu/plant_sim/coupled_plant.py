@@ -14,78 +14,81 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rpoemu.model.asoc import NU, castor_trig, kinetic_energy, null_space
-from rpoemu.model.asoc_reduced import reduced_dynamics_T
-from rpoemu.model.coupled import coupled_solve_reduced
+from rpoemu.model.asoc import NU, castor_trig_into, kinetic_energy, null_space
+from rpoemu.model.asoc_reduced import reduced_dynamics_T_into
+from rpoemu.model.coupled import coupled_solve_reduced_into
 from rpoemu.model.params import pack_base
-from rpoemu.model.small_linalg import matvec
 from rpoemu.model.stewart_dynamics import (
-    actuator_forces,
+    actuator_forces_into,
     pack_platform,
     platform_terms,
+    platform_terms_into,
     potential_energy,
 )
-from rpoemu.plant_sim.base_plant import BaseSample, base_generalized_forces, motor_voltages
+from rpoemu.plant_sim.base_plant import BaseSample, base_generalized_forces_into, motor_voltages
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.signals import LegMode, WheelMode
 
 
-@njit(cache=True)
-def leg_forces(mode, command, L, Ld, L_lock, act):
-    """Leg forces (N, positive extends) for the leg mode."""
+@njit(cache=True, inline='always')
+def leg_forces_into(mode, command, L, Ld, L_lock, act, f):
+    """Leg forces (N, positive extends) for the leg mode, into f (6,)."""
     if mode == 1:
-        return -command * (L - L_lock)
-    return actuator_forces(command, Ld, act)
+        for i in range(6):
+            f[i] = -command[i] * (L[i] - L_lock[i])
+    else:
+        actuator_forces_into(command, Ld, act, f)
+
+
+NTERMS = 18 + 9 + 3 + 36 + 12 + 81 + 9 + 54 + 6 + 6
+"""Floats in one set of state terms (see :func:`terms_views`)."""
 
 
 @njit(cache=True)
-def _state_terms(x, geo, pts, inert, bj, tj, pinert, g):
-    """What the derivative needs that depends on the state alone (not on the commands)."""
-    q_b, v, q_m, qd_m = x[:12], x[12:15], x[15:21], x[21:27]
-    T = castor_trig(q_b, geo)
-    Mv, nv, S, _ = reduced_dynamics_T(T, v, geo, pts, inert)          # Eq. 19
-    qd_b = matvec(S, v)
-    Q = np.concatenate((q_m, q_b[:3]))
-    Qd = np.concatenate((qd_m, v))
-    Mm, hm, JL, L, Ld = platform_terms(Q, Qd, bj, tj, pinert, g)      # Eq. 29
-    return T, Mv, nv, S, qd_b, Mm, hm, JL, L, Ld
+def terms_views(buf):
+    """The state terms of a state x, as views of one flat array (one kernel argument, no
+    allocation): T (castor trig), Mv, nv, S, qd_b (Eq. 19), Mm, hm, J_L, L, Ldot (Eq. 29)."""
+    return (buf[0:18].reshape((3, 6)), buf[18:27].reshape((3, 3)), buf[27:30],
+            buf[30:66].reshape((12, 3)), buf[66:78], buf[78:159].reshape((9, 9)),
+            buf[159:168], buf[168:222].reshape((6, 9)), buf[222:228], buf[228:234])
 
 
-@njit(cache=True)
-def _deriv_at(terms, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, fric, act,
-              currents):
-    """dx/dt from the state terms and the commands (Eqs. 29-38 via the reduced solve)."""
-    T, Mv, nv, S, qd_b, Mm, hm, JL, L, Ld = terms
-    Q_t = base_generalized_forces(T, qd_b, volts, currents, enabled, geo, motor, fric)
-    f = leg_forces(leg_mode, leg_cmd, L, Ld, L_lock, act)
-    qdd_m, vdot, Q_d = coupled_solve_reduced(Mm, hm, JL, f, Mv, nv, S, Q_t)
-    dx = np.empty(27)
+@njit(cache=True, inline='always')
+def _state_terms(x, tm, geo, pts, inert, bj, tj, pinert, g, sc):
+    """What the derivative needs that depends on the state alone (not on the commands),
+    written into the views ``tm``; ``sc`` is scratch."""
+    T, Mv, nv, S, qd_b, Mm, hm, JL, L, Ld = tm
+    Sdv, Q, Qd, JP, JB = sc[0], sc[1], sc[2], sc[3], sc[4]
+    castor_trig_into(x[:12], geo, T)
+    reduced_dynamics_T_into(T, x[12:15], geo, pts, inert, Mv, nv, S, Sdv)     # Eq. 19
+    for r in range(12):
+        qd_b[r] = S[r, 0] * x[12] + S[r, 1] * x[13] + S[r, 2] * x[14]
+    Q[:6], Q[6:] = x[15:21], x[:3]
+    Qd[:6], Qd[6:] = x[21:27], x[12:15]
+    platform_terms_into(Q, Qd, bj, tj, pinert, g, Mm, hm, JL, L, Ld, JP, JB)   # Eq. 29
+
+
+@njit(cache=True, inline='always')
+def _deriv_at(dx, tm, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, fric, act,
+              currents, f, Q_d, sc):
+    """dx/dt from the state terms and the commands (Eqs. 29-38 via the reduced solve), into
+    dx; the leg forces into f, the interaction into Q_d."""
+    T, Mv, nv, S, qd_b, Mm, hm, JL, L, Ld = tm
+    Q_t, z, A = sc[5], sc[6], sc[7]
+    base_generalized_forces_into(T, qd_b, volts, currents, enabled, geo, motor, fric, Q_t)
+    leg_forces_into(leg_mode, leg_cmd, L, Ld, L_lock, act, f)
+    coupled_solve_reduced_into(Mm, hm, JL, f, Mv, nv, S, Q_t, A, z, Q_d)
     dx[:12] = qd_b
-    dx[12:15] = vdot
+    dx[12:15] = z[6:]
     dx[15:21] = x[21:27]
-    dx[21:27] = qdd_m
-    return dx, f, Q_d, L, Ld
+    dx[21:27] = z[:6]
 
 
 @njit(cache=True)
-def _deriv(x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert, motor, fric, bj, tj,
-           pinert, act, g, currents):
-    return _deriv_at(_state_terms(x, geo, pts, inert, bj, tj, pinert, g), x, volts, enabled,
-                     leg_mode, leg_cmd, L_lock, geo, motor, fric, act, currents)[0]
-
-
-@njit(cache=True)
-def _store(cache, terms):
-    cache[0][:] = terms[0]
-    cache[1][:] = terms[1]
-    cache[2][:] = terms[2]
-    cache[3][:] = terms[3]
-    cache[4][:] = terms[4]
-    cache[5][:] = terms[5]
-    cache[6][:] = terms[6]
-    cache[7][:] = terms[7]
-    cache[8][:] = terms[8]
-    cache[9][:] = terms[9]
+def _scratch():
+    """Per-call scratch of the derivative: Sdv, Q, Qdot, J_P, J_B, Q_t, z, A."""
+    return (np.empty(12), np.empty(9), np.empty(9), np.empty((3, 6)), np.empty((3, 3)),
+            np.empty(12), np.empty(9), np.empty((9, 9)))
 
 
 @njit(cache=True, nogil=True)       # other node threads run while it integrates
@@ -95,37 +98,54 @@ def advance_coupled(x, base_mode, base_cmd, leg_mode, leg_cmd, L_lock, n_sub, h,
     """Advance the 27-state x in place by n_sub RK4 steps; outputs hold end-of-step values.
 
     The state terms at the end of a step (evaluated for its outputs) are kept in ``cache``
-    and are the next step's first stage (first-same-as-last on the state part; only the
-    commands change): 4 state evaluations per RK4 step instead of 5. ``cached[0]`` says the
-    cache holds x's terms; whoever changes x from outside clears it."""
+    (:func:`terms_views` of it) and are the next step's first stage (first-same-as-last on
+    the state part; only the commands change): 4 state evaluations per RK4 step instead of 5.
+    ``cached[0]`` says the cache holds x's terms; whoever changes x from outside clears it.
+    Stages and scratch are allocated once per call, not per evaluation."""
     cur = np.zeros(NU)
     enabled = base_mode != 2
-    terms = cache if cached[0] else _state_terms(x, geo, pts, inert, bj, tj, pinert, g)
+    end = terms_views(cache)
+    stage = terms_views(np.empty(NTERMS))
+    sc = _scratch()
+    k = np.empty((4, 27))
+    xs = np.empty(27)
+    f = np.empty(6)
+    Q_d = np.empty(3)
     for n in range(n_sub):
         motor_voltages(base_mode, base_cmd, n, servo_every, h, x[:12], x[12:15], servo_state,
                        geo, motor, pid, volts)
-        k1 = _deriv_at(terms, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, fric,
-                       act, cur)[0]
-        for k in range(NU):
-            currents[k] = cur[k]
-            effort[k, 0] += abs(cur[k]) * h
-            effort[k, 1] += abs(volts[k] * cur[k]) * h
-        k2 = _deriv(x + 0.5 * h * k1, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                    motor, fric, bj, tj, pinert, act, g, cur)
-        k3 = _deriv(x + 0.5 * h * k2, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                    motor, fric, bj, tj, pinert, act, g, cur)
-        k4 = _deriv(x + h * k3, volts, enabled, leg_mode, leg_cmd, L_lock, geo, pts, inert,
-                    motor, fric, bj, tj, pinert, act, g, cur)
-        x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        terms = _state_terms(x, geo, pts, inert, bj, tj, pinert, g)
-    _, f, Q_d, L, Ld = _deriv_at(terms, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor,
-                                 fric, act, cur)
-    _store(cache, terms)
-    cached[0] = True
-    out_f[:] = f
-    out_Qd[:] = Q_d
-    out_L[:] = L
-    out_Ld[:] = Ld
+        # Evaluations 0-3 are RK4's stages at x, x + h/2 k1, x + h/2 k2, x + h k3; 4 is the
+        # end of the step (its terms are the next step's stage 0, its derivative gives the
+        # outputs). One call site each for the state terms and the derivative: numba inlines
+        # them (no array reference counting across calls: 13.0 -> 9.2 us per step) and the
+        # compiled code stays one copy of each.
+        for s in range(5):
+            if s == 0:
+                xe, tm, fresh = x, end, not cached[0]
+            elif s < 4:
+                a = h if s == 3 else 0.5 * h
+                for i in range(27):
+                    xs[i] = x[i] + a * k[s - 1, i]
+                xe, tm, fresh = xs, stage, True
+            else:
+                for i in range(27):
+                    x[i] += (h / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+                xe, tm, fresh = x, end, True
+            if fresh:
+                _state_terms(xe, tm, geo, pts, inert, bj, tj, pinert, g, sc)
+            if s < 4 or n == n_sub - 1:
+                last = s == 4
+                _deriv_at(k[0] if last else k[s], tm, xe, volts, enabled, leg_mode, leg_cmd,
+                          L_lock, geo, motor, fric, act, cur, out_f if last else f,
+                          out_Qd if last else Q_d, sc)
+            if s == 0:
+                for j in range(NU):
+                    currents[j] = cur[j]
+                    effort[j, 0] += abs(cur[j]) * h
+                    effort[j, 1] += abs(volts[j] * cur[j]) * h
+        cached[0] = True
+    out_L[:] = end[8]
+    out_Ld[:] = end[9]
 
 
 @dataclass
@@ -169,9 +189,8 @@ class CoupledPlant:
         self.t_ns = 0
         # the state terms of x (advance_coupled's first-same-as-last cache): T, Mv, nv, S,
         # qd_b, Mm, hm, J_L, L, Ldot
-        self._terms = (np.zeros((3, 6)), np.zeros((3, 3)), np.zeros(3), np.zeros((12, 3)),
-                       np.zeros(12), np.zeros((9, 9)), np.zeros(9), np.zeros((6, 9)),
-                       np.zeros(6), np.zeros(6))
+        self._terms_buf = np.zeros(NTERMS)
+        self._terms = terms_views(self._terms_buf)
         self._terms_valid = np.zeros(1, dtype=np.bool_)
 
     def reset(self, q_b: np.ndarray, v: np.ndarray, q_m: np.ndarray, qd_m: np.ndarray,
@@ -210,7 +229,7 @@ class CoupledPlant:
                         self.servo_every, self.servo_state, pb.geo, pb.pts, pb.inert, pb.motor,
                         pb.fric, pb.pid, pp.base_joints, pp.top_joints, pp.inert, pp.act, self.g,
                         self.volts, self.currents, self.effort, self.f, self.Q_d, self.L,
-                        self.Ld, self._terms, self._terms_valid)
+                        self.Ld, self._terms_buf, self._terms_valid)
         self.t_ns += self.period_ns
         return self.sample()
 

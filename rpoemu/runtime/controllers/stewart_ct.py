@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rpoemu.model.small_linalg import matvec
+from rpoemu.model.small_linalg import solve_inplace
 from rpoemu.model.stewart_dynamics import pack_platform, platform_terms
 from rpoemu.rig import PlatformController, PlatformParams
 from rpoemu.runtime.signals import LegCommand, LegMode, PlatformMeasurement, PlatformReference
@@ -35,8 +35,17 @@ def computed_torque_law(q_des, qd_des, qdd_des, q_m, qd_m, q_b, qd_b, integ, dt,
     Q = np.concatenate((q_m, q_b))
     Qd = np.concatenate((qd_m, qd_b))
     M, h, JL, _, _ = platform_terms(Q, Qd, bj, tj, pinert, g)
-    Q1 = matvec(np.ascontiguousarray(M[:6, :6]), a) + h[:6]
-    f = np.linalg.solve(np.ascontiguousarray(JL[:, :6].T), Q1)
+    f = np.empty(6)                                   # Q_1 = M_11 a + h_1
+    for r in range(6):
+        acc = h[r]
+        for c in range(6):
+            acc += M[r, c] * a[c]
+        f[r] = acc
+    JLt = np.empty((6, 6))                            # (dL/dq_m)^T f = Q_1
+    for r in range(6):
+        for c in range(6):
+            JLt[r, c] = JL[c, r]
+    solve_inplace(JLt, f)
     cur = np.empty(6)
     for i in range(6):
         fi = min(max(f[i], -act[6]), act[6])
