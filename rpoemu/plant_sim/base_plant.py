@@ -100,7 +100,7 @@ def advance(q, v, qd, mode, command, n_sub, h, servo_every, servo_state,
     qd[:] = matvec(null_space(q, geo), v)
 
 
-@dataclass
+@dataclass(slots=True)
 class BaseSample:
     """What the plant exposes after a step: the sensors a real rig has, ideal."""
 

@@ -84,6 +84,24 @@ def _deriv_at(dx, tm, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, 
     dx[21:27] = z[:6]
 
 
+# The plant's state in one flat array (a single kernel argument; numba reads these offsets
+# as constants): x (27), the motors' servo states (6, 2), the legs' brake lengths, voltages,
+# currents, effort (6, 2), leg forces, Q_d, L, Ldot, the cache flag, the cached state terms.
+_X, _SERVO, _LOCK, _VOLTS, _CUR, _EFFORT, _F, _QD, _L, _LD, _CACHED, _TERMS = (
+    0, 27, 39, 45, 51, 57, 69, 75, 78, 84, 90, 91)
+NSTATE = _TERMS + NTERMS
+_QDB = _TERMS + 66          # qd_b within the cached terms (see terms_views)
+
+
+@njit(cache=True)
+def state_views(buf):
+    """x, servo_state, L_lock, volts, currents, effort, f, Q_d, L, Ld, cached, terms."""
+    return (buf[_X:_SERVO], buf[_SERVO:_LOCK].reshape((NU, 2)), buf[_LOCK:_VOLTS],
+            buf[_VOLTS:_CUR], buf[_CUR:_EFFORT], buf[_EFFORT:_F].reshape((NU, 2)),
+            buf[_F:_QD], buf[_QD:_L], buf[_L:_LD], buf[_LD:_CACHED], buf[_CACHED:_TERMS],
+            buf[_TERMS:NSTATE])
+
+
 @njit(cache=True)
 def _scratch():
     """Per-call scratch of the derivative: Sdv, Q, Qdot, J_P, J_B, Q_t, z, A."""
@@ -92,16 +110,18 @@ def _scratch():
 
 
 @njit(cache=True, nogil=True)       # other node threads run while it integrates
-def advance_coupled(x, base_mode, base_cmd, leg_mode, leg_cmd, L_lock, n_sub, h, servo_every,
-                    servo_state, geo, pts, inert, motor, fric, pid, bj, tj, pinert, act, g,
-                    volts, currents, effort, out_f, out_Qd, out_L, out_Ld, cache, cached):
-    """Advance the 27-state x in place by n_sub RK4 steps; outputs hold end-of-step values.
+def advance_coupled(buf, base_mode, base_cmd, leg_mode, leg_cmd, n_sub, h, servo_every, geo,
+                    pts, inert, motor, fric, pid, bj, tj, pinert, act, g):
+    """Advance the plant's state ``buf`` (:func:`state_views`) in place by n_sub RK4 steps of
+    its 27-state x; the outputs hold end-of-step values.
 
-    The state terms at the end of a step (evaluated for its outputs) are kept in ``cache``
-    (:func:`terms_views` of it) and are the next step's first stage (first-same-as-last on
-    the state part; only the commands change): 4 state evaluations per RK4 step instead of 5.
-    ``cached[0]`` says the cache holds x's terms; whoever changes x from outside clears it.
-    Stages and scratch are allocated once per call, not per evaluation."""
+    The state terms at the end of a step (evaluated for its outputs) are kept in the state
+    (``cache``) and are the next step's first stage (first-same-as-last on the state part; only
+    the commands change): 4 state evaluations per RK4 step instead of 5. ``cached[0]`` (1.0)
+    says the cache holds x's terms; whoever changes x from outside clears it. Stages and
+    scratch are allocated once per call, not per evaluation."""
+    (x, servo_state, L_lock, volts, currents, effort, out_f, out_Qd, out_L, out_Ld, cached,
+     cache) = state_views(buf)
     cur = np.zeros(NU)
     enabled = base_mode != 2
     end = terms_views(cache)
@@ -121,7 +141,7 @@ def advance_coupled(x, base_mode, base_cmd, leg_mode, leg_cmd, L_lock, n_sub, h,
         # compiled code stays one copy of each.
         for s in range(5):
             if s == 0:
-                xe, tm, fresh = x, end, not cached[0]
+                xe, tm, fresh = x, end, cached[0] == 0.0
             elif s < 4:
                 a = h if s == 3 else 0.5 * h
                 for i in range(27):
@@ -143,12 +163,12 @@ def advance_coupled(x, base_mode, base_cmd, leg_mode, leg_cmd, L_lock, n_sub, h,
                     currents[j] = cur[j]
                     effort[j, 0] += abs(cur[j]) * h
                     effort[j, 1] += abs(volts[j] * cur[j]) * h
-        cached[0] = True
+        cached[0] = 1.0
     out_L[:] = end[8]
     out_Ld[:] = end[9]
 
 
-@dataclass
+@dataclass(slots=True)
 class CoupledSample:
     base: BaseSample
     q_m: np.ndarray          # plate [X, Y, Z, th1, th2, th3], inertial
@@ -176,60 +196,47 @@ class CoupledPlant:
         self.h_s = self.period_ns * 1e-9 / self.n_sub
         self.servo_every = max(1, round(rig.simulation.plant_rate_Hz
                                         / rig.base.motor.servo_rate_Hz))
-        self.x = np.zeros(27)
-        self.volts = np.zeros(NU)
-        self.currents = np.zeros(NU)
-        self.effort = np.zeros((NU, 2))
-        self.servo_state = np.zeros((NU, 2))
-        self.L_lock = np.zeros(6)
-        self.f = np.zeros(6)
-        self.Q_d = np.zeros(3)
-        self.L = np.zeros(6)
-        self.Ld = np.zeros(6)
+        self._buf = np.zeros(NSTATE)         # every array below is a view of it
+        (self.x, self.servo_state, self.L_lock, self.volts, self.currents, self.effort, self.f,
+         self.Q_d, self.L, self.Ld, self._terms_valid, _) = state_views(self._buf)
         self.t_ns = 0
-        # the state terms of x (advance_coupled's first-same-as-last cache): T, Mv, nv, S,
-        # qd_b, Mm, hm, J_L, L, Ldot
-        self._terms_buf = np.zeros(NTERMS)
-        self._terms = terms_views(self._terms_buf)
-        self._terms_valid = np.zeros(1, dtype=np.bool_)
 
     def reset(self, q_b: np.ndarray, v: np.ndarray, q_m: np.ndarray, qd_m: np.ndarray,
               t_ns: int = 0) -> CoupledSample:
         self.x[:12], self.x[12:15], self.x[15:21], self.x[21:27] = q_b, v, q_m, qd_m
-        self._terms_valid[0] = False
+        self._terms_valid[0] = 0.0
         self.effort[:] = 0.0
         self.servo_state[:] = 0.0
         self.servo_state[:, 0] = self.pb.motor[5] * self.x[6:12]
         pp = self.pp
         Q = np.concatenate((self.x[15:21], self.x[:3]))
         Qd = np.concatenate((self.x[21:27], self.x[12:15]))
-        _, _, _, self.L, self.Ld = platform_terms(Q, Qd, pp.base_joints, pp.top_joints,
-                                                  pp.inert, self.g)
-        self.L_lock = self.L.copy()
+        _, _, _, self.L[:], self.Ld[:] = platform_terms(Q, Qd, pp.base_joints, pp.top_joints,
+                                                        pp.inert, self.g)
+        self.L_lock[:] = self.L
         self.t_ns = t_ns
         return self.sample()
 
     def lock_legs_here(self) -> None:
         """Engage the brakes at the present leg lengths (for LegMode.LOCKED)."""
-        self.L_lock = self.L.copy()
+        self.L_lock[:] = self.L
 
     def sample(self) -> CoupledSample:
-        q_b = self.x[:12].copy()
-        qd_b = self._terms[4].copy() if self._terms_valid[0] else \
-            null_space(q_b, self.pb.geo) @ self.x[12:15]
-        base = BaseSample(q_b, qd_b, self.volts.copy(), self.currents.copy())
-        return CoupledSample(base, self.x[15:21].copy(), self.x[21:27].copy(), self.L.copy(),
-                             self.Ld.copy(), self.f.copy(), self.Q_d.copy())
+        """Views of one copy of the state (one copy instead of ten)."""
+        y = self._buf.copy()
+        qd_b = y[_QDB:_QDB + 12] if self._terms_valid[0] else \
+            null_space(y[:12], self.pb.geo) @ y[12:15]
+        base = BaseSample(y[:12], qd_b, y[_VOLTS:_CUR], y[_CUR:_EFFORT])
+        return CoupledSample(base, y[15:21], y[21:27], y[_L:_LD], y[_LD:_CACHED], y[_F:_QD],
+                             y[_QD:_L])
 
     def step(self, base_mode: WheelMode, base_cmd: np.ndarray, leg_mode: LegMode,
              leg_cmd: np.ndarray) -> CoupledSample:
         pb, pp = self.pb, self.pp
-        advance_coupled(self.x, int(base_mode), np.asarray(base_cmd, dtype=float), int(leg_mode),
-                        np.asarray(leg_cmd, dtype=float), self.L_lock, self.n_sub, self.h_s,
-                        self.servo_every, self.servo_state, pb.geo, pb.pts, pb.inert, pb.motor,
-                        pb.fric, pb.pid, pp.base_joints, pp.top_joints, pp.inert, pp.act, self.g,
-                        self.volts, self.currents, self.effort, self.f, self.Q_d, self.L,
-                        self.Ld, self._terms_buf, self._terms_valid)
+        advance_coupled(self._buf, int(base_mode), np.asarray(base_cmd, dtype=float),
+                        int(leg_mode), np.asarray(leg_cmd, dtype=float), self.n_sub, self.h_s,
+                        self.servo_every, pb.geo, pb.pts, pb.inert, pb.motor, pb.fric, pb.pid,
+                        pp.base_joints, pp.top_joints, pp.inert, pp.act, self.g)
         self.t_ns += self.period_ns
         return self.sample()
 

@@ -18,7 +18,7 @@ from rpoemu.errors import BackendNotAvailableError
 from rpoemu.runtime.signals import LegCommand, WheelCommand
 
 
-@dataclass
+@dataclass(slots=True)
 class BackendState:
     """One period's measurements, in SI."""
 

@@ -12,6 +12,7 @@ import json
 import queue
 import socket
 import sys
+import threading
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -133,6 +134,12 @@ class Publisher:
         self.seq = 0
         self.local: tuple[Route, ...] = ()
         """Subscribers in this process (``LocalRoutes``), in declaration order."""
+        self.remote = True
+        """Whether Zenoh has anyone to send to. With local routes it follows Zenoh's matching
+        status (subscribers of other sessions only), and ``put`` skips Zenoh while nobody
+        matches: 0.33 us per message for nothing, four per period on the embedded session. A
+        subscriber of another session gets the messages from when its declaration reaches
+        this session, as it would anyway."""
 
     def put(self, build: Callable[[int], Message]) -> bytes:
         """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned.
@@ -143,10 +150,11 @@ class Publisher:
         msg = build(self.seq)
         data = encode(msg)
         self.seq += 1
-        try:
-            self._pub.put(data)
-        except zenoh.ZError as err:
-            raise BusError(f"put on {self.key}: {err}") from err
+        if self.remote:
+            try:
+                self._pub.put(data)
+            except zenoh.ZError as err:
+                raise BusError(f"put on {self.key}: {err}") from err
         for route in self.local:
             try:
                 route.deliver(self.key, msg, data)
@@ -267,7 +275,26 @@ class Bus:
         if self._local is not None:
             self._local.add_publisher(pub)
             self._local_of.append((zpub, lambda r=self._local: r.remove_publisher(pub)))
+            self._follow_matching(zpub, pub)
         return pub
+
+    def _follow_matching(self, zpub, pub: Publisher) -> None:
+        """``pub.remote`` follows Zenoh's matching status. Every change after the listener's
+        declaration calls it, so its value wins; the status read after the declaration
+        counts only if no change came yet (a read racing a change could be the older)."""
+        lock = threading.Lock()
+        changed = False
+
+        def on_change(status) -> None:
+            nonlocal changed
+            with lock:
+                pub.remote, changed = status.matching, True
+
+        self._declared.append(zpub.declare_matching_listener(on_change))  # before zpub's undo
+        now = zpub.matching_status.matching
+        with lock:
+            if not changed:
+                pub.remote = now
 
     def subscribe(self, key: str, t: type[Message], sink: Callable[[Message], None],
                   on_malformed: Callable[[str], None] | None = None) -> Decoder:

@@ -1,6 +1,9 @@
 """Plain values that flow between reference, base controllers and the plant or drives.
 
 These are the in-process form; the bus messages of the session issue wrap the same fields.
+They are values: nothing changes one after it is built. They are not frozen dataclasses
+because a frozen one costs ~0.2 us more to build (``object.__setattr__`` per field), and a
+session builds eight of them per control period.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ class WheelMode(IntEnum):
     DISABLED = 2  # drive off, windings open: no current, no torque (the paper's "no input")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class BaseReference:
     """Reference output Y_r = [x_m, y_m, psi_rad] and its first two derivatives (Eq. 25)."""
 
@@ -28,7 +31,7 @@ class BaseReference:
     Ydd_r: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class BaseMeasurement:
     """What the controller reads: the 12 coordinates and their rates (encoders + pose)."""
 
@@ -36,7 +39,7 @@ class BaseMeasurement:
     qd: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class WheelCommand:
     """One command per wheel motor, in volts (VOLTAGE) or wheel rad/s (VELOCITY)."""
 
@@ -63,7 +66,7 @@ class LegMode(IntEnum):
     LOCKED = 1    # brakes on: each leg a spring of stiffness ``values`` (N/m) at its lock length
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ReferenceWindow:
     """A reference window's samples as (n, 3) or (n, 6) arrays, row i for the window's
     i-th period: converted once per window, not once per sample."""
@@ -73,7 +76,7 @@ class ReferenceWindow:
     acc: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class PlatformReference:
     """Top-plate reference q_m = [X, Y, Z, th1, th2, th3] (inertial) and derivatives."""
 
@@ -82,7 +85,7 @@ class PlatformReference:
     qdd_m: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class PlatformMeasurement:
     """Top-plate state and the base plate's [x, y, psi] and its rates."""
 
@@ -92,7 +95,7 @@ class PlatformMeasurement:
     qd_b: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class LegCommand:
     mode: LegMode
     values: np.ndarray

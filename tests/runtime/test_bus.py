@@ -198,6 +198,11 @@ def _wait_matching(pub, timeout_s: float = 10.0) -> None:
         f"no subscriber in another session for {pub.key_expr}"
 
 
+def _wait_remote(pub) -> None:
+    """Until our publisher (with local routes) knows a subscriber in another session."""
+    assert _until(lambda: pub.remote), f"no subscriber in another session for {pub.key}"
+
+
 def _linked_pair():
     """A session whose views share LocalRoutes, and another session linked to it."""
     ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
@@ -219,7 +224,7 @@ def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest(
         sub_view.subscribe_raw("rpoemu/test/**", lambda key, data: raw.append((key, data)))
         remote = other.queue(KEY_CMD, WheelCommand)
         pub = pub_view.publisher(KEY_CMD)
-        _wait_matching(pub._pub)
+        _wait_remote(pub)
         built, sent = [], []
         for k in range(20):
             def build(seq, k=k):
@@ -244,6 +249,34 @@ def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest(
         # the other session's reader has its own session's five, nothing from us twice
         assert [remote.get(timeout=5.0).stamp_ns for _ in range(5)] == [*range(100, 105)]
         assert remote.empty()
+    finally:
+        other.close()
+        pub_view.close()
+        sub_view.close()
+        session.close()
+
+
+def test_a_routed_publisher_puts_to_zenoh_only_while_another_session_subscribes():
+    """With local routes, Zenoh's put is skipped while no other session subscribes (a local
+    reader does not count); a remote subscriber turns it on and gets what follows; its
+    undeclaration turns it off again. The local reader gets every message throughout."""
+    session, (pub_view, sub_view), other = _linked_pair()
+    local = []
+    try:
+        sub_view.subscribe(KEY_CMD, WheelCommand, local.append)
+        pub = pub_view.publisher(KEY_CMD)
+        time.sleep(0.3)                        # a wrongly matching local reader would show
+        assert pub.remote is False
+        pub.put(lambda seq: _cmd(0, seq))
+        remote = other.queue(KEY_CMD, WheelCommand)
+        _wait_remote(pub)
+        for k in range(1, 4):
+            pub.put(lambda seq, k=k: _cmd(k, seq))
+        assert [remote.get(timeout=5.0).stamp_ns for _ in range(3)] == [1, 2, 3]
+        other.close()
+        assert _until(lambda: pub.remote is False)
+        pub.put(lambda seq: _cmd(4, seq))
+        assert [m.stamp_ns for m in local] == [0, 1, 2, 3, 4]
     finally:
         other.close()
         pub_view.close()
@@ -277,7 +310,7 @@ def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(ca
     try:
         remote = other.queue(KEY_STATE, WheelCommand)
         pub = a.publisher(KEY_STATE)
-        _wait_matching(pub._pub)
+        _wait_remote(pub)
 
         def fail(msg) -> None:
             raise RuntimeError("a reader's bug")

@@ -143,7 +143,7 @@ def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make
     for s in states[3:]:
         node.handle("base_state", s)
     assert node.computed == n                      # the last two wait for the next window
-    assert sorted(node.parts) == [(k0 + n) * p, (k0 + n + 1) * p]
+    assert sorted(node.waiting) == [(k0 + n) * p, (k0 + n + 1) * p]
     # each command answers its own sample of the window: the plan's, period k0 + j
     ctrl = DynamicBaseController(setup.rig.controller_base_model, setup.rig.base_controller)
     for j in range(n):
@@ -153,6 +153,17 @@ def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make
         got = cmds.get(timeout=5)
         assert got.stamp_ns == (k0 + j) * p and got.values == want.values.tolist()
     assert len({tuple(r) for r in window.velocity_m_s_rad_s}) > 1
+    k1 = k0 + n                                    # the next window frees the last two
+    node.handle("base_ref", BaseReference(
+        stamp_ns=k1 * p, seq=1, period_ns=p, pose_m_rad=b.pos[k1:k1 + n].tolist(),
+        velocity_m_s_rad_s=b.vel[k1:k1 + n].tolist(),
+        acceleration_m_s2_rad_s2=b.acc[k1:k1 + n].tolist()))
+    assert node.computed == n + 2 and not node.waiting
+    for j in (n, n + 1):
+        k = k0 + j
+        want = ctrl.step(k * p, BaseRef(b.pos[k], b.vel[k], b.acc[k]),
+                         convert.base_measurement(states[j]))
+        assert cmds.get(timeout=5).values == want.values.tolist()
 
 
 def test_a_window_that_does_not_fit_the_session_s_periods_is_reported_not_used(make_setup,
@@ -167,5 +178,5 @@ def test_a_window_that_does_not_fit_the_session_s_periods_is_reported_not_used(m
         node.handle("base_ref", BaseReference(
             stamp_ns=stamp_ns, seq=0, period_ns=period_ns, pose_m_rad=b.pos[:4].tolist(),
             velocity_m_s_rad_s=b.vel[:4].tolist(), acceleration_m_s2_rad_s2=b.acc[:4].tolist()))
-    assert node.computed == 0 and node.malformed == 2 and list(node.parts) == [0]
+    assert node.computed == 0 and node.malformed == 2 and list(node.waiting) == [0]
     assert [node.inbox.get_nowait()[0] for _ in range(2)] == ["_malformed"] * 2

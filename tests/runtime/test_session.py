@@ -83,9 +83,9 @@ def test_realtime_clock_reports_deadlines_and_jitter(make_setup):
 class _SilentBaseController(BaseControllerNode):
     """A faulty controller: alive, but stops commanding after 0.3 s of session time."""
 
-    def compute(self, parts):
+    def compute(self, ref, state):
         if self.sim_ns < 300_000_000:
-            super().compute(parts)
+            super().compute(ref, state)
 
 
 class _DivergingBaseController(BaseControllerNode):
@@ -180,34 +180,48 @@ def test_controller_without_state_stops_the_session(make_setup):
     assert any(s == "rpoemu.EStop" for _, s, _, _, _ in read_log(r.mcap))
 
 
+def _keeping_nodes(node_class, made: dict):
+    """A ``node_class`` that keeps each node it builds, and its bus, in ``made``."""
+    def spy(name):
+        cls = node_class(name)
+
+        def build(setup_, bus):
+            node = cls(setup_, bus)
+            made[name] = (node, bus)
+            return node
+        return build
+    return spy
+
+
+def _until_session_time(made: dict, sim_ns: int) -> None:
+    """Wait until the backend's clock passed ``sim_ns``: events timed in session time, not
+    wall time, land mid-session however fast the loop runs."""
+    from rpoemu.runtime.clock import sleep_s
+
+    while "backend" not in made or made["backend"][0].sim_ns < sim_ns:
+        sleep_s(0.005)
+
+
 def test_estop_stops_the_backend_within_one_period(make_setup):
     """An operator's e-stop, published on the bus mid-run: the very next period brakes."""
     from rpoemu.runtime import session as sess
-    from rpoemu.runtime.clock import sleep_s
     from rpoemu.runtime.messages import EStop
 
     setup = make_setup(duration=20.0)
-    buses = {}
-    original = sess.open_buses
-
-    def keep_buses(shared):
-        opened, extra = original(shared)
-        buses["supervisor"] = opened[0]
-        return opened, extra
+    made: dict = {}
 
     def press_estop():
-        while "supervisor" not in buses:
-            sleep_s(0.01)
-        sleep_s(1.5)
-        pub = buses["supervisor"].publisher(setup.keys.estop)
+        _until_session_time(made, 1_000_000_000)
+        pub = made["supervisor"][1].publisher(setup.keys.estop)
         pub.put(lambda seq: EStop(stamp_ns=0, seq=seq, source="test", reason="operator"))
 
-    sess.open_buses = keep_buses
+    original = sess.node_class
+    sess.node_class = _keeping_nodes(original, made)
     try:
         threading.Thread(target=press_estop, daemon=True).start()
         r = sess.run_embedded(setup, progress=False)
     finally:
-        sess.open_buses = original
+        sess.node_class = original
     assert r.state == "faulted" and "operator" in r.reason
     log = list(read_log(r.mcap))
     estop_event = next(m for t, s, lt, d, m in log if s == "rpoemu.SessionEvent"
@@ -224,28 +238,16 @@ def test_a_dead_node_faults_the_session(make_setup):
     setup = make_setup(duration=20.0)
     from rpoemu.runtime import session as sess
 
-    original = sess.node_class
-    made = {}
-
-    def spy(name):
-        cls = original(name)
-
-        def build(setup_, bus):
-            node = cls(setup_, bus)
-            made[name] = (node, bus)
-            return node
-        return build
+    made: dict = {}
 
     def kill_later():
-        from rpoemu.runtime.clock import sleep_s
-
-        while "backend" not in made or made["backend"][0].sim_ns < 1_000_000_000:
-            sleep_s(0.01)                            # mid-session: 1 s of session time in
+        _until_session_time(made, 1_000_000_000)     # mid-session: 1 s of session time in
         node, bus = made["stewart_controller"]
         node.stop()
         bus.close()                                  # its liveliness token disappears
 
-    sess.node_class = spy
+    original = sess.node_class
+    sess.node_class = _keeping_nodes(original, made)
     try:
         threading.Thread(target=kill_later, daemon=True).start()
         r = sess.run_embedded(setup, progress=False)

@@ -1,11 +1,13 @@
 """Controller nodes: wrap the pure controllers; a command per state, stamped like the state.
 
-Watchdog: a controller that receives no state for ``watchdog_periods`` periods while running
-stops the session with an e-stop."""
+Each state is matched by its stamp to its sample of a reference window; a state that comes
+before its window waits for it. Watchdog: a controller that receives no state for
+``watchdog_periods`` periods while running stops the session with an e-stop."""
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -17,11 +19,12 @@ from rpoemu.runtime.messages import (
     BaseReference,
     BaseState,
     EStop,
+    Message,
     PlatformReference,
     PlatformState,
 )
 from rpoemu.runtime.nodes.base import Node
-from rpoemu.runtime.signals import BaseMeasurement, PlatformMeasurement
+from rpoemu.runtime.signals import BaseMeasurement, PlatformMeasurement, ReferenceWindow
 from rpoemu.runtime.signals import BaseReference as BaseRef
 from rpoemu.runtime.signals import PlatformReference as PlateRef
 
@@ -29,14 +32,16 @@ FIRST_STATE_GRACE_S = 2.0
 
 
 class _ControllerNode(Node):
-    needs: tuple[str, ...] = ()
-    """The inputs of one command, matched by stamp; the first is a reference window's topic,
-    whose samples each fill one stamp's slot as ``(window arrays, i)``."""
+    ref_topic = ""
+    """The reference windows' topic; the other input is the state."""
     direct = True
 
     def declare(self) -> None:
         self.estop_pub = self.bus.publisher(self.keys.estop)
-        self.parts: dict[int, dict] = {}
+        self.windows: deque[tuple[int, int, ReferenceWindow]] = deque()
+        """(first stamp, end stamp, arrays) of the windows not yet passed, in stamp order."""
+        self.waiting: dict[int, Message] = {}
+        """States that came before their window, by stamp."""
         self.last_state_ns = monotonic_ns()
         self.tripped = False
         self.computed = 0
@@ -45,8 +50,8 @@ class _ControllerNode(Node):
     def reset(self) -> None:
         """Build the controller."""
 
-    def compute(self, parts: dict) -> None:
-        """Publish the command for one complete set of inputs."""
+    def compute(self, ref: tuple[ReferenceWindow, int], state) -> None:
+        """Publish the command for a state and its reference, sample ``ref[1]`` of a window."""
 
     def handle(self, topic, msg) -> None:
         if topic == "status":
@@ -55,33 +60,40 @@ class _ControllerNode(Node):
             return
         if self.tripped:            # after a fault: the states that keep coming while the
             return                  # backend brakes would each fault again (501 events)
-        if topic == self.needs[0]:
-            period = self.setup.period_ns
+        period = self.setup.period_ns
+        if topic == self.ref_topic:
             if msg.period_ns != period or msg.stamp_ns % period:
                 # its samples would never meet a state: say so instead of starving the loop
                 self._on_malformed(f"{topic}: a window of period {msg.period_ns} ns at "
                                    f"{msg.stamp_ns} ns does not fit this session's {period} ns "
                                    f"periods")
                 return
+            start, end = msg.stamp_ns, msg.stamp_of(len(msg.pose_m_rad))
             window = convert.reference_window(msg)
-            for i in range(len(msg.pose_m_rad)):
-                self._fill(msg.stamp_of(i), topic, (window, i))
+            self.windows.append((start, end, window))
+            for stamp in sorted(s for s in self.waiting if start <= s < end):
+                self._compute(stamp, (window, (stamp - start) // period),
+                              self.waiting.pop(stamp))
             return
         self.last_state_ns = monotonic_ns()
-        self._fill(msg.stamp_ns, topic, msg)
+        stamp = msg.stamp_ns
+        windows = self.windows
+        while windows and windows[0][1] <= stamp:       # passed: states come in stamp order
+            windows.popleft()
+        if windows and windows[0][0] <= stamp:
+            start, _, window = windows[0]
+            self._compute(stamp, (window, (stamp - start) // period), msg)
+        else:
+            self.waiting[stamp] = msg
 
-    def _fill(self, stamp_ns: int, topic: str, part) -> None:
-        slot = self.parts.setdefault(stamp_ns, {})
-        slot[topic] = part
-        if len(slot) == len(self.needs):              # the topics are exactly ``needs``
-            del self.parts[stamp_ns]
-            self.sim_ns = stamp_ns
-            self.compute(slot)
-            self.computed += 1
-            if self.computed % 1000 == 0:                 # drop leftovers now and then
-                cut = stamp_ns - 100 * self.setup.period_ns
-                for old in [s for s in self.parts if s < cut]:
-                    del self.parts[old]
+    def _compute(self, stamp_ns: int, ref: tuple[ReferenceWindow, int], state) -> None:
+        self.sim_ns = stamp_ns
+        self.compute(ref, state)
+        self.computed += 1
+        if self.computed % 1000 == 0 and self.waiting:    # drop leftovers now and then
+            cut = stamp_ns - 100 * self.setup.period_ns
+            for old in [s for s in self.waiting if s < cut]:
+                del self.waiting[old]
 
     def fault(self, err: Exception, detail: str = "") -> None:
         self.tripped = True         # one report; the supervisor stops the session on it
@@ -103,7 +115,7 @@ class _ControllerNode(Node):
 
 class BaseControllerNode(_ControllerNode):
     name = "base_controller"
-    needs = ("base_ref", "base_state")
+    ref_topic = "base_ref"
 
     def declare(self) -> None:
         self.cmd_pub = self.bus.publisher(self.keys.base_cmd)
@@ -122,9 +134,8 @@ class BaseControllerNode(_ControllerNode):
                        BaseMeasurement(q_b, np.concatenate([v_b, np.zeros(9)])))
         self.ctrl.reset()
 
-    def compute(self, parts: dict) -> None:
-        (window, i), state = parts["base_ref"], parts["base_state"]
-        ref = convert.base_reference(window, i)
+    def compute(self, ref: tuple[ReferenceWindow, int], state) -> None:
+        ref = convert.base_reference(*ref)
         self.tracking_error_m = math.hypot(ref.Y_r[0] - state.pose_m_rad[0],
                                            ref.Y_r[1] - state.pose_m_rad[1])
         cmd = self.ctrl.step(self.sim_ns, ref, convert.base_measurement(state))
@@ -133,7 +144,7 @@ class BaseControllerNode(_ControllerNode):
 
 class StewartControllerNode(_ControllerNode):
     name = "stewart_controller"
-    needs = ("platform_ref", "platform_state")      # the base's motion is in PlatformState
+    ref_topic = "platform_ref"       # the base's motion is in PlatformState: one state topic
 
     def declare(self) -> None:
         self.cmd_pub = self.bus.publisher(self.keys.platform_cmd)
@@ -152,8 +163,7 @@ class StewartControllerNode(_ControllerNode):
                        PlatformMeasurement(q_m, qd_m, q_b[:3], v_b))
         self.ctrl.reset()
 
-    def compute(self, parts: dict) -> None:
-        meas = convert.platform_measurement(parts["platform_state"])
-        cmd = self.ctrl.step(self.sim_ns, convert.platform_reference(*parts["platform_ref"]),
-                             meas)
+    def compute(self, ref: tuple[ReferenceWindow, int], state) -> None:
+        cmd = self.ctrl.step(self.sim_ns, convert.platform_reference(*ref),
+                             convert.platform_measurement(state))
         self.cmd_pub.put(lambda seq: convert.leg_cmd_msg(self.sim_ns, seq, cmd))
