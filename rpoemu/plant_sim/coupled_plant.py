@@ -40,17 +40,20 @@ def leg_forces_into(mode, command, L, Ld, L_lock, act, f):
         actuator_forces_into(command, Ld, act, f)
 
 
-NTERMS = 18 + 9 + 3 + 36 + 12 + 81 + 9 + 54 + 6 + 6
-"""Floats in one set of state terms (see :func:`terms_views`)."""
+# Offsets of the state terms in their flat array: T (3, 6), Mv (3, 3), nv, S (12, 3), qd_b,
+# Mm (9, 9), hm, J_L (6, 9), L, Ldot; numba reads them as constants.
+_TM = (0, 18, 27, 30, 66, 78, 159, 168, 222, 228, 234)
+NTERMS = _TM[-1]
 
 
 @njit(cache=True)
 def terms_views(buf):
     """The state terms of a state x, as views of one flat array (one kernel argument, no
     allocation): T (castor trig), Mv, nv, S, qd_b (Eq. 19), Mm, hm, J_L, L, Ldot (Eq. 29)."""
-    return (buf[0:18].reshape((3, 6)), buf[18:27].reshape((3, 3)), buf[27:30],
-            buf[30:66].reshape((12, 3)), buf[66:78], buf[78:159].reshape((9, 9)),
-            buf[159:168], buf[168:222].reshape((6, 9)), buf[222:228], buf[228:234])
+    return (buf[_TM[0]:_TM[1]].reshape((3, 6)), buf[_TM[1]:_TM[2]].reshape((3, 3)),
+            buf[_TM[2]:_TM[3]], buf[_TM[3]:_TM[4]].reshape((12, 3)), buf[_TM[4]:_TM[5]],
+            buf[_TM[5]:_TM[6]].reshape((9, 9)), buf[_TM[6]:_TM[7]],
+            buf[_TM[7]:_TM[8]].reshape((6, 9)), buf[_TM[8]:_TM[9]], buf[_TM[9]:_TM[10]])
 
 
 @njit(cache=True, inline='always')
@@ -90,7 +93,7 @@ def _deriv_at(dx, tm, x, volts, enabled, leg_mode, leg_cmd, L_lock, geo, motor, 
 _X, _SERVO, _LOCK, _VOLTS, _CUR, _EFFORT, _F, _QD, _L, _LD, _CACHED, _TERMS = (
     0, 27, 39, 45, 51, 57, 69, 75, 78, 84, 90, 91)
 NSTATE = _TERMS + NTERMS
-_QDB = _TERMS + 66          # qd_b within the cached terms (see terms_views)
+_QDB = _TERMS + _TM[4]      # qd_b within the cached terms
 
 
 @njit(cache=True)
