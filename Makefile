@@ -38,8 +38,7 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) out .pytest_cache
 
-# numba's on-disk cache does not follow a kernel into the modules that call it: after editing
-# one in rpoemu/model (say, a changed signature), a caller may load stale code (seen here: a
-# crash in NRT_adapt_ndarray_to_python, and a session that faulted, each on the first run)
+# numba's cache is keyed by the kernels' sources (rpoemu/kernel_cache.py), so an edit
+# recompiles by itself; this empties it anyway (to measure a first run's compile time)
 clean-numba:
 	find rpoemu -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -1,0 +1,47 @@
+"""Where numba caches the compiled kernels: one directory per version of their sources.
+
+numba checks a cached kernel against its own source file only, not against the kernels it
+calls or inlines from other files, and the plant's step inlines the model's kernels
+(``rpoemu/model``; docs/benchmarks.md, seventh pass). An edit there would leave the plant's
+cached code stale, silently. With the cache keyed by a hash of every module that defines a
+kernel, an edit is a recompile instead (about 12 s). A ``NUMBA_CACHE_DIR`` set by the user
+wins; ``make clean-numba`` still empties the cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import sys
+from pathlib import Path
+
+PACKAGE = Path(__file__).parent
+PREFIX = "numba-"
+
+
+def sources_digest(root: Path = PACKAGE) -> str:
+    """A hash of every module under ``root`` that defines a numba kernel, and its path."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"njit" in text:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + text + b"\0")
+    return h.hexdigest()[:16]
+
+
+def install() -> None:
+    """Point numba at this version's cache (before any kernel is declared); drop the caches
+    of other versions of this tree."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    pycache = PACKAGE / "__pycache__"
+    here = pycache / f"{PREFIX}{sources_digest()}"
+    os.environ["NUMBA_CACHE_DIR"] = str(here)      # node processes inherit it
+    config = sys.modules.get("numba.core.config")
+    if config is not None:                          # numba imported first: it read the env
+        config.CACHE_DIR = str(here)
+    if pycache.is_dir():
+        for old in pycache.glob(f"{PREFIX}*"):
+            if old != here:
+                shutil.rmtree(old, ignore_errors=True)
