@@ -2,7 +2,7 @@
 client of the router; with ``--listen`` a peer, so that processes can link directly (no
 router hop, about 1.4x faster in lockstep, docs/benchmarks.md); or as a Zenoh config file
 says. Several names share one process and one session (and its ``LocalRoutes``): the
-recorder beside the backend saves every state message a link crossing (5.35x against 4.2x as
+recorder beside the backend saves every state message a link crossing (6.0x against 4.9x as
 six peers, benchmarks).
 
 Every node process plans the trajectory itself from the same files (the plan is
