@@ -42,3 +42,4 @@ clean:
 # recompiles by itself; this empties it anyway (to measure a first run's compile time)
 clean-numba:
 	find rpoemu -name '*.nbi' -delete -o -name '*.nbc' -delete
+	rm -rf rpoemu/__pycache__/numba-*

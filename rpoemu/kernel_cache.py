@@ -14,6 +14,7 @@ import hashlib
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
 PACKAGE = Path(__file__).parent
@@ -30,9 +31,14 @@ def sources_digest(root: Path = PACKAGE) -> str:
     return h.hexdigest()[:16]
 
 
+STALE_S = 24 * 3600
+"""Other versions' caches untouched for this long are deleted: a process of an older
+version may still be running (a session, a test run) and compiling into its own."""
+
+
 def install() -> None:
     """Point numba at this version's cache (before any kernel is declared); drop the caches
-    of other versions of this tree."""
+    of other versions of this tree that nothing wrote to for STALE_S."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     pycache = PACKAGE / "__pycache__"
@@ -41,7 +47,21 @@ def install() -> None:
     config = sys.modules.get("numba.core.config")
     if config is not None:                          # numba imported first: it read the env
         config.CACHE_DIR = str(here)
-    if pycache.is_dir():
-        for old in pycache.glob(f"{PREFIX}*"):
-            if old != here:
-                shutil.rmtree(old, ignore_errors=True)
+    prune(pycache, here)
+
+
+def prune(pycache: Path, keep: Path) -> None:
+    """Delete the other ``numba-*`` caches in ``pycache`` not written to for STALE_S."""
+    if not pycache.is_dir():
+        return
+    now = time.time()
+    for old in pycache.glob(f"{PREFIX}*"):
+        if old != keep and now - _last_write(old) > STALE_S:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def _last_write(cache: Path) -> float:
+    try:
+        return max((p.stat().st_mtime for p in cache.rglob("*")), default=cache.stat().st_mtime)
+    except OSError:                 # removed meanwhile by another process: nothing to do
+        return time.time()

@@ -87,7 +87,8 @@ def _cross3(a0, a1, a2, b0, b1, b2):
 def _plate_rotation_terms(M, h, th, thd, inert):
     """The plate's rotation: M[3:6, 3:6] += E^T Iw E, h[3:6] += E^T (Iw al0 + w x Iw w), with
     Iw = R diag(I) R^T, w = E thdot and al0 = Edot thdot. In scalars: at this size the
-    temporaries of array helpers cost as much as the arithmetic. Returns (R, E) as row tuples."""
+    temporaries of array helpers cost as much as the arithmetic. Returns R and E as row
+    tuples, w and al0."""
     c1, s1 = math.cos(th[0]), math.sin(th[0])
     c2, s2 = math.cos(th[1]), math.sin(th[1])
     c3, s3 = math.cos(th[2]), math.sin(th[2])

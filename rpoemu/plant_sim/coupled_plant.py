@@ -2,7 +2,7 @@
 
 State: base q_b (12,), v (3,) and plate q_m (6,), qd_m (6,). Each RK4 stage solves the coupled
 system for the plate and base accelerations and the interaction force Q_d
-(:func:`rpoemu.model.coupled.coupled_accel_reduced`). The six wheel motors are modelled as in
+(:func:`rpoemu.model.coupled.coupled_solve_reduced_into`). The six wheel motors are modelled as in
 :mod:`rpoemu.plant_sim.base_plant`; the six leg drives are current-controlled
 (:func:`rpoemu.model.stewart_dynamics.actuator_forces`) or locked on their brakes.
 """

@@ -137,12 +137,16 @@ class Publisher:
         self.remote = True
         """Whether Zenoh has anyone to send to. With local routes it follows Zenoh's matching
         status (subscribers of other sessions only), and ``put`` skips Zenoh while nobody
-        matches: 0.33 us per message for nothing, four per period on the embedded session. A
-        subscriber of another session gets the messages from when its declaration reaches
-        this session, as it would anyway."""
+        matches: 0.33 us per message for nothing, four per period on the embedded session.
+        The listener's callback runs on a zenoh-python thread that must get the GIL first, so
+        a subscriber of another session that joins a running session misses the messages of
+        the first few milliseconds after its declaration reached this one (0-3 at 1 kHz
+        typically, 158 once in five measured joins). Node processes are not affected: the
+        supervisor arms only once every node's token is up."""
 
     def put(self, build: Callable[[int], Message]) -> bytes:
-        """``build(seq)`` returns the message; its JSON bytes go on the bus and are returned.
+        """``build(seq)`` returns the message; its JSON bytes go on the bus (to other sessions
+        while any subscribes) and are returned.
         Zenoh sends them first, then the subscribers in this process get the message itself
         (``LocalRoutes``): a message that one of them puts in turn follows this one on the
         wire too.

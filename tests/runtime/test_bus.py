@@ -261,21 +261,33 @@ def test_a_routed_publisher_puts_to_zenoh_only_while_another_session_subscribes(
     reader does not count); a remote subscriber turns it on and gets what follows; its
     undeclaration turns it off again. The local reader gets every message throughout."""
     session, (pub_view, sub_view), other = _linked_pair()
-    local = []
+    local, zenoh_puts = [], []
+
+    class Counting:                            # the real Zenoh publisher, its puts counted
+        def __init__(self, zpub) -> None:
+            self.zpub = zpub
+
+        def put(self, data) -> None:
+            zenoh_puts.append(data)
+            self.zpub.put(data)
+
     try:
         sub_view.subscribe(KEY_CMD, WheelCommand, local.append)
         pub = pub_view.publisher(KEY_CMD)
+        pub._pub = Counting(pub._pub)
         time.sleep(0.3)                        # a wrongly matching local reader would show
         assert pub.remote is False
         pub.put(lambda seq: _cmd(0, seq))
+        assert zenoh_puts == []
         remote = other.queue(KEY_CMD, WheelCommand)
         _wait_remote(pub)
-        for k in range(1, 4):
-            pub.put(lambda seq, k=k: _cmd(k, seq))
+        sent = [pub.put(lambda seq, k=k: _cmd(k, seq)) for k in range(1, 4)]
+        assert zenoh_puts == sent
         assert [remote.get(timeout=5.0).stamp_ns for _ in range(3)] == [1, 2, 3]
         other.close()
         assert _until(lambda: pub.remote is False)
         pub.put(lambda seq: _cmd(4, seq))
+        assert zenoh_puts == sent
         assert [m.stamp_ns for m in local] == [0, 1, 2, 3, 4]
     finally:
         other.close()
