@@ -162,6 +162,9 @@ def run_main(args) -> int:
                "wall_s": result.wall_s,
                "real_time_factor": setup.steps * setup.period_ns * 1e-9 / result.wall_s,
                **summarize(result.mcap)}
+    if summary.get("loop_wall_s") and summary.get("steps"):
+        summary["loop_real_time_factor"] = (summary["steps"] * setup.period_ns * 1e-9
+                                            / summary["loop_wall_s"])
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -184,7 +187,10 @@ def _print_summary(s: dict) -> None:
         print(f"  {'loop overruns (> 1 period late)':34s} {s['overruns']:10d}")
     print(f"  {'missed command periods':34s} {s.get('missed_command_periods', 0):10d}")
     print(f"  {'messages recorded':34s} {s['messages']:10d}")
-    print(f"  {'real-time factor':34s} {s['real_time_factor']:10.2f}x ({s['wall_s']:.1f} s wall)")
+    loop = (f"; the control loop alone {s['loop_real_time_factor']:.2f}x"
+            if "loop_real_time_factor" in s else "")
+    print(f"  {'real-time factor':34s} {s['real_time_factor']:10.2f}x ({s['wall_s']:.1f} s wall, "
+          f"start and end included{loop})")
     for e in s["events"]:
         if e["kind"] not in ("finished",):
             print(f"  event {e['node']}: {e['kind']}: {e['text']}")

@@ -245,3 +245,5 @@ def test_json_output_is_one_object_with_the_bus_budget_on_stderr(tmp_path, capsy
     summary = json.loads(cap.out)                         # nothing but the object
     assert code == 0 and summary["state"] == "done" and summary["mcap"] == str(out)
     assert cap.err.count("preflight: CAN bus") == 2 and "fits" in cap.err
+    # the loop is part of the session's wall time: its real-time factor is the higher
+    assert summary["loop_real_time_factor"] > summary["real_time_factor"] > 0
