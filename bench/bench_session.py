@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -21,7 +19,8 @@ from pathlib import Path
 import zenoh
 
 from rpoemu.runtime.analysis import summarize
-from rpoemu.runtime.bus import free_ports, mesh_args, zenoh_config
+from rpoemu.runtime.bus import listening_on, zenoh_config
+from rpoemu.runtime.launch import start_nodes, stop_all
 from rpoemu.runtime.mcap_log import LogWriter
 from rpoemu.runtime.messages import BaseState
 from rpoemu.runtime.run import build_setup
@@ -54,26 +53,19 @@ def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False,
                  groups: tuple[str, ...] = NODE_NAMES, realtime: bool = False) -> dict:
     """One process per group of nodes (default: six, one node each): clients of a router,
     or a router-less mesh of peers. Returns the log's summary."""
-    cli = [sys.executable, "-m", "rpoemu.cli"]
-    router = None
-    if peers:
-        zargs = mesh_args(len(groups))
-    else:
-        ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-        router = subprocess.Popen([*cli, "router", "--listen", ep], stdout=subprocess.PIPE)
-        router.stdout.readline()
-        zargs = [["--connect", ep]] * len(groups)
     out = tmp / "mp.mcap"
-    procs = [subprocess.Popen([*cli, "node", g, str(REPO / "examples/flyaround.csv"), *za,
-                               "--duration", str(duration), *(["--realtime"] if realtime else []),
-                               *(["--out", str(out)] if "recorder" in g.split(",") else [])],
-                              stdout=subprocess.DEVNULL)
-             for g, za in zip(groups, zargs, strict=True)]
-    for p in procs:
-        p.wait(timeout=600)
-    if router is not None:
-        router.terminate()
-        router.wait()
+
+    def args_of(group: str) -> list[str]:
+        return [str(REPO / "examples/flyaround.csv"), "--duration", str(duration),
+                *(["--realtime"] if realtime else []),
+                *(["--out", str(out)] if "recorder" in group.split(",") else [])]
+
+    procs = start_nodes(groups, args_of, peers)
+    try:
+        for g in groups:
+            procs[g].wait(600)
+    finally:
+        stop_all(procs)
     return summarize(out)
 
 
@@ -102,10 +94,8 @@ def realtime(tmp: Path, seconds: float, bus: str) -> dict:
 
 
 def round_trip(n: int = 5000) -> tuple[float, float]:
-    p = free_ports(2)
-    a = zenoh.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{p[0]}"]))
-    b = zenoh.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{p[1]}"],
-                                connect=[f"tcp/127.0.0.1:{p[0]}"]))
+    a = zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"]))
+    b = zenoh.open(zenoh_config("peer", connect=listening_on(a)))
     time.sleep(0.5)
     pong = b.declare_publisher("bench/pong")
     b.declare_subscriber("bench/ping", lambda s: pong.put(s.payload.to_bytes()))

@@ -10,5 +10,5 @@ from rpoemu.errors import ConfigError, RpoemuError, TrajectoryError
 
 kernel_cache.install()        # before any kernel is declared (rpoemu/kernel_cache.py)
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 __all__ = ["ConfigError", "RpoemuError", "TrajectoryError", "__version__"]

@@ -4,24 +4,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 import msgspec
 
 from rpoemu import __version__
+from rpoemu.cli_args import (
+    CONNECT_ENDPOINT,
+    DRILL,
+    LISTEN_ENDPOINT,
+    POSITIVE_HZ,
+    POSITIVE_S,
+    Number,
+)
 from rpoemu.errors import InputError, NotArmedError, RpoemuError
 from rpoemu.rig import default_rig_path, load_rig
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+ROUTER_DEFAULT = "tcp/127.0.0.1:7447"
 
 
 def _cmd_validate_base(args: argparse.Namespace) -> int:
     from rpoemu.validation.base_report import format_table, run_base_validation, write_plots
 
     rig = load_rig(args.rig)
-    if not args.duration > 1.0:
-        raise InputError("--duration", "must be more than 1 s")
     summary, free, runs = run_base_validation(rig, duration_s=args.duration)
     if args.plots:
         summary["plots"] = [str(p) for p in write_plots(Path(args.plots), free, runs)]
@@ -42,8 +50,6 @@ def _cmd_validate_stewart(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     if rig.platform is None:
         raise InputError(args.rig, "has no [platform] section", key="platform")
-    if not args.duration > 0.2:
-        raise InputError("--duration", "must be more than 0.2 s")
     summary, main, energy, rows = run_stewart_validation(rig, args.duration,
                                                          do_sweep=not args.no_sweep)
     if args.plots:
@@ -121,7 +127,9 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 def _cmd_router(args: argparse.Namespace) -> int:
     from rpoemu.runtime.multiprocess import run_router
 
-    return run_router(args.listen, args.zenoh_config)
+    if args.zenoh_config and args.listen:
+        raise InputError("--listen", "--zenoh-config gives the endpoints; give one of them")
+    return run_router(args.listen or ROUTER_DEFAULT, args.zenoh_config)
 
 
 def _node_names(text: str) -> tuple[str, ...]:
@@ -168,10 +176,10 @@ def _cmd_rig_check(args: argparse.Namespace) -> int:
 
 
 def _add_report_arguments(p: argparse.ArgumentParser, duration: float, duration_help: str,
-                          plots_help: str) -> None:
+                          plots_help: str, min_s: float) -> None:
     """What the validation commands share."""
     p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
-    p.add_argument("--duration", type=float, default=duration,
+    p.add_argument("--duration", type=Number(float, gt=min_s, unit="s"), default=duration,
                    help=f"{duration_help} (default {duration:g})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
@@ -187,13 +195,17 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--attitude", metavar="FILE.aem")
     p.add_argument("--target", metavar="FILE.oem")
     p.add_argument("--format", choices=["csv", "oem"])
-    p.add_argument("--backend", default="sim", help="backend name (default sim)")
+    from rpoemu.runtime.backend import BACKENDS
+
+    p.add_argument("--backend", default="sim", choices=sorted(BACKENDS),
+                   help="backend name (default sim)")
     p.add_argument("--realtime", action="store_true",
                    help="pace by the wall clock at the control rate (default: lockstep)")
-    p.add_argument("--plant-rate", type=float, default=None, metavar="HZ",
-                   help="sim backend integration rate (default: the session's [sim] or rig's)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="run only the first S seconds of the plan")
+    p.add_argument("--plant-rate", type=POSITIVE_HZ, default=None, metavar="HZ",
+                   help="simulated plant's integration rate, an integer multiple of the "
+                   "control rate (default: the session's [sim] or the rig's)")
+    p.add_argument("--duration", type=POSITIVE_S, default=None, metavar="S",
+                   help="run only the first S seconds of the plan (at most its length)")
     p.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
                    "out/session.mcap)")
     can = p.add_argument_group("CAN backend (--backend can)")
@@ -205,13 +217,27 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                      "plate pose come from: the plant behind virtual drives (default on a "
                      "virtual bus) or wheel odometry + leg forward kinematics (default on "
                      "real interfaces)")
-    can.add_argument("--can-fault", action="append", metavar="KIND:TARGET[@S]",
+    can.add_argument("--can-fault", action="append", metavar="KIND:TARGET[@S]", type=DRILL,
                      help="fault drill on the virtual bus: emcy|heartbeat|sdo:DRIVE, "
                      "buserror:BUS, noboot|stalefault:DRIVE; at S seconds of session time")
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse's parser, but with ``--json`` on the command line its errors are the one JSON
+    object on stdout too (``{"error": ..., "exit": 2}``)."""
+
+    def error(self, message: str):
+        if "--json" in _ARGV:
+            print(json.dumps({"error": f"{self.prog}: {message}", "exit": EXIT_BAD_INPUT}))
+            sys.exit(EXIT_BAD_INPUT)
+        super().error(message)
+
+
+_ARGV: list[str] = []
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rpoemu", description=__doc__)
+    parser = Parser(prog="rpoemu", description=__doc__)
     parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -250,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     can = sub.add_parser("can-budget", help="CAN bus time per cycle with worst-case bit "
                          "stuffing, per bus (exit 1 if a bus is over its load limit)")
     can.add_argument("--rig", default=str(default_rig_path()), help="rig TOML with [can]")
-    can.add_argument("--rate", type=float, default=None, help="cycle rate to check (default "
+    can.add_argument("--rate", type=POSITIVE_HZ, default=None, help="cycle rate to check (default "
                      "[can] rate_Hz)")
     can.set_defaults(func=_cmd_can_budget)
 
@@ -260,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rtr = sub.add_parser("router", help="run a Zenoh router (loopback, scouting off) until "
                          "interrupted")
-    rtr.add_argument("--listen", default="tcp/127.0.0.1:7447", help="endpoint")
+    rtr.add_argument("--listen", type=LISTEN_ENDPOINT, help=f"endpoint (default "
+                     f"{ROUTER_DEFAULT}; port 0: any free port, printed)")
     rtr.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh router "
                      "configuration (deploy/zenoh/router.json5); replaces --listen")
     rtr.set_defaults(func=_cmd_router)
@@ -277,12 +304,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_session_arguments(node)
     zn = node.add_argument_group("Zenoh (default: a client of the router on "
                                  "tcp/127.0.0.1:7447)")
-    zn.add_argument("--connect", action="append", metavar="EP", help="endpoint to connect to "
+    zn.add_argument("--connect", action="append", metavar="EP", type=CONNECT_ENDPOINT,
+                    help="endpoint to connect to "
                     "(repeatable): the router, or with --listen the nodes started earlier")
-    zn.add_argument("--listen", action="append", metavar="EP", help="be a peer listening here "
+    zn.add_argument("--listen", action="append", metavar="EP", type=LISTEN_ENDPOINT,
+                    help="be a peer listening here "
                     "(repeatable), so other node processes link to this one directly")
     zn.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh configuration "
                     "(deploy/zenoh/); replaces --connect and --listen")
+    from rpoemu.runtime.setup import START_TIMEOUT_S
+
+    node.add_argument("--start-timeout", type=POSITIVE_S, default=START_TIMEOUT_S, metavar="S",
+                      help="the supervisor waits this long for every node; another node this "
+                      f"long (+10 s) for the session to start (default {START_TIMEOUT_S:g})")
     node.set_defaults(func=_cmd_node)
 
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
@@ -296,32 +330,48 @@ def build_parser() -> argparse.ArgumentParser:
     base = val_sub.add_parser(
         "base", help="paper §2.4: free-motion energy/constraints and dynamic vs kinematic "
                      "tracking (exit 1 if a target is missed)")
-    _add_report_arguments(base, 10.0, "seconds per scenario", "Figs 4-9 as PNG files")
+    _add_report_arguments(base, 10.0, "seconds per scenario", "Figs 4-9 as PNG files", 1.0)
     base.set_defaults(func=_cmd_validate_base)
     stew = val_sub.add_parser(
         "stewart", help="paper §3.2: coupled base + platform tracking (Eqs. 39-40), energy, "
                         "formulation agreement, frequency/rate sweep "
                         "(exit 1 if a target is missed)")
-    _add_report_arguments(stew, 3.0, "seconds of the Eq. 39-40 run", "Figs 10-12 and the sweep")
+    _add_report_arguments(stew, 3.0, "seconds of the Eq. 39-40 run", "Figs 10-12 and the sweep",
+                          0.2)
     stew.add_argument("--no-sweep", action="store_true", help="skip the frequency/rate sweep")
     stew.set_defaults(func=_cmd_validate_stewart)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if getattr(args, "session", "") is None:
-        from rpoemu.session_config import default_session_path
-
-        args.session = str(default_session_path())
+    """Exit 0 ok, 1 a check failed or the session did not complete, 2 bad input, 130/143 a
+    session stopped by SIGINT/SIGTERM, 141 stdout closed early (``| head``)."""
+    _ARGV[:] = sys.argv[1:] if argv is None else argv
     try:
+        args = build_parser().parse_args(argv)
+        if getattr(args, "session", "") is None:
+            from rpoemu.session_config import default_session_path
+
+            args.session = str(default_session_path())
         return args.func(args)
     except (InputError, NotArmedError) as err:
-        print(f"rpoemu: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _fail(err, EXIT_BAD_INPUT)
     except RpoemuError as err:
-        print(f"rpoemu: error: {err}", file=sys.stderr)
-        return EXIT_CHECK_FAILED
+        return _fail(err, EXIT_CHECK_FAILED)
+    except KeyboardInterrupt:             # before or after a session: nothing was moving
+        print("rpoemu: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:               # the reader went away (| head): say nothing more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+
+
+def _fail(err: RpoemuError, code: int) -> int:
+    print(f"rpoemu: error: {err}", file=sys.stderr)
+    if "--json" in _ARGV:
+        print(json.dumps({"error": str(err), "exit": code}))
+    return code
 
 
 if __name__ == "__main__":

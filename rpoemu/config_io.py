@@ -28,25 +28,45 @@ def find_line(text: str, key: str) -> int | None:
     """Best-effort line of a dotted key in a TOML text.
 
     The key's own assignment if present, else the header of the deepest table that holds it
-    (for a missing key: the table it is missing from).
+    (for a missing key: the table it is missing from). An index (``can.drive[3].node_id``)
+    picks that element of an array of tables (the fourth ``[[can.drive]]``).
     """
     parts = [p for p in re.split(r"\.|\[\d+\]", key) if p]
     if not parts:
         return None
+    wanted = _indices(key)
     table: list[str] = []
+    in_wanted_element = True
+    counts: dict[tuple[str, ...], int] = {}
     best_len, best = 0, None
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
-        header = re.match(r"^\[+\s*([^\]]+?)\s*\]+$", line)
+        header = re.match(r"^(\[\[?)\s*([^\]]+?)\s*\]\]?$", line)
         if header:
-            table = [t.strip() for t in header.group(1).split(".")]
-            if len(table) > best_len and parts[: len(table)] == table:
+            table = [t.strip() for t in header.group(2).split(".")]
+            if header.group(1) == "[[":
+                counts[tuple(table)] = counts.get(tuple(table), -1) + 1
+            in_wanted_element = all(counts.get(tuple(table[:depth]), 0) == index
+                                    for depth, index in wanted.items() if depth <= len(table))
+            if in_wanted_element and len(table) > best_len and parts[: len(table)] == table:
                 best_len, best = len(table), number
             continue
         assign = re.match(r"^([A-Za-z0-9_\-\.\"]+)\s*=", line)
-        if assign and table + assign.group(1).strip('"').split(".") == parts:
+        if assign and in_wanted_element and \
+                table + assign.group(1).strip('"').split(".") == parts:
             return number
     return best
+
+
+def _indices(key: str) -> dict[int, int]:
+    """Depth of the table (number of names up to it) -> the array index the key gives."""
+    out, depth = {}, 0
+    for m in re.finditer(r"([^.\[\]]+)|\[(\d+)\]", key):
+        if m.group(1):
+            depth += 1
+        else:
+            out[depth] = int(m.group(2))
+    return out
 
 
 def convert_toml(text: str, path: str, schema: type):

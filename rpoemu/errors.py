@@ -3,8 +3,9 @@
 ::
 
     RpoemuError
-     +-- ConfigError          a rig or session file is malformed (file, key, line, reason)
-     +-- TrajectoryError      a trajectory file is malformed (file, line, field, reason)
+     +-- InputError           bad input: a file (file, key or field, line) or an --option
+     |    +-- ConfigError      a rig or session file is malformed (file, key, line, reason)
+     |    +-- TrajectoryError  a trajectory file is malformed (file, line, field, reason)
      +-- ModelError           a model cannot be evaluated (singular mass matrix, bad state)
      |    +-- NonFiniteError   a state or command with NaN or infinities (never sent)
      +-- BackendError
@@ -12,12 +13,15 @@
      |    +-- BackendInitError
      |    +-- BackendOperationError
      +-- BusError             the Zenoh bus could not be brought up (links to endpoints)
+     +-- DeliveryError        a reader in this process failed on a message (faults the session)
      +-- RecordingError       the MCAP log could not be written (disk full, file gone)
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
           +-- NotArmedError   hardware was asked to move without --arm and the rig name
+          +-- WatchdogError   an input missing past its deadline, malformed or duplicated
 
-The CLI maps ConfigError and TrajectoryError to exit code 2 (bad input). Foreign exceptions
-are re-raised ``from`` the original so the cause stays visible.
+The CLI maps InputError (ConfigError, TrajectoryError, a bad option) and NotArmedError to exit
+code 2 (bad input), every other RpoemuError to 1. Foreign exceptions are re-raised ``from``
+the original so the cause stays visible.
 """
 
 from __future__ import annotations
@@ -87,6 +91,12 @@ class BusError(RpoemuError):
     """The Zenoh bus could not be brought up (a session could not link to its endpoints)."""
 
 
+class DeliveryError(RpoemuError):
+    """A subscriber in this process raised on a message handed to it inside a publisher's
+    ``put``: the publisher's node faults, so a broken reader (the recorder, say) cannot drop
+    messages while the session carries on."""
+
+
 class RecordingError(RpoemuError):
     """The session's MCAP log could not be written."""
 
@@ -97,3 +107,15 @@ class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)
 
 class NotArmedError(SafetyStop):
     """Hardware drives were to be enabled without explicit arming (nothing was touched)."""
+
+
+class WatchdogError(SafetyStop):
+    """An input the session needs did not come within its deadline (a watchdog, or in
+    lockstep the liveness deadline), or came malformed or twice: the backend brakes.
+
+    :param kind: the session event it is reported as (``command_watchdog``, ...)
+    """
+
+    def __init__(self, kind: str, text: str) -> None:
+        self.kind = kind
+        super().__init__(text)

@@ -41,7 +41,7 @@ from rpoemu.errors import (
 )
 from rpoemu.model.stewart_dynamics import pack_platform
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.backend import Backend, BackendState
+from rpoemu.runtime.backend import Backend, BackendState, StopReport
 from rpoemu.runtime.clock import sleep_s
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
@@ -264,18 +264,24 @@ class CanBackend(Backend):
         return (WheelCommand(self.wheel_mode, np.zeros(6)),
                 LegCommand(LegMode.LOCKED, np.zeros(6)))
 
-    def emergency_stop(self) -> str:
+    def emergency_stop(self) -> StopReport:
         """Quick stop to every drive on every bus; says how many confirmed it (an SDO
         download is confirmed by the drive's response) and which did not."""
         if not self.masters:
-            return ""                             # nothing was opened, nothing can move
+            return StopReport()                   # nothing was opened, nothing can move
         if self.sim is not None:
             self.sim.release()                    # no simulated drive waits for a SYNC now
         self._stopped = True
         failed = [f for m in self.masters.values() for f in m.quick_stop_all()]
         n = sum(len(m.node_ids) for m in self.masters.values())
-        return (f"quick stop confirmed by {n - len(failed)} of {n} drives"
-                + (f"; FAILED: {'; '.join(failed)}" if failed else ""))
+        return StopReport(f"quick stop confirmed by {n - len(failed)} of {n} drives"
+                          + (f"; FAILED: {'; '.join(failed)}" if failed else ""), not failed)
+
+    def idle(self) -> None:
+        """A lockstep session (virtual buses only) waits for a late command: the master's
+        heartbeat keeps beating, so the drives do not quick-stop themselves meanwhile."""
+        for m in self.masters.values():
+            m.keep_alive()
 
     def close(self) -> None:
         try:

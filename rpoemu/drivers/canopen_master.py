@@ -307,6 +307,11 @@ class CanopenMaster:
                                       f"0x{raw[0]:04X}), expected {self.expected[nid]}")
         return fb
 
+    def keep_alive(self) -> None:
+        """The loop is alive though it sends no cycle now (a lockstep wait)."""
+        if self._heartbeat is not None:
+            self._heartbeat.cycle()
+
     def cycle(self, targets: dict[int, tuple], timeout_s: float = 0.1) -> dict[int, tuple]:
         self.send(targets)
         return self.receive(timeout_s)

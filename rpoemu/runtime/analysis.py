@@ -42,13 +42,14 @@ class _Tracking:
 
 
 def summarize(path: str | Path) -> dict:
-    """Tracking errors (state against reference at equal stamps), counts and events; of a
-    log that ends early, what it holds plus ``log_truncated``."""
+    """Tracking errors (state against reference at equal stamps), counts, events and the
+    session time run (``session_s``, the last state's stamp); of a log that ends early, what
+    it holds plus ``log_truncated``."""
     base, plate = _Tracking(2, 2), _Tracking(3, 5)
     tracks = {"BaseReference": (base, False), "BaseState": (base, True),
               "PlatformReference": (plate, False), "PlatformState": (plate, True)}
     counts: Counter = Counter()
-    timed_events, malformed = [], 0
+    timed_events, malformed, last_state_ns = [], 0, 0
     # file order: sorting every message by log time was half of the time here; only the
     # events need an order, and a stable sort by log time gives them the same one
     truncated = {}
@@ -63,6 +64,7 @@ def summarize(path: str | Path) -> dict:
                 track, is_state = tracks[name]
                 if is_state:
                     track.add(True, msg.stamp_ns, msg.pose_m_rad)
+                    last_state_ns = max(last_state_ns, msg.stamp_ns)
                 else:                                   # a reference window
                     for i, pose in enumerate(msg.pose_m_rad):
                         track.add(False, msg.stamp_of(i), pose)
@@ -75,5 +77,6 @@ def summarize(path: str | Path) -> dict:
     ends = [m.text for _, m in timed_events if m.kind in ("finished", "stopped")]
     stats = json.loads(ends[-1]) if ends else {}
     return {"messages": sum(counts.values()), "messages_by_type": dict(counts),
+            "session_s": last_state_ns * 1e-9,
             "malformed": malformed, "events": events, **stats, **truncated,
             **base.report("base"), **plate.report("stewart")}

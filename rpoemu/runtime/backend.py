@@ -34,6 +34,15 @@ class BackendState:
     Q_d: np.ndarray
 
 
+@dataclass(frozen=True)
+class StopReport:
+    """What ``emergency_stop`` did: ``text`` for the log, and whether every actuator
+    confirmed it (a session whose stop is not confirmed is faulted, never done)."""
+
+    text: str = ""
+    confirmed: bool = True
+
+
 class Backend(ABC):
     """``prepare`` (connect, configure; nothing moves), ``start`` at an initial state, then one
     ``step`` per control period; ``emergency_stop`` on a fault, ``close`` at the end."""
@@ -63,10 +72,14 @@ class Backend(ABC):
     def safe_command(self) -> tuple[WheelCommand, LegCommand]:
         """What to apply on a stop: wheels braking, legs holding."""
 
-    def emergency_stop(self) -> str:
-        """Stop every actuator now by the hardware's own means (a fault path; never raises).
-        Returns what was done, for the log."""
-        return ""
+    def emergency_stop(self) -> StopReport:
+        """Stop every actuator now by the hardware's own means (at every session's end, and
+        on a fault; never raises). A plant with nothing to stop confirms at once."""
+        return StopReport()
+
+    def idle(self) -> None:  # noqa: B027 (optional hook)
+        """Called about every 0.1 s while a lockstep session waits for its commands: keep
+        what watches the loop alive (nothing moves meanwhile). Realtime never waits."""
 
     def close(self) -> None:  # noqa: B027 (optional hook: nothing to release by default)
         """Release resources; idempotent."""

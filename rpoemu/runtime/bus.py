@@ -10,16 +10,13 @@ from __future__ import annotations
 
 import json
 import queue
-import socket
-import sys
 import threading
-import traceback
 from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
 
-from rpoemu.errors import BusError, ConfigError
+from rpoemu.errors import BusError, ConfigError, DeliveryError
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.codec import Decoder, encode
 from rpoemu.runtime.local_routes import LocalDelivery, LocalRoutes, Route
@@ -28,12 +25,16 @@ from rpoemu.runtime.messages import Message
 
 def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] | tuple = ()
                  ) -> zenoh.Config:
+    """Listening on port 0 (any free port) turns on the session's read-only admin space, so
+    that it can tell where it listens (``listening_on``)."""
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if any(port_of(e) == "0" for e in listen):
+        cfg.insert_json5("adminspace/enabled", "true")
     return cfg
 
 
@@ -60,18 +61,33 @@ def node_config(zenoh_file: str | None, listen: list[str], connect: list[str]) -
     return zenoh_config("client", connect=connect)
 
 
-def _endpoints(config: zenoh.Config, which: str) -> list[str]:
+def endpoints_of(config: zenoh.Config, which: str) -> list[str]:
     return json.loads(config.get_json(f"{which}/endpoints"))
 
 
-def _port(locator: str) -> str:
-    return locator.split("#")[0].rsplit(":", 1)[-1]
+def port_of(locator: str) -> str:
+    return locator.split("#")[0].split("?")[0].rsplit(":", 1)[-1]
+
+
+def listening_on(session: zenoh.Session, timeout_s: float = 2.0) -> list[str]:
+    """The locators a session listens on, ports as the kernel bound them (from its own admin
+    space, which ``zenoh_config`` turns on for port 0); [] if it does not say."""
+    for reply in session.get(f"@/{session.zid()}/*", timeout=timeout_s):
+        if reply.ok is None:
+            continue
+        try:
+            locators = json.loads(reply.ok.payload.to_string()).get("locators")
+        except (ValueError, AttributeError):
+            continue
+        if locators:
+            return list(locators)
+    return []
 
 
 def outgoing_links(session: zenoh.Session, listen: list[str]) -> int:
     """Links this session opened itself: the others arrive on one of its listen ports."""
-    ours = {_port(e) for e in listen}
-    return sum(_port(str(link.src)) not in ours for link in session.info.links())
+    ours = {port_of(e) for e in listen}
+    return sum(port_of(str(link.src)) not in ours for link in session.info.links())
 
 
 def wait_for_links(session: zenoh.Session, connect: list[str], listen: list[str],
@@ -90,39 +106,6 @@ def wait_for_links(session: zenoh.Session, connect: list[str], listen: list[str]
             raise BusError(f"no link to every endpoint of {connect} after {timeout_s:g} s "
                            f"({n} of {len(connect)} linked)")
         sleep_s(0.01)
-
-
-def free_ports(count: int) -> list[int]:
-    """Ports the kernel hands out now on 127.0.0.1 (closed again at once)."""
-    socks = []
-    try:
-        for _ in range(count):
-            s = socket.socket()
-            s.bind(("127.0.0.1", 0))
-            socks.append(s)
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
-def mesh_endpoints(count: int) -> list[tuple[str, list[str]]]:
-    """A full mesh of ``count`` peers on 127.0.0.1: per peer, where it listens and what it
-    connects to (every peer before it). For sessions in one process or node processes."""
-    eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(count)]
-    return [(eps[i], eps[:i]) for i in range(count)]
-
-
-def mesh_args(count: int) -> list[list[str]]:
-    """``mesh_endpoints`` as ``rpoemu node`` arguments."""
-    return [["--listen", listen, *(a for ep in connect for a in ("--connect", ep))]
-            for listen, connect in mesh_endpoints(count)]
-
-
-def mesh_configs(count: int) -> list[zenoh.Config]:
-    """Peer configs for a full mesh of ``count`` sessions on 127.0.0.1."""
-    return [zenoh_config("peer", listen=[listen], connect=connect)
-            for listen, connect in mesh_endpoints(count)]
 
 
 class Publisher:
@@ -150,7 +133,9 @@ class Publisher:
         Zenoh sends them first, then the subscribers in this process get the message itself
         (``LocalRoutes``): a message that one of them puts in turn follows this one on the
         wire too.
-        :raises BusError: when the publisher or its session is gone"""
+        :raises BusError: when the publisher or its session is gone
+        :raises DeliveryError: when a reader in this process raised (after every other
+            reader got the message): the publishing node faults, so the session does"""
         msg = build(self.seq)
         data = encode(msg)
         self.seq += 1
@@ -159,12 +144,15 @@ class Publisher:
                 self._pub.put(data)
             except zenoh.ZError as err:
                 raise BusError(f"put on {self.key}: {err}") from err
+        failed = None
         for route in self.local:
             try:
                 route.deliver(self.key, msg, data)
-            except Exception:                 # as Zenoh does for a callback: report, go on
-                sys.stderr.write(f"callback error on {self.key}:\n")
-                traceback.print_exc()
+            except Exception as err:  # noqa: BLE001 - every reader gets it, then it is raised
+                failed = failed or err
+        if failed is not None:
+            raise DeliveryError(f"a reader of {self.key} in this process failed: "
+                                f"{type(failed).__name__}: {failed}") from failed
         return data
 
 
@@ -251,18 +239,23 @@ class Bus:
         self._local = local
         self._declared: list = []
         self._local_of: list[tuple[object, Callable[[], None]]] = []  # entity, undo its half
+        self.listening: list[str] = []
+        """Where the session listens (ports resolved), when ``open`` made it."""
 
     @classmethod
     def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0,
              local: LocalRoutes | None = None) -> Bus:
         """Open a session and wait for its links (``wait_for_links``)."""
-        connect, listen = _endpoints(config, "connect"), _endpoints(config, "listen")
+        connect, listen = endpoints_of(config, "connect"), endpoints_of(config, "listen")
         try:
             session = zenoh.open(config)
         except zenoh.ZError as err:        # a client finds no router: at once, not on retry
             raise BusError(f"cannot open a Zenoh session to {connect}: {err}") from err
         bus = cls(session, inline=inline, local=local)
         try:
+            if any(port_of(e) == "0" for e in listen):
+                listen = listening_on(session) or listen
+            bus.listening = listen
             wait_for_links(session, connect, listen, link_timeout_s)
         except BusError:
             bus.close()

@@ -5,7 +5,10 @@ complete chunk comes back)."""
 
 from __future__ import annotations
 
+import io
 import json
+import os
+import struct
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -101,6 +104,57 @@ def read_log(path: str | Path, log_time_order: bool = True
                 message.data, msg
 
 
+MAGIC = b"\x89MCAP0\r\n"
+
+
+class _Prefix(io.RawIOBase):
+    """The first ``limit`` bytes of a file, as a stream: mcap's reader raises its EndOfFile
+    only on a read that returns nothing, and a short read inside a record (a file cut
+    anywhere) would be a ``struct.error``; cut at a record's end, it ends cleanly."""
+
+    def __init__(self, f, limit: int) -> None:
+        self._f, self._left = f, limit
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, b) -> int:
+        n = self._f.readinto(memoryview(b)[:max(0, min(len(b), self._left))])
+        self._left -= n
+        return n
+
+
+def complete_prefix(f) -> tuple[int, bool]:
+    """Bytes of ``f`` up to the end of its last complete top-level record, and whether the
+    file is whole (its closing magic there). Reads only the 9-byte record heads."""
+    size = os.fstat(f.fileno()).st_size
+    f.seek(0)
+    if f.read(len(MAGIC)) != MAGIC:
+        f.seek(0)
+        return 0, False
+    pos = len(MAGIC)
+    while pos + 9 <= size:
+        f.seek(pos)
+        head = f.read(9)
+        end = pos + 9 + struct.unpack_from("<Q", head, 1)[0]
+        if end > size:
+            break
+        pos = end
+    f.seek(pos)
+    whole = pos + len(MAGIC) == size and f.read(len(MAGIC)) == MAGIC
+    f.seek(0)
+    return (size if whole else pos), whole
+
+
+def _records(f, validate_crcs: bool) -> tuple[Iterator, bool]:
+    """The complete records of a file, and whether it is whole."""
+    limit, whole = complete_prefix(f)
+    if limit < len(MAGIC):
+        return iter(()), whole
+    return StreamReader(_Prefix(f, limit), skip_magic=False,
+                        validate_crcs=validate_crcs).records, whole
+
+
 def _in_file_order(f, path) -> Iterator[tuple]:
     """(schema, channel, message) chunk by chunk, CRCs validated, one chunk in memory at a
     time. (mcap's own reader, asked for file order, reads every chunk before it yields the
@@ -111,8 +165,9 @@ def _in_file_order(f, path) -> Iterator[tuple]:
 
     schemas, channels = {}, {}
     n = 0
+    records, whole = _records(f, validate_crcs=True)
     try:
-        for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
+        for rec in records:
             if isinstance(rec, McapMessage):
                 channel = channels[rec.channel_id]
                 n += 1
@@ -121,10 +176,11 @@ def _in_file_order(f, path) -> Iterator[tuple]:
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel):
                 channels[rec.id] = rec
-    except EndOfFile as err:
+    except EndOfFile:
+        whole = False
+    if not whole:
         raise RecordingError(f"{path}: truncated after {n} messages (the writer stopped "
-                             "before finishing; mcap_log.recover copies what is complete)"
-                             ) from err
+                             "before finishing; mcap_log.recover copies what is complete)")
 
 
 def metadata_of(path: str | Path) -> dict[str, str]:
@@ -145,8 +201,9 @@ def recover(src: str | Path, dst: str | Path) -> int:
     with Path(src).open("rb") as fin, Path(dst).open("wb") as fout:
         w = McapWriter(fout, CHUNK_BYTES, library="rpoemu-recover")
         schemas, channels = {}, {}
+        records, _ = _records(fin, validate_crcs=False)
         try:
-            for rec in StreamReader(fin, skip_magic=False).records:
+            for rec in records:
                 if isinstance(rec, Schema):
                     schemas[rec.id] = w.add_schema(rec.name, rec.encoding, rec.data)
                 elif isinstance(rec, Channel):

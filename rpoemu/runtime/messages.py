@@ -104,7 +104,10 @@ class LegCommand(Message):
     """Drive amperes (current) or brake stiffness N/m (locked)."""
 
 
-SessionState = Literal["idle", "armed", "running", "stopping", "done", "faulted"]
+SessionState = Literal["idle", "armed", "running", "stopping", "done", "faulted", "stopped"]
+"""``done``: the trajectory completed and every drive confirmed its stop; ``faulted``: a
+fault ended it; ``stopped``: an e-stop or an interrupt (SIGINT, SIGTERM) ended it early,
+and the drives confirmed their stop."""
 
 
 class SessionStatus(Message):

@@ -12,36 +12,59 @@ arms the session when all six nodes' liveliness tokens are up and exits with the
 from __future__ import annotations
 
 import gc
+import json
 import signal
 import threading
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, load_zenoh_config, node_config, zenoh_config
+from rpoemu.errors import InputError
+from rpoemu.runtime.bus import (
+    Bus,
+    endpoints_of,
+    listening_on,
+    load_zenoh_config,
+    node_config,
+    port_of,
+    zenoh_config,
+)
+from rpoemu.runtime.clock import monotonic_ns, sleep_s
+from rpoemu.runtime.ending import outcome, wait_for_backend, wait_for_end
+from rpoemu.runtime.interrupts import Interrupts
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
+from rpoemu.runtime.run import print_summary
+from rpoemu.runtime.run_checks import CAN_ONLY
 from rpoemu.runtime.setup import NODE_NAMES
 
 ROUTER = "tcp/127.0.0.1:7447"
+RECORDER_QUIET_S = 0.5
+AFTER_STOP_S = 15.0
+"""A process that was interrupted waits this long (plus the braking) for the session to
+end."""
 
 
 def run_router(listen: str, zenoh_file: str | None = None) -> int:
+    """Until SIGINT or SIGTERM; prints where it listens (the port the kernel chose, for
+    port 0). :raises BusError: when it cannot listen there"""
+    from rpoemu.errors import BusError
+
     cfg = load_zenoh_config(zenoh_file) if zenoh_file else zenoh_config("router", listen=[listen])
-    session = zenoh.open(cfg)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    print(f"rpoemu router listening on {cfg.get_json('listen/endpoints')}", flush=True)  # noqa: T201
-    stop.wait()
-    session.close()
+    try:
+        session = zenoh.open(cfg)
+    except zenoh.ZError as err:
+        raise BusError(f"the router cannot listen on {endpoints_of(cfg, 'listen')}: {err}") \
+            from err
+    try:
+        print(f"rpoemu router listening on {json.dumps(listening_on(session))}", flush=True)  # noqa: T201
+        stop.wait()
+    finally:
+        session.close()
     return 0
-
-
-RECORDER_QUIET_S = 0.5
-BACKEND_END_S = 30.0
-"""How long the backend may take, once the session has ended, to finish braking and stop its
-drives before the process tears its bus down anyway."""
 
 
 def node_names(text: str) -> tuple[str, ...]:
@@ -59,65 +82,108 @@ def node_names(text: str) -> tuple[str, ...]:
 def run_node(args) -> int:
     """One node, or a group of nodes sharing one session (e.g. the control host's
     supervisor, reference and both controllers): messages between them stay in the
-    process, the rest crosses the link. The exit code is the supervisor's outcome when it
-    is in the group, else 0."""
-    from rpoemu.rig import load_rig
-    from rpoemu.runtime.run import build_setup, confirm_arming
+    process, the rest crosses the link. The exit code is the session's outcome as this
+    process saw it: 0 only for a completed session, 128 + N after signal N, else 1."""
+    from rpoemu.runtime.run import build_setup, confirm_arming, preflight_verdict
 
     names = args.name                    # checked and ordered by the parser (node_names)
+    if args.zenoh_config and (args.connect or args.listen):
+        raise InputError("--connect" if args.connect else "--listen", "--zenoh-config gives "
+                         "the endpoints; give one or the other")
+    if "backend" not in names:
+        for attr, option in CAN_ONLY:
+            if getattr(args, attr, None):
+                raise InputError(option, "applies to the process of the backend node only")
     connect = args.connect or ([] if args.listen else [ROUTER])
     cfg = node_config(args.zenoh_config, args.listen or [], connect)
-    args.armed = "backend" in names and confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
-    if not report.feasible:
+    if not preflight_verdict(setup, report, print):
         return 1
-    routes = LocalRoutes()               # the group's messages to each other skip Zenoh
-    root = Bus.open(cfg, local=routes)   # linked to all its endpoints before any token is up
-    buses = [root, *(Bus(root.session, owns_session=False, local=routes) for _ in names[1:])]
-    nodes = {}
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    try:
-        for name, bus in zip(names, buses, strict=True):
-            nodes[name] = node_class(name)(setup, bus)
-        gc.collect()     # then keep what exists out of every collection during the session:
-        gc.freeze()      # a full collection over it stalls the node for 17+ ms
-        for name in names:
-            nodes[name].start()
-        return _until_the_end(nodes, stop)
-    finally:
-        for node in nodes.values():
-            node.stop()
-        for node in nodes.values():
-            node.join()
-        if "recorder" in nodes:
-            nodes["recorder"].finish()
-        for bus in reversed(buses):
-            bus.close()
+    if "backend" in names and args.backend == "can":
+        setup.backend_options["armed"] = confirm_arming(args, setup.rig)
+    with Interrupts() as interrupts:
+        routes = LocalRoutes()           # the group's messages to each other skip Zenoh
+        root = Bus.open(cfg, local=routes)   # linked to all its endpoints before any token
+        if args.listen and any(port_of(e) == "0" for e in args.listen):
+            print(f"rpoemu node listening on {json.dumps(root.listening)}", flush=True)  # noqa: T201
+        buses = [root, *(Bus(root.session, owns_session=False, local=routes)
+                         for _ in names[1:])]
+        nodes = {}
+        try:
+            for name, bus in zip(names, buses, strict=True):
+                nodes[name] = node_class(name)(setup, bus)
+            gc.collect()     # then keep what exists out of every collection during the session:
+            gc.freeze()      # a full collection over it stalls the node for 17+ ms
+            for name in names:
+                nodes[name].start()
+            return _until_the_end(nodes, interrupts, args.start_timeout)
+        finally:
+            gc.unfreeze()
+            for node in nodes.values():
+                node.stop()
+            for node in nodes.values():
+                node.join()
+            if "recorder" in nodes:
+                nodes["recorder"].finish()
+            for bus in reversed(buses):
+                bus.close()
 
 
-def _until_the_end(nodes: dict, stop: threading.Event) -> int:
-    """Wait for the session's end (or a signal): the supervisor arms, runs and reports it;
-    the other nodes follow its status. Then the backend finishes braking and stops its
-    drives, and the recorder takes the last messages until the bus is quiet, or the others
-    get a second to see the final status."""
+def _until_the_end(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> int:
+    """Wait for the session's end: the supervisor arms, runs and reports it; the other nodes
+    follow its status. Then the backend finishes braking and stops its drives, and the
+    recorder takes the last messages until the bus is quiet. The supervisor's process
+    prints the summary it can make without the log."""
     sup, rec, backend = nodes.get("supervisor"), nodes.get("recorder"), nodes.get("backend")
+    interrupted = lambda: interrupts.reason        # noqa: E731
     if sup is not None:
-        if sup.arm_and_run(timeout_s=60.0):
-            while not sup.finished.wait(0.2) and not stop.is_set():
-                pass
+        sup.arm_and_run(timeout_s=start_timeout_s, interrupted=interrupted)
+        wait_for_end(sup, interrupted)
+        state, reason = sup.state, sup.reason
     else:
-        while not stop.wait(0.1) and not all(n.session_state in ENDED
-                                             for n in nodes.values()):
-            pass
-    if backend is not None and not stop.is_set():
-        backend.join(BACKEND_END_S)
+        state, reason = _follow(nodes, interrupts, start_timeout_s)
+    if backend is not None and backend.session_state == "idle":
+        backend.stop()                 # no session came: its wait for one ends now
+    problem = wait_for_backend(backend)
     if rec is not None:
-        rec.wait_until_quiet(RECORDER_QUIET_S, stop=stop)
+        rec.wait_until_quiet(RECORDER_QUIET_S)
+    elif sup is not None:
+        sleep_s(1.0)                   # the others see the final status before it goes
+    end = outcome(state, reason, problem, interrupts.exit_code)
+    if sup is not None:
+        stats = json.loads(sup.stats) if sup.stats else {}
+        print_summary({**stats, "state": end.state, "reason": end.reason, "exit": end.exit_code,
+                       "ended_s": None if sup.ended_ns is None else sup.ended_ns * 1e-9,
+                       "events": [{"node": e.node, "kind": e.kind, "text": e.text}
+                                  for e in sup.events]})
     else:
-        stop.wait(1.0)
-    if sup is None:
-        return 0
-    print(f"session {sup.state}: {sup.reason}", flush=True)  # noqa: T201
-    return 0 if sup.state == "done" else 1
+        print(f"session {end.state}: {end.reason} (as {', '.join(nodes)} saw it)\n"  # noqa: T201
+              f"  exit code {end.exit_code}", flush=True)
+    return end.exit_code
+
+
+def _follow(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> tuple[str, str]:
+    """A process without the supervisor: until its nodes see the session end. A signal sends
+    the e-stop from here (the supervisor and every backend hear it); a session that does not
+    start within the start timeout (no supervisor, or one that ended before this process
+    came up) ends the wait."""
+    first = next(iter(nodes.values()))
+    t0 = monotonic_ns()
+    stop_sent_ns = None
+    start_limit_ns = (start_timeout_s + min(start_timeout_s, 10.0)) * 1e9   # its own, + margin
+    while True:
+        states = {n.session_state for n in nodes.values()}
+        if states <= set(ENDED):
+            return first.session_state, first.session_reason
+        if interrupts.reason and stop_sent_ns is None:
+            if states == {"idle"}:
+                return "stopped", f"{interrupts.reason} before the session started"
+            stop_sent_ns = monotonic_ns()
+            first.send_estop(f"{interrupts.reason} (process of {', '.join(nodes)})")
+        if stop_sent_ns is not None and monotonic_ns() - stop_sent_ns > (
+                AFTER_STOP_S + first.setup.stop_duration_s) * 1e9:
+            return "faulted", f"{interrupts.reason}: the session did not end after the e-stop"
+        if states == {"idle"} and monotonic_ns() - t0 > start_limit_ns:
+            return "faulted", (f"no session started within {start_limit_ns * 1e-9:g} s (no "
+                               "supervisor, or its session ended before this process came up)")
+        sleep_s(0.1)

@@ -14,6 +14,12 @@ from rpoemu.config_io import find_line
 from rpoemu.drivers.can_config import budgets, is_virtual, with_interface
 from rpoemu.errors import ConfigError, NotArmedError
 from rpoemu.rig import RigConfig, at_control_rate, load_rig
+from rpoemu.runtime.run_checks import (
+    check_backend_options,
+    check_drills,
+    check_duration,
+    check_plant_rate,
+)
 from rpoemu.session_config import load_session
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
@@ -53,34 +59,34 @@ def truncate(plan: Plan, seconds: float) -> Plan:
 
 
 def build_setup(args):
-    """Everything up to the session: exits 2 on bad input, 1 on an infeasible plan."""
+    """Everything up to the session, nothing opened: exits 2 on bad input (files and
+    options), 1 on an infeasible plan (the report says)."""
     from rpoemu.runtime.setup import SessionSetup
 
     session = load_session(args.session)
-    rig = at_control_rate(load_rig(args.rig), session.split.control_rate_Hz)
+    full_rig = load_rig(args.rig)
+    check_backend_options(args, full_rig)
+    plant_rate = check_plant_rate(args, session)
+    rig = at_control_rate(full_rig, session.split.control_rate_Hz)
     traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
                            fmt=args.format)
     plan = make_plan(traj, session)
     report = check_plan(plan, rig, session)
+    check_duration(args, float(plan.base.t_s[-1] - plan.base.t_s[0]))
     if args.duration is not None:
         plan = truncate(plan, args.duration)
     out = Path(args.out)
     setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
-                         plant_rate_Hz=args.plant_rate or (session.sim.plant_rate_Hz
-                                                           if session.sim else None),
-                         metadata=session_metadata(args, out),
-                         backend_options=can_options(args, rig, out))
+                         plant_rate_Hz=plant_rate, metadata=session_metadata(args, out))
+    setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9)
     return setup, report
 
 
-def can_options(args, rig: RigConfig, out: Path) -> dict:
-    """``--can-interface``, ``--arm`` and ``--can-fault`` for the CAN backend (else empty)."""
+def can_options(args, rig: RigConfig, out: Path, session_s: float) -> dict:
+    """``--can-interface``, ``--metrology`` and ``--can-fault`` for the CAN backend (else
+    empty); ``armed`` is set by ``confirm_arming``, last."""
     if args.backend != "can":
         return {}
-    from rpoemu.drivers.sim_drives.virtual_rig import FaultDrill
-
-    if rig.can is None:
-        raise ConfigError(args.rig, "the CAN backend needs a [can] section", key="can")
     rate = rig.base_controller.rate_Hz                  # = the session's, see at_control_rate
     if abs(rate - rig.can.rate_Hz) > 1e-6:
         raise ConfigError(args.session, f"control rate {rate:g} Hz, but the rig's can.rate_Hz "
@@ -93,11 +99,11 @@ def can_options(args, rig: RigConfig, out: Path) -> dict:
                           f"(profile_torque); the wheel drives are in {', '.join(modes)} "
                           "(those modes serve velocity commands through the backend API)",
                           key="can.drive.mode")
-    return {"can_interface": getattr(args, "can_interface", None),
-            "armed": getattr(args, "armed", False),
+    drills = tuple(getattr(args, "can_fault", None) or ())
+    check_drills(drills, rig, session_s)
+    return {"can_interface": getattr(args, "can_interface", None), "armed": False,
             "raw_log_prefix": str(out.with_suffix("")),
-            "metrology": getattr(args, "metrology", None),
-            "drills": tuple(FaultDrill.parse(f) for f in getattr(args, "can_fault", None) or ())}
+            "metrology": getattr(args, "metrology", None), "drills": drills}
 
 
 def confirm_arming(args, rig: RigConfig, ask=input) -> bool:
@@ -134,46 +140,70 @@ def can_budget_ok(setup, say=print) -> bool:
     return ok
 
 
+def preflight_verdict(setup, report, say) -> bool:
+    """The CAN bus budget and the plan's feasibility, said; whether the session may run."""
+    if setup.backend == "can" and not can_budget_ok(setup, say):
+        say("preflight: the CAN bus budget does not fit; nothing moved")
+        return False
+    if not report.feasible:
+        fv = report.first_violation
+        say(f"preflight: INFEASIBLE, first violation at t = {fv['t_s']:.3f} s: "
+            f"{fv['constraint']} by {fv['by']:.6g}; nothing moved")
+        return False
+    return True
+
+
 def run_main(args) -> int:
-    from rpoemu.runtime.analysis import summarize
-    from rpoemu.runtime.backend import backend_class
+    from rpoemu.runtime.interrupts import Interrupts
     from rpoemu.runtime.session import run_embedded
 
-    backend_class(args.backend)
-    args.armed = confirm_arming(args, load_rig(args.rig))
     setup, report = build_setup(args)
     # with --json, stdout carries the one JSON object only
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
-    if args.backend == "can" and not can_budget_ok(setup, say):
-        print("preflight: the CAN bus budget does not fit; nothing moved")
+    if not preflight_verdict(setup, report, say):
+        if args.json:
+            print(json.dumps({"state": "infeasible", "exit": EXIT_CHECK_FAILED,
+                              "preflight": report.to_dict()}, indent=2))
         return EXIT_CHECK_FAILED
-    if not report.feasible:
-        fv = report.first_violation
-        print(f"preflight: INFEASIBLE, first violation at t = {fv['t_s']:.3f} s: "
-              f"{fv['constraint']} by {fv['by']:.6g}; nothing moved")
-        return EXIT_CHECK_FAILED
-    if not args.json:
-        print(f"preflight: feasible ({report.samples} samples); running "
-              f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
-              f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
-    result = run_embedded(setup, bus=args.bus,
-                          progress=not (args.no_progress or args.json))
-    summary = {"state": result.state, "reason": result.reason, "mcap": str(result.mcap),
-               "wall_s": result.wall_s,
-               "real_time_factor": setup.steps * setup.period_ns * 1e-9 / result.wall_s,
-               **summarize(result.mcap)}
-    if summary.get("loop_wall_s") and summary.get("steps"):
-        summary["loop_real_time_factor"] = (summary["steps"] * setup.period_ns * 1e-9
-                                            / summary["loop_wall_s"])
+    if args.backend == "can":
+        setup.backend_options["armed"] = confirm_arming(args, setup.rig)
+    say(f"preflight: feasible ({report.samples} samples); running "
+        f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
+        f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
+    with Interrupts() as interrupts:
+        result = run_embedded(setup, bus=args.bus, progress=not (args.no_progress or args.json),
+                              interrupts=interrupts)
+    summary = session_summary(result)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        _print_summary(summary)
-    ok = result.state == "done" and "log_truncated" not in summary
-    return EXIT_OK if ok else EXIT_CHECK_FAILED
+        print_summary(summary)
+    return summary["exit"]
 
 
-def _print_summary(s: dict) -> None:
+def session_summary(result) -> dict:
+    """The run's outcome and the log's summary; the real-time factors use the session time
+    actually run (the last state's stamp), not the plan's length."""
+    from rpoemu.runtime.analysis import summarize
+
+    s = {"state": result.state, "reason": result.reason, "exit": result.exit_code,
+         "mcap": str(result.mcap), "wall_s": result.wall_s, "ended_s": result.ended_s,
+         **summarize(result.mcap)}
+    s["real_time_factor"] = s["session_s"] / result.wall_s if result.wall_s else 0.0
+    if s.get("loop_wall_s") and s.get("steps"):
+        s["loop_real_time_factor"] = s["session_s"] / s["loop_wall_s"]
+    if "log_truncated" in s:        # what the log lost, the supervisor heard
+        s["events"] = result.events
+        s.update({k: v for k, v in (json.loads(result.stats) if result.stats else {}).items()
+                  if k not in s})
+        if s["exit"] == EXIT_OK:
+            s["exit"] = EXIT_CHECK_FAILED            # a log that lost its end is no success
+    return s
+
+
+def print_summary(s: dict) -> None:
+    """The summary of ``rpoemu run``, or of a node process's supervisor (what it knows
+    without the log: the backend's statistics and the events)."""
     print(f"session {s['state']}: {s['reason']}")
     rows = [("base position error RMS / max", "base_pos_err_rms_m", "base_pos_err_max_m", 1e3,
              "mm"),
@@ -182,18 +212,30 @@ def _print_summary(s: dict) -> None:
     for label, a, b, scale, unit in rows:
         if a in s:
             print(f"  {label:34s} {s[a] * scale:10.3f} / {s[b] * scale:.3f} {unit}")
+    if "session_s" in s:
+        print(f"  {'session time run':34s} {s['session_s']:10.3f} s")
+    if s.get("ended_s") is not None:
+        print(f"  {'ended at (the backend clock)':34s} {s['ended_s']:10.3f} s")
+    if "states_published" in s:
+        print(f"  {'states published':34s} {s['states_published']:10d}")
     print(f"  {'deadline misses':34s} {s.get('deadline_misses', 0):10d}")
     if s.get("overruns"):
         print(f"  {'loop overruns (> 1 period late)':34s} {s['overruns']:10d}")
     print(f"  {'missed command periods':34s} {s.get('missed_command_periods', 0):10d}")
-    print(f"  {'messages recorded':34s} {s['messages']:10d}")
-    loop = (f"; the control loop alone {s['loop_real_time_factor']:.2f}x"
-            if "loop_real_time_factor" in s else "")
-    print(f"  {'real-time factor':34s} {s['real_time_factor']:10.2f}x ({s['wall_s']:.1f} s wall, "
-          f"start and end included{loop})")
-    for e in s["events"]:
-        if e["kind"] not in ("finished",):
-            print(f"  event {e['node']}: {e['kind']}: {e['text']}")
-    print(f"  log: {s['mcap']}")
+    if "messages" in s:
+        print(f"  {'messages recorded':34s} {s['messages']:10d}")
+    if "real_time_factor" in s:
+        loop = (f"; the control loop alone {s['loop_real_time_factor']:.2f}x"
+                if "loop_real_time_factor" in s else "")
+        print(f"  {'real-time factor':34s} {s['real_time_factor']:10.2f}x ({s['wall_s']:.1f} s "
+              f"wall, start and end included{loop})")
+    for e in s.get("events", ()):
+        if e["kind"] not in ("finished", "stopped"):
+            head, _, rest = e["text"].partition("\n")
+            print(f"  event {e['node']}: {e['kind']}: {head}"
+                  + (" (traceback in the log)" if rest else ""))
+    if "mcap" in s:
+        print(f"  log: {s['mcap']}")
     if "log_truncated" in s:
         print(f"  log TRUNCATED: {s['log_truncated']}")
+    print(f"  exit code {s['exit']}")

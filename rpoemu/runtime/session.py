@@ -12,13 +12,15 @@ from __future__ import annotations
 
 import gc
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, mesh_configs, zenoh_config
+from rpoemu.runtime.bus import Bus, zenoh_config
 from rpoemu.runtime.clock import monotonic_ns
+from rpoemu.runtime.ending import outcome, wait_for_backend, wait_for_end
+from rpoemu.runtime.interrupts import Interrupts
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
@@ -33,6 +35,12 @@ class RunResult:
     mcap: Path
     stats: str
     wall_s: float
+    exit_code: int = 1
+    """0 only for ``done``; 128 + N when signal N stopped it; 1 otherwise (ending.outcome)."""
+    events: list[dict] = field(default_factory=list)
+    """The session's events as the supervisor heard them (what a truncated log lacks)."""
+    ended_s: float | None = None
+    """The backend's session time when the session ended, as the supervisor heard it."""
 
 
 def open_buses(layout: str) -> tuple[list[Bus], list]:
@@ -42,22 +50,36 @@ def open_buses(layout: str) -> tuple[list[Bus], list]:
         routes = LocalRoutes()
         return [Bus(s, owns_session=False, inline=True, local=routes) for _ in NODE_NAMES], [s]
     if layout == "mesh":
-        buses: list[Bus] = []
-        try:
-            for cfg in mesh_configs(len(NODE_NAMES)):
-                buses.append(Bus.open(cfg))
-        except BaseException:
-            for b in reversed(buses):
-                b.close()
-            raise
-        return buses, []
+        return open_mesh(len(NODE_NAMES)), []
     raise ValueError(f"bus layout {layout!r}: expected one of {BUS_LAYOUTS}")
 
 
-def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True) -> RunResult:
+def open_mesh(count: int, inline: bool = False) -> list[Bus]:
+    """A full mesh of ``count`` peer sessions on 127.0.0.1 in this process: each listens on a
+    port the kernel picks (no port handed out beforehand that another program could take)
+    and connects to every one before it."""
+    buses: list[Bus] = []
+    try:
+        for _ in range(count):
+            earlier = [loc for b in buses for loc in b.listening]
+            buses.append(Bus.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"],
+                                               connect=earlier), inline=inline))
+    except BaseException:
+        for b in reversed(buses):
+            b.close()
+        raise
+    return buses
+
+
+def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True,
+                 interrupts: Interrupts | None = None) -> RunResult:
+    """The whole session; with ``interrupts`` (installed by the caller) a signal stops it the
+    normal way. Returns once the backend has stopped its drives (or ``end_timeout_s``)."""
     buses, extra = open_buses(bus)
     nodes = {}
     t0 = monotonic_ns()
+    problem = ""
+    interrupted = (lambda: interrupts.reason) if interrupts is not None else (lambda: "")
     try:
         for name, bus in zip(NODE_NAMES, buses, strict=True):
             nodes[name] = node_class(name)(setup, bus)
@@ -67,8 +89,9 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
         sup.start()
         gc.collect()     # then keep what exists out of every collection during the session:
         gc.freeze()      # a full collection over it stalls every thread for 17+ ms
-        if sup.arm_and_run():
-            _wait(setup, sup, t0, progress)
+        sup.arm_and_run(interrupted=interrupted)
+        wait_for_end(sup, interrupted, _progress(setup, sup, t0) if progress else lambda: None)
+        problem = wait_for_backend(nodes["backend"])
         nodes["recorder"].wait_until_quiet(DRAIN_QUIET_S)
     finally:
         gc.unfreeze()
@@ -84,27 +107,36 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
             bus.close()
         for s in extra:
             s.close()
+    if progress and sys.stderr.isatty():
+        sys.stderr.write("\n")
     wall = (monotonic_ns() - t0) * 1e-9
     sup = nodes["supervisor"]
-    return RunResult(sup.state, sup.reason, Path(setup.metadata["out"]), sup.stats, wall)
+    end = outcome(sup.state, sup.reason, problem,
+                  interrupts.exit_code if interrupts is not None else None)
+    return RunResult(end.state, end.reason, Path(setup.metadata["out"]), sup.stats, wall,
+                     end.exit_code, [{"node": e.node, "kind": e.kind, "text": e.text}
+                                     for e in sup.events],
+                     None if sup.ended_ns is None else sup.ended_ns * 1e-9)
 
 
-def _wait(setup: SessionSetup, sup, t0: int, progress: bool) -> None:
-    """Wait for the end; a progress bar on a terminal, a line every 10 s otherwise."""
+def _progress(setup: SessionSetup, sup, t0: int):
+    """A progress bar on a terminal, a line every 10 s otherwise."""
     total = setup.steps * setup.period_ns * 1e-9
     tty = sys.stderr.isatty()
     every = 0.5e9 if tty else 10e9
     last = monotonic_ns()
-    while not sup.finished.wait(0.2):
-        if progress and monotonic_ns() - last > every:
-            last = monotonic_ns()
-            sim = sup.sim_progress_ns * 1e-9
-            wall = (last - t0) * 1e-9
-            bar = "#" * int(30 * sim / total) if total else ""
-            line = (f"[{bar:30s}] sim {sim:8.2f}/{total:.2f} s  RTF "
-                    f"{sim / wall if wall else 0:5.2f}x  base error "
-                    f"{sup.tracking_err_m * 1e3:7.3f} mm")
-            sys.stderr.write(f"\r{line}" if tty else f"{line}\n")
-            sys.stderr.flush()
-    if progress and tty:
-        sys.stderr.write("\n")
+
+    def show() -> None:
+        nonlocal last
+        if monotonic_ns() - last <= every:
+            return
+        last = monotonic_ns()
+        sim = sup.sim_progress_ns * 1e-9
+        wall = (last - t0) * 1e-9
+        bar = "#" * int(30 * sim / total) if total else ""
+        line = (f"[{bar:30s}] sim {sim:8.2f}/{total:.2f} s  RTF "
+                f"{sim / wall if wall else 0:5.2f}x  base error "
+                f"{sup.tracking_err_m * 1e3:7.3f} mm")
+        sys.stderr.write(f"\r{line}" if tty else f"{line}\n")
+        sys.stderr.flush()
+    return show

@@ -14,6 +14,14 @@ from rpoemu.traj.rotations import matrix_to_euler_zyx
 
 NODE_NAMES = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
               "backend")
+START_TIMEOUT_S = 60.0
+"""Default of ``rpoemu node --start-timeout``: how long the supervisor waits for every node's
+token, and another node for the session to start. A node process plans and loads (or, on a
+cold numba cache, compiles: 12-60 s) the kernels before its token goes up."""
+STATE_LIVENESS_FACTOR = 2
+"""Lockstep deadlines, in liveness deadlines: the backend's for a command 1, a controller's
+for a state 2, the supervisor's for the backend's clock 3, so the node that knows what is
+missing speaks first."""
 BUS_LAYOUTS = ("shared", "mesh")
 """How an embedded session puts its nodes on Zenoh (runtime/session.py)."""
 
@@ -27,11 +35,18 @@ class SessionSetup:
     backend: str = "sim"
     plant_rate_Hz: float | None = None
     watchdog_periods: int = 20
-    """Commands or state missing this many periods in a row trip a watchdog."""
-    lockstep_timeout_s: float = 0.2
-    """In lockstep, how long one period may wait for its inputs (wall clock)."""
+    """Realtime: commands or state missing this many periods in a row trip a watchdog."""
+    liveness_s: float = 10.0
+    """Lockstep: how long (wall clock) a node waits for an input before it faults the session
+    with the cause. Nothing is substituted meanwhile (a late command is waited for), so the
+    physics never depends on how loaded the machine is."""
     stop_duration_s: float = 0.5
-    """After an e-stop the backend keeps simulating this long, braking, then ends."""
+    """After an e-stop the backend brakes this long (session time, paced in realtime), then
+    stops every drive and ends."""
+    end_timeout_s: float = 30.0
+    """Once the session has ended, how long the backend may take to finish braking and stop
+    its drives before the process tears its bus down anyway (the outcome then says the stop
+    is not confirmed)."""
     metadata: dict[str, str] = field(default_factory=dict)
     backend_options: dict = field(default_factory=dict)
     """Backend-specific: for "can" ``can_interface``, ``armed``, ``raw_log_prefix``,
@@ -50,9 +65,13 @@ class SessionSetup:
         return self.plan.base.t_s.size - 1
 
     @property
-    def wait_s(self) -> float:
-        """How long a node waits for one period's input before counting it missing."""
-        return self.lockstep_timeout_s if self.lockstep else self.period_ns * 1e-9
+    def input_timeout_ns(self) -> int:
+        """How long a controller may go without a state before its watchdog trips: in
+        lockstep twice the liveness deadline (a backend waiting for the other controller's
+        late command sends no state; its own deadline, one liveness, names the missing
+        command first), in realtime ``watchdog_periods`` periods."""
+        return round(STATE_LIVENESS_FACTOR * self.liveness_s * 1e9) if self.lockstep else \
+            self.watchdog_periods * self.period_ns
 
     def plate_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Inertial plate reference q_m (N,6) and its rate and acceleration."""

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rpoemu.cli_args import Number
 from rpoemu.errors import InputError
 from rpoemu.traj import cw
 from rpoemu.traj.epochs import parse_epoch_ns
@@ -16,48 +17,101 @@ from rpoemu.traj.writers import write_aem, write_csv, write_oem
 PROFILES = ("vbar", "rbar", "flyaround", "drift")
 
 
+MAX_SAMPLES = 10_000_000
+"""A file of more samples than this is a mistake (``--step-s`` far too small)."""
+_POSITIVE_M = Number(float, gt=0, unit="m")
+_POSITIVE_S = Number(float, gt=0, unit="s")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("profile", choices=PROFILES)
     orbit = p.add_mutually_exclusive_group()
-    orbit.add_argument("--altitude-km", type=float, default=400.0,
-                       help="circular target orbit altitude (default 400 km)")
-    orbit.add_argument("--mean-motion-rad-s", type=float, help="target mean motion n")
-    p.add_argument("--start-m", type=float, default=20.0, help="start range (vbar, rbar)")
-    p.add_argument("--end-m", type=float, default=0.5, help="final range (vbar, rbar)")
+    orbit.add_argument("--altitude-km", type=Number(float, gt=0, le=1e6, unit="km"),
+                       default=None, help="circular target orbit altitude (default 400 km)")
+    orbit.add_argument("--mean-motion-rad-s", type=Number(float, gt=0, le=1.0, unit="rad/s"),
+                       help="target mean motion n")
+    p.add_argument("--start-m", type=_POSITIVE_M, default=20.0, help="start range (vbar, rbar)")
+    p.add_argument("--end-m", type=_POSITIVE_M, default=0.5, help="final range (vbar, rbar)")
     p.add_argument("--schedule", default="10:0.10,3:0.05,0:0.03",
                    help="closing speed by range: 'above_m:speed_m_s,...' (vbar, rbar)")
     p.add_argument("--holds", default="11:60,3:30", help="hold points 'range_m:seconds,...'")
-    p.add_argument("--accel-m-s2", type=float, default=0.005, help="speed changes at this rate")
-    p.add_argument("--radius-m", type=float, default=10.0, help="fly-around radius")
-    p.add_argument("--angle-deg", type=float, default=90.0, help="fly-around angle")
-    p.add_argument("--duration-s", type=float, default=600.0, help="flyaround, drift")
+    p.add_argument("--accel-m-s2", type=Number(float, gt=0, unit="m/s^2"), default=0.005,
+                   help="speed changes at this rate")
+    p.add_argument("--radius-m", type=_POSITIVE_M, default=10.0, help="fly-around radius")
+    p.add_argument("--angle-deg", type=Number(float, gt=0, le=3600, unit="deg"), default=90.0,
+                   help="fly-around angle")
+    p.add_argument("--duration-s", type=_POSITIVE_S, default=600.0, help="flyaround, drift")
     p.add_argument("--state", default="0,-20,0,0,0.01,0",
                    help="drift initial state 'x,y,z,xd,yd,zd' (m, m/s, RTN)")
-    p.add_argument("--step-s", type=float, default=1.0, help="sample spacing in the file")
+    p.add_argument("--step-s", type=_POSITIVE_S, default=1.0, help="sample spacing in the file")
     p.add_argument("--epoch", default="2026-01-01T00:00:00", help="epoch of the first sample")
     p.add_argument("--out", required=True, help="FILE.oem (an AEM is written beside it) or "
                    "FILE.csv")
     p.add_argument("--attitude-out", help="AEM path (default: the OEM path with .aem)")
 
 
-def _pairs(text: str, what: str) -> list[tuple[float, float]]:
+PROFILE_OPTIONS = {
+    "vbar": {"start_m", "end_m", "schedule", "holds", "accel_m_s2"},
+    "rbar": {"start_m", "end_m", "schedule", "holds", "accel_m_s2"},
+    "flyaround": {"radius_m", "angle_deg", "duration_s"},
+    "drift": {"state", "duration_s"},
+}
+"""The profile options each profile uses; another profile's given is an error."""
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Options of another profile, given on the command line, would do nothing."""
+    defaults = argparse.ArgumentParser()
+    add_arguments(defaults)
+    base = vars(defaults.parse_args([args.profile, "--out", "x.oem"]))
+    used = PROFILE_OPTIONS[args.profile]
+    for key in set().union(*PROFILE_OPTIONS.values()) - used:
+        if getattr(args, key) != base[key]:
+            raise InputError(f"--{key.replace('_', '-')}", f"does not apply to the "
+                             f"{args.profile} profile (it uses "
+                             f"{', '.join('--' + k.replace('_', '-') for k in sorted(used))})")
+    if args.out and Path(args.out).suffix.lower() == ".csv" and args.attitude_out:
+        raise InputError("--attitude-out", "a CSV file holds the attitude itself")
+
+
+def _pairs(text: str, what: str, positive_second: bool) -> list[tuple[float, float]]:
     try:
-        return [(float(a), float(b)) for a, b in (item.split(":") for item in text.split(",")
-                                                   if item)]
+        pairs = [(float(a), float(b)) for a, b in (item.split(":") for item in text.split(",")
+                                                    if item)]
     except ValueError as err:
         raise InputError(f"--{what}", f"expected 'a:b,c:d', got {text!r}") from err
+    for a, b in pairs:
+        if not (math.isfinite(a) and math.isfinite(b) and a >= 0 and
+                (b > 0 if positive_second else b >= 0)):
+            raise InputError(f"--{what}", f"{a:g}:{b:g}: ranges must be >= 0 and "
+                             + ("speeds > 0" if positive_second else "hold times >= 0"))
+    return pairs
+
+
+def _check_samples(duration_s: float, step_s: float) -> None:
+    if duration_s / step_s > MAX_SAMPLES:
+        raise InputError("--step-s", f"{step_s:g} s over {duration_s:g} s would be "
+                         f"{duration_s / step_s:.3g} samples (at most {MAX_SAMPLES:,})")
 
 
 def generate(args: argparse.Namespace) -> list[str]:
-    n = args.mean_motion_rad_s or cw.mean_motion(args.altitude_km * 1e3)
+    _check_options(args)
+    n = args.mean_motion_rad_s or cw.mean_motion((args.altitude_km or 400.0) * 1e3)
     if args.profile in ("vbar", "rbar"):
         if not args.start_m > args.end_m > 0:
             raise InputError("--start-m", "needs start > end > 0")
-        t, s = cw.range_profile(_pairs(args.schedule, "schedule"),
-                                dict(_pairs(args.holds, "holds")), args.start_m, args.end_m,
-                                args.accel_m_s2, args.step_s)
+        schedule = _pairs(args.schedule, "schedule", positive_second=True)
+        holds = dict(_pairs(args.holds, "holds", positive_second=False))
+        slowest = min(v for _, v in schedule) if schedule else 0.0
+        if not schedule or slowest <= 0:
+            raise InputError("--schedule", "needs at least one range:speed")
+        _check_samples((args.start_m - args.end_m) / slowest + sum(holds.values())
+                       + 2 * max(v for _, v in schedule) / args.accel_m_s2, args.step_s)
+        t, s = cw.range_profile(schedule, holds, args.start_m, args.end_m, args.accel_m_s2,
+                                args.step_s)
         ap = cw.straight_line(n, args.profile, t, s)
     elif args.profile == "flyaround":
+        _check_samples(args.duration_s, args.step_s)
         ap = cw.fly_around(n, args.radius_m, math.radians(args.angle_deg), args.duration_s,
                            args.step_s)
     else:
@@ -65,8 +119,9 @@ def generate(args: argparse.Namespace) -> list[str]:
             X0 = np.array([float(x) for x in args.state.split(",")])
         except ValueError as err:
             raise InputError("--state", f"expected six numbers, got {args.state!r}") from err
-        if X0.size != 6:
-            raise InputError("--state", "expected six numbers")
+        if X0.size != 6 or not np.all(np.isfinite(X0)):
+            raise InputError("--state", "expected six finite numbers")
+        _check_samples(args.duration_s, args.step_s)
         ap = cw.free_drift(n, X0, args.duration_s, args.step_s)
     try:
         epoch0 = parse_epoch_ns(args.epoch)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import queue
 import time
 
 import can
@@ -24,6 +25,16 @@ _channels = itertools.count()
 
 def _specs(nids, mode="profile_torque"):
     return [DriveSpec(n, str(SMARTMOTOR_EDS), layout_for("smartmotor", mode)) for n in nids]
+
+
+def _until(condition, timeout_s: float = 2.0) -> float:
+    """Wait for an event on the bus (not a fixed sleep); the seconds it took.
+    :raises AssertionError: if it does not happen in time"""
+    t0 = time.monotonic()
+    while not condition():
+        assert time.monotonic() - t0 < timeout_s, f"not within {timeout_s} s: {condition}"
+        time.sleep(0.002)
+    return time.monotonic() - t0
 
 
 def _zero(n=3):
@@ -60,8 +71,7 @@ def test_boot_enable_and_one_cycle(bus):
     master.boot()
     master.configure()
     master.start()
-    time.sleep(0.05)
-    assert all(d.node.nmt.state == "OPERATIONAL" for d in drives.values())
+    _until(lambda: all(d.node.nmt.state == "OPERATIONAL" for d in drives.values()))
     master.enable()
     assert all(d.state == "OPERATION ENABLED" for d in drives.values())
     fb = master.cycle({1: (100,), 2: (-200,), 3: (300,)})
@@ -83,7 +93,7 @@ def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(enabled):
     master, drives = enabled
     master.cycle(_zero())
     drives[2].fault(0x8110)
-    time.sleep(0.05)
+    _until(lambda: 2 in master.faults)                     # the EMCY reached the master
     with pytest.raises(DriveFaultError, match="node 2: EMCY 0x8110"):
         master.cycle(_zero())
     master.quick_stop_all()
@@ -93,10 +103,19 @@ def test_emcy_faults_the_cycle_and_quick_stop_reaches_every_drive(enabled):
 
 def test_heartbeat_loss_is_detected(enabled):
     master, drives = enabled
-    time.sleep(0.1)
+    _until(lambda: 3 in master._last_beat)                # its heartbeats are coming
     master.check_health()
     drives[3].node.nmt.stop_heartbeat()
-    time.sleep(0.45)                                      # > 3 x 100 ms
+    t0 = time.monotonic()
+
+    def lost() -> bool:
+        try:
+            master.check_health()
+        except HeartbeatLostError:
+            return True
+        return False
+    _until(lost)
+    assert time.monotonic() - t0 >= 3 * 0.1 - 0.1 - 0.01   # three periods after the last beat
     with pytest.raises(HeartbeatLostError, match="node 3: no heartbeat"):
         master.cycle(_zero())
 
@@ -190,7 +209,7 @@ def test_an_error_frame_on_the_bus_faults_the_next_cycle(enabled):
     with can.Bus(interface="virtual", channel=master.name) as raw:
         raw.send(can.Message(arbitration_id=0x20000004, is_error_frame=True,
                              is_extended_id=True, data=bytes(8)))
-    time.sleep(0.05)
+    _until(lambda: 0 in master.faults)                     # the notifier saw the frame
     with pytest.raises(CanBusError, match="bus error frame"):
         master.cycle(_zero())
 
@@ -201,12 +220,11 @@ def test_drives_quick_stop_themselves_when_the_master_heartbeat_stops(enabled):
     master, drives = enabled
     with can.Bus(interface="virtual", channel=master.name) as raw:
         master.stop_heartbeat()
-        time.sleep(0.6)
+        _until(lambda: all(d.state == "QUICK STOP ACTIVE" for d in drives.values()))
         emcy = set()
         while (m := raw.recv(0.05)) is not None:
             if 0x081 <= m.arbitration_id <= 0x083:
                 emcy.add((m.arbitration_id, bytes(m.data[:2])))
-    assert all(d.state == "QUICK STOP ACTIVE" for d in drives.values())
     assert emcy == {(0x80 + n, (0x8130).to_bytes(2, "little")) for n in (1, 2, 3)}
 
 
@@ -224,10 +242,24 @@ def test_boot_switches_off_a_drive_left_enabled_and_reads_every_state(bus):
 
 
 def test_an_emcy_error_reset_is_not_a_fault(enabled):
+    """EMCY 0x0000 ("error reset / no error") reaches the master and faults nothing: the cycle
+    goes on with every drive's feedback. A real error code after it does fault (the test can
+    tell the two apart)."""
     master, drives = enabled
+    arrived = queue.Queue()
+    # called after the master's own EMCY callback, on the same thread: once an EMCY is here,
+    # the master has handled it
+    master.nodes[1].emcy.add_callback(arrived.put)
     drives[1].node.emcy.send(0x0000, 0x00)               # "no error" after a reset
-    time.sleep(0.05)
-    master.cycle(_zero())
+    assert arrived.get(timeout=2.0).code == 0x0000
+    assert master.faults == {}
+    fb = master.cycle({1: (11,), 2: (22,), 3: (33,)})
+    assert fb == {n: (0x0227, 1000 * n, 7) for n in (1, 2, 3)}
+    drives[1].node.emcy.send(0x2310, 0x01)               # continuous over-current
+    assert arrived.get(timeout=2.0).code == 0x2310
+    assert master.faults == {1: "EMCY 0x2310"}
+    with pytest.raises(DriveFaultError, match="node 1: EMCY 0x2310"):
+        master.cycle(_zero())
 
 
 def _emcy_codes(raw: can.BusABC, seconds: float) -> set[tuple[int, bytes]]:

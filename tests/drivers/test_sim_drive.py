@@ -12,7 +12,6 @@ import pytest
 
 from rpoemu.drivers.cia402 import (
     CONTROLWORD,
-    TRANSITIONS,
     next_state,
     state_of,
     statusword_of,
@@ -123,24 +122,95 @@ def test_fault_sends_emcy_and_reset_needs_a_rising_edge(rig):
     assert remote.sdo[0x6041].raw == 0x0240
 
 
-PATH_TO = {"SWITCH ON DISABLED": (), "READY TO SWITCH ON": ("shutdown",),
-           "SWITCHED ON": ("shutdown", "switch on"),
-           "OPERATION ENABLED": ("shutdown", "switch on", "enable operation"),
-           "QUICK STOP ACTIVE": ("shutdown", "switch on", "enable operation", "quick stop")}
+# Written from CiA 402 (IEC 61800-7-201), not from rpoemu.drivers.cia402: the statusword
+# pattern of each state (mask, value), the controlword of each command, and the transitions
+# of the state diagram.
+SPEC_STATE = {
+    "not ready to switch on": (0x4F, 0x00),   # xxxx xxxx x0xx 0000
+    "switch on disabled": (0x4F, 0x40),       # xxxx xxxx x1xx 0000
+    "ready to switch on": (0x6F, 0x21),       # xxxx xxxx x01x 0001
+    "switched on": (0x6F, 0x23),              # xxxx xxxx x01x 0011
+    "operation enabled": (0x6F, 0x27),        # xxxx xxxx x01x 0111
+    "quick stop active": (0x6F, 0x07),        # xxxx xxxx x00x 0111
+    "fault reaction active": (0x4F, 0x0F),    # xxxx xxxx x0xx 1111
+    "fault": (0x4F, 0x08),                    # xxxx xxxx x0xx 1000
+}
+SPEC_CW = {"shutdown": 0x06, "switch on": 0x07, "enable operation": 0x0F,
+           "disable voltage": 0x00, "quick stop": 0x02, "disable operation": 0x07,
+           "fault reset": 0x80}                 # fault reset: the rising edge of bit 7
+SPEC_PATH = {                                   # from switch on disabled (after 0 and 1)
+    "switch on disabled": (),
+    "ready to switch on": ("shutdown",),                                          # 2
+    "switched on": ("shutdown", "switch on"),                                     # 2, 3
+    "operation enabled": ("shutdown", "switch on", "enable operation"),           # 2, 3, 4
+    "quick stop active": ("shutdown", "switch on", "enable operation", "quick stop"),  # + 11
+}
+SPEC_TRANSITIONS = [  # (number, from, command, to)
+    ("2", "switch on disabled", "shutdown", "ready to switch on"),
+    ("3", "ready to switch on", "switch on", "switched on"),
+    ("3+4", "ready to switch on", "enable operation", "operation enabled"),
+    ("4", "switched on", "enable operation", "operation enabled"),
+    ("5", "operation enabled", "disable operation", "switched on"),
+    ("6", "switched on", "shutdown", "ready to switch on"),
+    ("7", "ready to switch on", "disable voltage", "switch on disabled"),
+    ("7", "ready to switch on", "quick stop", "switch on disabled"),
+    ("8", "operation enabled", "shutdown", "ready to switch on"),
+    ("9", "operation enabled", "disable voltage", "switch on disabled"),
+    ("10", "switched on", "disable voltage", "switch on disabled"),
+    ("10", "switched on", "quick stop", "switch on disabled"),
+    ("11", "operation enabled", "quick stop", "quick stop active"),
+    ("12", "quick stop active", "disable voltage", "switch on disabled"),
+    ("15", "fault", "fault reset", "switch on disabled"),
+    ("16", "quick stop active", "enable operation", "operation enabled"),
+    # no transition: the command is not one the state accepts
+    ("-", "switch on disabled", "switch on", "switch on disabled"),
+    ("-", "switch on disabled", "enable operation", "switch on disabled"),
+    ("-", "fault", "enable operation", "fault"),
+]
+# 0x605A: transition 16 exists only for options 5-8 (stay in QUICK STOP ACTIVE). The drive
+# ignores 0x605A: with 0-4 (its EDS default is 2) it too stays, where CiA 402 ends the
+# quick stop in SWITCH ON DISABLED (12, automatic) and has no 16.
+QUICK_STOP_STAYS = 6
 
 
-@pytest.mark.parametrize(("start", "command"), sorted(TRANSITIONS))
-def test_every_cia402_transition_over_sdo(rig, start, command):
-    """Each row of the table, driven by a real SDO write of the controlword and read back from
-    the statusword the drive reports."""
+def _in_state(statusword: int, state: str) -> bool:
+    mask, value = SPEC_STATE[state]
+    return statusword & mask == value
+
+
+@pytest.mark.parametrize(("number", "start", "command", "to"), SPEC_TRANSITIONS,
+                         ids=[f"{n}:{a}+{c}" for n, a, c, _ in SPEC_TRANSITIONS])
+def test_every_cia402_transition_over_sdo(rig, number, start, command, to):
+    """Each transition of the CiA 402 state diagram, driven by a real SDO write of the
+    controlword; the raw statusword the drive reports, read back by SDO, has the spec's bit
+    pattern in every state on the way and after the transition."""
     drive, remote, _, _ = rig
-    if start == "FAULT":
-        drive.fault(0x2310)
-    for step in PATH_TO.get(start, ()):
-        remote.sdo[0x6040].raw = CONTROLWORD[step]
-    assert state_of(remote.sdo[0x6041].raw) == start
-    remote.sdo[0x6040].raw = CONTROLWORD[command]
-    assert state_of(remote.sdo[0x6041].raw) == TRANSITIONS[(start, command)]
+    remote.sdo[0x605A].raw = QUICK_STOP_STAYS
+    status = remote.sdo[0x6041].raw
+    assert _in_state(status, "switch on disabled"), f"at power-up: 0x{status:04X}"
+    if start == "fault":
+        drive.fault(0x2310)                         # 13, 14: the drive's own reaction
+    for step in SPEC_PATH.get(start, ()):
+        remote.sdo[0x6040].raw = SPEC_CW[step]
+    status = remote.sdo[0x6041].raw
+    assert _in_state(status, start), f"{start}: 0x{status:04X}"
+    remote.sdo[0x6040].raw = SPEC_CW[command]
+    status = remote.sdo[0x6041].raw
+    assert _in_state(status, to), f"{number}: {start} + {command} -> 0x{status:04X}, not {to}"
+    assert [s for s in SPEC_STATE if _in_state(status, s)] == [to]   # the patterns are exclusive
+
+
+def test_fault_reset_acts_on_the_rising_edge_only(rig):
+    """Transition 15 needs bit 7 going 0 -> 1: held at 1 through the fault, it resets nothing."""
+    drive, remote, _, _ = rig
+    remote.sdo[0x6040].raw = SPEC_CW["fault reset"]           # bit 7 set before the fault
+    drive.fault(0x2310)
+    remote.sdo[0x6040].raw = SPEC_CW["fault reset"]           # still 1: no edge
+    assert _in_state(remote.sdo[0x6041].raw, "fault")
+    remote.sdo[0x6040].raw = 0x00
+    assert _in_state(remote.sdo[0x6041].raw, "fault")
+    remote.sdo[0x6040].raw = SPEC_CW["fault reset"]           # 0 -> 1
+    assert _in_state(remote.sdo[0x6041].raw, "switch on disabled")
 
 
 def test_mode_of_operation_follows_what_the_drive_offers(rig):

@@ -11,12 +11,30 @@ from rpoemu.model.friction import friction_forces
 from rpoemu.model.params import pack_base
 from rpoemu.plant_sim.base_plant import BasePlant, advance_full_free
 from rpoemu.runtime.signals import WheelMode
+from rpoemu.validation import base_scenarios
 from rpoemu.validation.base_scenarios import free_motion, without_friction
 
 
 @pytest.fixture(scope="module")
-def free(rig):
-    return free_motion(without_friction(rig), duration_s=10.0)
+def free_run(rig):
+    """The scenario's result and the full form's q after every sample of that same run: a
+    pass-through wrapper records what the integrator the scenario calls leaves in q."""
+    seen = []
+
+    def recording(q, qd, *args):
+        out = advance_full_free(q, qd, *args)
+        seen.append(q.copy())
+        return out
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(base_scenarios, "advance_full_free", recording)
+        result = free_motion(without_friction(rig), duration_s=10.0)
+    return result, np.array(seen)
+
+
+@pytest.fixture(scope="module")
+def free(free_run):
+    return free_run[0]
 
 
 def test_energy_is_conserved_over_10_s_at_the_production_step(free):
@@ -30,9 +48,20 @@ def test_constraint_residuals_stay_below_1e_9(free):
     assert np.abs(free.holonomic_drift).max() <= 1e-9
 
 
-def test_the_free_motion_is_not_trivial(free, rig):
-    """The castors swing: a coasting base that did nothing would pass the tests above."""
+def test_the_free_motion_is_not_trivial(free_run):
+    """The castors swing and the base moves: a base that barely moved would pass the tests
+    above. It starts spinning at 0.5 rad/s about its centre of mass, castors at 0.3, -0.7 and
+    1.2 rad; with no friction it keeps turning (a rigid spin would be 5 rad in 10 s), and the
+    castors, free to steer, reorient by far more than half a radian each on the way."""
+    free, q = free_run
     assert free.t_s[-1] == pytest.approx(10.0)
+    assert q.shape == (len(free.t_s) - 1, 12)        # one q per sample after the first
+    castors = q[:, 3:6]
+    assert np.all(castors.max(axis=0) - castors.min(axis=0) > 0.5)         # rad, each castor
+    assert q[-1, 2] - q[0, 2] > 2.5                   # rad of yaw: it keeps spinning
+    assert np.hypot(*(q[:, :2] - q[0, :2]).T).max() > 0.05   # m: the castors push the CoM
+    wheels = q[:, 6:]
+    assert np.all(wheels.max(axis=0) - wheels.min(axis=0) > 1.0)           # rad: they roll
     assert np.abs(free.energy_rel).max() > 0.0
 
 

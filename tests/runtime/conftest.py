@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import socket
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -41,3 +43,15 @@ def physics_messages(path) -> list[tuple[str, int, bytes]]:
     from rpoemu.runtime.mcap_log import read_log
 
     return sorted((t, lt, d) for t, s, lt, d, _ in read_log(path) if s in PHYSICS)
+
+
+@contextmanager
+def unused_endpoint():
+    """A loopback endpoint nothing listens on: its port stays bound (never listening) by this
+    test meanwhile, so no other program can take it, and a connect there is refused."""
+    s = socket.socket()
+    try:
+        s.bind(("127.0.0.1", 0))
+        yield f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    finally:
+        s.close()

@@ -12,6 +12,9 @@ from tests.runtime.conftest import REPO
 
 # one session both backends can run: the CAN backend's SYNC rate is 500 Hz
 SESSION = str(REPO / "examples" / "session_can.toml")
+# the legs' brakes (rpoemu.plant_sim.backend.BRAKE_STIFFNESS_N_PER_M), written out so that a
+# softer brake cannot loosen the holding bound along with itself
+BRAKE_N_PER_M = 1.0e5
 
 
 def _backend(name, make_setup):
@@ -21,6 +24,8 @@ def _backend(name, make_setup):
 
 @pytest.mark.parametrize("name", sorted(BACKENDS))
 def test_backend_contract(name, make_setup):
+    """Start, the state's shapes, and the safe command: wheels unpowered, legs on their brakes,
+    which hold the plate for 0.5 s within the sag brakes of that stiffness allow."""
     setup, be = _backend(name, make_setup)
     with be:
         assert isinstance(be, Backend)
@@ -31,7 +36,31 @@ def test_backend_contract(name, make_setup):
         assert np.allclose(wheel.values, 0.0) and leg.mode == LegMode.LOCKED
         s1 = be.step(wheel, leg)
         assert np.all(np.isfinite(s1.q_b)) and np.all(np.isfinite(s1.q_m))
-        assert np.abs(s1.q_m - s0.q_m).max() < 1e-3          # holding: the plate barely moves
+        sag, tilt = 0.0, 0.0
+        for _ in range(round(0.5e9 / setup.period_ns)):          # 0.5 s on the safe command
+            s = be.step(wheel, leg)
+            sag = max(sag, np.abs(s.q_m[:3] - s0.q_m[:3]).max())
+            tilt = max(tilt, np.abs(s.q_m[3:] - s0.q_m[3:]).max())
+        bound = _brake_sag_bound_m(setup.rig)
+        assert sag < bound, (sag, bound)                 # holding: the brakes carry the plate
+        assert tilt < bound / 0.2       # rad: joints 0.2 m from the centre moving that far
+
+
+def _brake_sag_bound_m(rig) -> float:
+    """How far a plate held by the brakes can sink: brakes engaged at the start lengths carry
+    no load yet, so the plate drops onto them and, undamped, swings down to twice the static
+    sag W / K_z. K_z = sum k cos^2(a_i): six legs of brake stiffness k at a_i from the vertical
+    at home; W is at most the plate's and every leg's whole weight. The example rig: 2 x 314 N
+    / 4.6e5 N/m = 1.4 mm (its static sag is 0.5 mm). Unheld, a plate falls 1.2 m in 0.5 s."""
+    geo = rig.platform.geometry
+    top = np.array(geo.top_joints_m) + [0.0, 0.0, geo.nominal_height_m]
+    legs = top - np.array(geo.base_joints_m)
+    cos_a = legs[:, 2] / np.linalg.norm(legs, axis=1)
+    k_z = float(np.sum(BRAKE_N_PER_M * cos_a ** 2))
+    leg = rig.platform.leg
+    weight = 9.81 * (rig.platform.top_plate.mass_kg
+                     + 6 * (leg.cylinder_mass_kg + leg.piston_mass_kg))
+    return 2.0 * weight / k_z
 
 
 @pytest.mark.parametrize("name", sorted(BACKENDS))

@@ -11,18 +11,17 @@ import pytest
 import zenoh
 
 from rpoemu.cli import main
-from rpoemu.errors import BusError
+from rpoemu.errors import BusError, DeliveryError
 from rpoemu.runtime.bus import (
     Bus,
-    free_ports,
+    listening_on,
     load_zenoh_config,
     outgoing_links,
     zenoh_config,
 )
-from rpoemu.runtime.codec import encode
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.messages import LegCommand, WheelCommand
-from tests.runtime.conftest import REPO
+from tests.runtime.conftest import REPO, unused_endpoint
 
 KEY_STATE, KEY_CMD = "rpoemu/test/state", "rpoemu/test/cmd"
 
@@ -101,16 +100,17 @@ def test_a_config_that_scouts_by_multicast_is_refused(tmp_path, capsys, command)
 
 
 def test_a_client_without_its_router_fails_at_once_naming_the_endpoint():
-    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-    with pytest.raises(BusError, match=ep):
+    with unused_endpoint() as ep, pytest.raises(BusError, match=ep):
         Bus.open(zenoh_config("client", connect=[ep]))
 
 
 def test_a_peer_waits_for_its_links_and_gives_up_naming_them():
-    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-    with pytest.raises(BusError, match=f"no link to every endpoint of .*{ep}"):
+    with unused_endpoint() as ep, \
+            pytest.raises(BusError, match=f"no link to every endpoint of .*{ep}"):
         Bus.open(zenoh_config("peer", connect=[ep]), link_timeout_s=0.5)
-    first = Bus.open(zenoh_config("peer", listen=[ep]))
+    first = Bus.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"]))
+    ep = first.listening[0]
+    assert ep.startswith("tcp/127.0.0.1:") and not ep.endswith(":0")   # the port it got
     try:
         second = Bus.open(zenoh_config("peer", connect=[ep]), link_timeout_s=10.0)
         assert second.session.info.peers_zid() == [first.session.info.zid()]
@@ -205,8 +205,8 @@ def _wait_remote(pub) -> None:
 
 def _linked_pair():
     """A session whose views share LocalRoutes, and another session linked to it."""
-    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-    session = zenoh.open(zenoh_config("peer", listen=[ep]))
+    session = zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"]))
+    ep = listening_on(session)[0]
     routes = LocalRoutes()
     views = [Bus(session, owns_session=False, inline=True, local=routes) for _ in range(2)]
     return session, views, Bus.open(zenoh_config("peer", connect=[ep]))
@@ -312,11 +312,12 @@ def test_a_local_message_of_the_wrong_type_is_counted_as_malformed():
         session.close()
 
 
-def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(capsys):
+def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other():
     """A reader declared after the publisher is routed to; an undeclared one no longer, and
-    only it (two taps with the very same sink); a reader that raises is reported (as Zenoh
-    reports a callback's error) and the others, and the other sessions, still get the
-    message."""
+    only it (two taps with the very same sink); a reader that raises gets the publisher's
+    ``put`` to raise DeliveryError naming the key and the cause (so the publishing node, and
+    the session, fault: nothing is dropped in silence), after the others, and the other
+    sessions, got the message."""
     session, (a, b), other = _linked_pair()
     late, after = [], []
     try:
@@ -337,14 +338,17 @@ def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other(ca
         tap = b.subscribe_raw(KEY_STATE, from_outside, sink)
         b.subscribe_raw(KEY_STATE, from_outside, sink)            # the same sink, twice
         b.subscribe(KEY_STATE, WheelCommand, after.append)
-        data = pub.put(lambda seq: _cmd(1, seq))
+        with pytest.raises(DeliveryError, match=f"a reader of {KEY_STATE} in this process "
+                           "failed: RuntimeError: a reader's bug") as raised:
+            pub.put(lambda seq: _cmd(1, seq))
+        assert isinstance(raised.value.__cause__, RuntimeError)
         assert late == [KEY_STATE, KEY_STATE] and [m.stamp_ns for m in after] == [1]
-        assert f"callback error on {KEY_STATE}" in capsys.readouterr().err
         assert remote.get(timeout=5.0).stamp_ns == 1
         b.undeclare(tap.subscriber)
-        pub.put(lambda seq: _cmd(2, seq))
+        with pytest.raises(DeliveryError):
+            pub.put(lambda seq: _cmd(2, seq))
         assert late == [KEY_STATE] * 3 and [m.stamp_ns for m in after] == [1, 2]
-        assert remote.get(timeout=5.0).stamp_ns == 2 and data == encode(_cmd(1, 0))
+        assert remote.get(timeout=5.0).stamp_ns == 2
         a.undeclare(pub._pub)
         assert pub.local == ()
     finally:

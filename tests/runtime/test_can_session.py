@@ -19,11 +19,6 @@ from tests.runtime.conftest import PHYSICS, REPO
 SESSION_CAN = REPO / "examples" / "session_can.toml"
 RATE_HZ = 500
 QUICK_STOP = bytes([0x2B, 0x40, 0x60, 0x00, 0x02, 0x00, 0x00, 0x00])
-CONFIRMED = bytes([0x60, 0x40, 0x60, 0x00])               # the drive's download response
-
-
-def _bus_of(drill: str) -> str:
-    return "base" if ":wheel" in drill else "platform"
 
 
 def _run(tmp_path, name, *extra, duration=1.0):
@@ -134,39 +129,8 @@ def test_every_frame_is_recorded_and_the_rpdos_carry_the_logged_commands(runs):
         assert sent == want
 
 
-@pytest.mark.parametrize(("drill", "text"), [
-    ("emcy:wheel3@0.4", r"DriveFaultError: base node 3 \(wheel3\): EMCY 0x2310"),
-    ("heartbeat:leg2@0.4", r"HeartbeatLostError: platform node 2 \(leg2\): no heartbeat"),
-    ("buserror:platform@0.4", "CanBusError: platform: bus error frame"),
-    ("sdo:wheel2@0", r"base node 2 \(wheel2\) did not boot: .*SDO read 0x1000:00 failed"),
-    ("noboot:leg4", r"platform node 4 \(leg4\) did not boot"),
-])
-def test_each_fault_faults_the_session_quick_stops_every_drive_and_is_logged(
-        tmp_path, capsys, drill, text):
-    import re
-
-    code, out = _run(tmp_path, "f", "--backend", "can", "--can-fault", drill, duration=1.5)
-    printed = capsys.readouterr().out
-    assert code == 1 and "session faulted" in printed and re.search(text, printed)
-    faults = [e for e in _events(out) if e.kind == "fault"]
-    assert len(faults) == 1 and re.search(text, faults[0].text)
-    silent = drill.startswith(("sdo", "noboot"))            # that drive cannot confirm
-    assert f"quick stop confirmed by {11 if silent else 12} of 12 drives" in faults[0].text
-    assert ("FAILED" in faults[0].text) == silent
-    if drill.startswith(("emcy", "buserror")):           # caught in the cycle it happens
-        assert 0.4e9 - 2e9 / RATE_HZ <= faults[0].stamp_ns <= 0.4e9 + 2e9 / RATE_HZ
-    if drill.startswith("heartbeat"):                     # three periods of wall time
-        assert faults[0].stamp_ns >= 0.4e9 - 2e9 / RATE_HZ
-        silent_ms = int(re.search(r"no heartbeat for (\d+) ms", faults[0].text).group(1))
-        assert silent_ms >= 3 * _rig().can.heartbeat_ms    # never earlier
-    for bus in ("base", "platform"):
-        frames = _frames(out.with_name(f"f.can-{bus}.log"))
-        stopped = {m.arbitration_id - 0x600 for m in frames
-                   if 0x601 <= m.arbitration_id <= 0x67F and bytes(m.data) == QUICK_STOP}
-        assert stopped == set(range(1, 7))
-        confirmed = {m.arbitration_id - 0x580 for m in frames
-                     if 0x581 <= m.arbitration_id <= 0x5FF and bytes(m.data[:4]) == CONFIRMED}
-        assert len(confirmed) == (5 if silent and _bus_of(drill) == bus else 6)
+# every fault drill runs in the fault campaign (tests/faults/test_campaign.py), which checks
+# the state, the cause, the quick stop each drive got and confirmed, and the detection time
 
 
 def test_a_fault_left_from_before_is_reset_at_boot_and_logged(tmp_path, capsys):
@@ -191,6 +155,10 @@ def test_real_interfaces_need_arm_and_the_rig_name_and_touch_nothing_otherwise(t
     common = ("run", REPO / "examples" / "flyaround.csv", "--session", SESSION_CAN,
               "--backend", "can", "--can-interface", "socketcan", "--duration", 0.1,
               "--out", out, "--no-progress")
+    r = _cli(*common, "--arm", stdin="tamu-asoc\n")      # lockstep: refused before arming
+    assert r.returncode == 2 and "--realtime: lockstep on real CAN interfaces" in r.stderr
+    assert "real drives cannot wait for a slow host" in r.stderr
+    common = (*common, "--realtime")
     r = _cli(*common)
     assert r.returncode == 2 and "needs --arm; nothing was touched" in r.stderr
     r = _cli(*common, "--arm", stdin="other-rig\n")

@@ -1,6 +1,7 @@
 """The lean MCAP writer against mcap's own readers: every record, index and CRC it writes is
 read back by the seeking reader (summary, chunk and message indexes) and the stream reader
-(data-section CRC), and a file cut anywhere after a flush gives back every flushed message."""
+(data-section CRC), and a file cut short gives back exactly the messages of its complete
+chunks."""
 
 from __future__ import annotations
 
@@ -10,8 +11,8 @@ import zlib
 import pytest
 import zstandard
 from mcap.reader import make_reader
-from mcap.records import Message
-from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from rpoemu.errors import RecordingError
 from rpoemu.runtime.mcap_log import LogWriter, recover
@@ -111,7 +112,7 @@ def test_the_stream_reader_validates_the_data_section_crc(tmp_path):
         list(StreamReader(f, skip_magic=False, validate_crcs=True).records)
 
 
-def test_a_file_cut_after_a_flush_gives_back_every_flushed_message(tmp_path):
+def test_a_writer_that_dies_after_a_flush_leaves_every_flushed_message(tmp_path):
     p = tmp_path / "a.mcap"
     with p.open("wb") as f:
         w = McapWriter(f, 1 << 20)                    # one big chunk: only flush closes it
@@ -119,16 +120,81 @@ def test_a_file_cut_after_a_flush_gives_back_every_flushed_message(tmp_path):
         for i in range(1000):
             w.add_message(cid, i, i, i, b'{"i": %d}' % i)
         w.flush()
-        flushed = p.stat().st_size
         for i in range(1000, 1500):
             w.add_message(cid, i, i, i, b'{"i": %d}' % i)
-        # the writer "dies" here: no finish; cut the file anywhere past the flush
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(p.read_bytes()[:flushed + 3])
-    assert recover(cut, tmp_path / "back.mcap") == 1000
+        # the writer "dies" here: no finish, the open chunk never reaches the file
+    assert recover(p, tmp_path / "back.mcap") == 1000
     with (tmp_path / "back.mcap").open("rb") as f:
         seqs = [m.sequence for _, _, m in make_reader(f, validate_crcs=True).iter_messages()]
     assert seqs == list(range(1000))
+
+
+def _chunk_spans(path) -> list[tuple[int, int, int]]:
+    """(first byte, end, message count) of every chunk of an intact file, read by mcap: the
+    byte ranges from the summary's chunk indexes, the counts from the chunks' own records."""
+    with path.open("rb") as f:
+        indexes = sorted(make_reader(f).get_summary().chunk_indexes,
+                         key=lambda ci: ci.chunk_start_offset)
+    with path.open("rb") as f:
+        chunks = [r for r in StreamReader(f, skip_magic=False, emit_chunks=True).records
+                  if isinstance(r, Chunk)]
+    assert len(chunks) == len(indexes)
+    spans = []
+    for ci, chunk in zip(indexes, chunks, strict=True):
+        assert chunk.message_start_time == ci.message_start_time
+        n = sum(isinstance(r, Message) for r in breakup_chunk(chunk, validate_crc=True))
+        spans.append((ci.chunk_start_offset, ci.chunk_start_offset + ci.chunk_length, n))
+    return spans
+
+
+def _check_cuts(tmp_path, raw: bytes, sent: list, spans: list, cuts) -> None:
+    """At each cut, recovery gives back exactly the messages of the chunks wholly before it,
+    in order and byte for byte, in a file mcap reads with every CRC valid."""
+    cut_file, back = tmp_path / "cut.mcap", tmp_path / "back.mcap"
+    for cut in sorted(cuts):
+        k = sum(n for _, end, n in spans if end <= cut)
+        cut_file.write_bytes(raw[:cut])
+        assert recover(cut_file, back) == k, cut
+        with back.open("rb") as f:
+            got = [(c.topic, m.sequence, m.log_time, m.data) for _, c, m in
+                   make_reader(f, validate_crcs=True).iter_messages(log_time_order=False)]
+        assert got == sent[:k], cut
+
+
+def _cut_file(tmp_path):
+    p = tmp_path / "a.mcap"
+    sent = _write(p, 1000)
+    raw, spans = p.read_bytes(), _chunk_spans(p)
+    assert len(spans) > 10 and sum(n for *_, n in spans) == len(sent)
+    return raw, sent, spans
+
+
+def test_a_file_cut_between_records_gives_back_every_complete_chunk(tmp_path):
+    """Cuts at every record boundary (the spec's framing: magic, then opcode, u64 length,
+    body), from the magic to the footer: between a chunk and its message indexes, inside the
+    summary, the whole file."""
+    raw, sent, spans = _cut_file(tmp_path)
+    bounds, pos = [0, 8], 8
+    while pos < len(raw) - 8:
+        (n,) = struct.unpack_from("<Q", raw, pos + 1)
+        pos += 9 + n
+        bounds.append(pos)
+    assert bounds[-1] == len(raw) - 8 and raw[-8:] == raw[:8]       # closing magic
+    assert {end for _, end, _ in spans} <= set(bounds)
+    _check_cuts(tmp_path, raw, sent, spans, bounds + [len(raw)])
+
+
+def test_a_file_cut_anywhere_gives_back_every_complete_chunk(tmp_path):
+    """A writer killed mid-write leaves the file cut at any byte (the OS buffer decides):
+    every byte of the file's head, every 251 bytes across it, around every chunk, every 29
+    bytes of the message indexes and the summary after the last chunk."""
+    raw, sent, spans = _cut_file(tmp_path)
+    cuts = set(range(spans[0][0] + 1)) | set(range(0, len(raw) + 1, 251)) | {len(raw)}
+    for start, end, _ in spans:
+        cuts |= {start + 1, start + 9, start + 40, (start + end) // 2, end - 1, end, end + 1,
+                 end + 9, end + 20}
+    cuts |= set(range(spans[-1][1], len(raw) + 1, 29))
+    _check_cuts(tmp_path, raw, sent, spans, cuts)
 
 
 def test_log_writer_refuses_a_message_after_close_and_reports_a_dead_disk(tmp_path):

@@ -42,13 +42,25 @@ def test_every_field_has_a_unit_or_is_not_a_quantity(t):
 
 
 def test_round_trip_and_validation():
+    """Each rejected payload is counted, and its error names what is wrong with it (the field
+    and the problem), so a log of malformed input says why each was dropped."""
     m = WheelCommand(stamp_ns=5, seq=1, mode="velocity", values=[0.5] * 6)
     dec = Decoder(WheelCommand)
     assert dec(encode(m)) == m
-    assert dec(b'{"stamp_ns": 1, "seq": 0, "mode": "torque", "values": [0,0,0,0,0,0]}') is None
-    assert dec(b'{"stamp_ns": 1, "seq": 0, "mode": "voltage", "values": [0, 0]}') is None
-    assert dec(b"not json") is None
-    assert dec.malformed == 3 and "values" not in dec.last_error or dec.malformed == 3
+    assert (dec.malformed, dec.last_error) == (0, "")
+    bad = [  # payload, what its error must name
+        (b'{"stamp_ns": 1, "seq": 0, "mode": "torque", "values": [0,0,0,0,0,0]}',
+         ("'torque'", "$.mode")),                    # not one of the modes
+        (b'{"stamp_ns": 1, "seq": 0, "mode": "voltage", "values": [0, 0]}',
+         ("length", "6", "$.values")),               # two values, six wheels
+        (b"not json", ("malformed",)),               # not JSON at all
+    ]
+    for n, (payload, names) in enumerate(bad, start=1):
+        assert dec(payload) is None, payload
+        assert dec.malformed == n
+        assert all(word in dec.last_error for word in names), (payload, dec.last_error)
+    assert "$." not in dec.last_error                # invalid JSON: no field to blame
+    assert dec(encode(m)) == m and dec.malformed == 3   # a good payload after bad ones
 
 
 def test_a_reference_window_round_trips_and_refuses_ragged_or_empty_samples():

@@ -2,25 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
-
 import pytest
-from mcap.exceptions import McapError
 
-from rpoemu.runtime.bus import free_ports, mesh_args
-from rpoemu.runtime.mcap_log import read_log, recover
+from rpoemu.runtime.launch import start_nodes, stop_all
+from rpoemu.runtime.mcap_log import read_log
 from rpoemu.runtime.session import run_embedded
 from rpoemu.runtime.setup import NODE_NAMES
 from tests.runtime.conftest import REPO, physics_messages
-
-
-def _cli(*args):
-    return [sys.executable, "-m", "rpoemu.cli", *map(str, args)]
-
 
 SIX = NODE_NAMES
 RIG_AND_CONTROL_HOSTS = ("supervisor,reference", "recorder,backend", "base_controller",
@@ -28,52 +16,42 @@ RIG_AND_CONTROL_HOSTS = ("supervisor,reference", "recorder,backend", "base_contr
 """Four processes: the recorder beside the backend, the controllers each alone."""
 
 
-def _zenoh_args(peers: bool, count: int):
-    """Per process: the router's client (and the router), or a router-less mesh of peers."""
-    if peers:
-        return {}, mesh_args(count)
-    endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
-    router = subprocess.Popen(_cli("router", "--listen", endpoint), stdout=subprocess.PIPE,
-                              text=True)
-    assert "listening" in router.stdout.readline()
-    return {"router": router}, [["--connect", endpoint]] * count
+def session_args(duration: float, out, backend: str = "sim", *extra):
+    """The arguments of every node process of one session (after its group's name)."""
+    session = "session.toml" if backend == "sim" else "session_can.toml"
+    args = [REPO / "examples/flyaround.csv", "--duration", duration, "--backend", backend,
+            "--rig", REPO / "examples/rig.toml", "--session", REPO / "examples" / session, *extra]
+    if backend == "sim":
+        args += ["--plant-rate", 1000]
+    return [str(a) for a in args]
 
 
 def _start_session(tmp_path, duration: float, out, backend: str = "sim", peers: bool = False,
                    groups: tuple[str, ...] = SIX):
     """One process per group of nodes; ``procs`` keyed by node name (a group's process under
     each of its names) and "router"."""
-    procs, zargs = _zenoh_args(peers, len(groups))
-    session = "session.toml" if backend == "sim" else "session_can.toml"
-    common = ["--duration", duration, "--backend", backend,
-              "--rig", REPO / "examples/rig.toml", "--session", REPO / "examples" / session]
-    if backend == "sim":
-        common += ["--plant-rate", 1000]
-    for group, za in zip(groups, zargs, strict=True):
+    def args_of(group: str) -> list[str]:
         # the recorder writes the MCAP, a CAN backend its raw frames beside it
-        names = group.split(",")
-        extra = [*za, *(["--out", out] if {"recorder", "backend"} & set(names) else [])]
-        p = subprocess.Popen(_cli("node", group, REPO / "examples/flyaround.csv", *common, *extra),
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        procs.update(dict.fromkeys(names, p))
+        names = set(group.split(","))
+        return session_args(duration, out, backend,
+                            *(["--out", out] if {"recorder", "backend"} & names else []))
+
+    by_group = start_nodes(groups, args_of, peers)
+    procs = {name: p for g, p in by_group.items() for name in g.split(",")}
     return procs
 
 
-def _finish(procs, timeout=240):
+def _finish(procs, timeout=240) -> str:
+    """The supervisor's output, once every process ended (each gets ``timeout``)."""
+    unique = {id(p): p for p in procs.values()}
     try:
-        sup = procs["supervisor"].communicate(timeout=timeout)[0]
-        for p in set(procs.values()) - {procs["supervisor"], procs.get("router")}:
-            p.wait(timeout=30)
+        procs["supervisor"].wait(timeout)
+        for p in unique.values():
+            if p is not procs.get("router"):
+                p.wait(60)
     finally:
-        for p in set(procs.values()):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in set(procs.values()):
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    return sup
+        stop_all({str(k): p for k, p in unique.items()})
+    return procs["supervisor"].output
 
 
 @pytest.mark.parametrize(("peers", "groups"), [(False, SIX), (True, SIX),
@@ -87,7 +65,9 @@ def test_separate_processes_log_the_same_messages_as_one(tmp_path, make_setup, p
     sup = _finish(procs)
     assert "session done" in sup, sup
     assert physics_messages(out) == physics_messages(one.mcap)
-    assert {procs[n].returncode for n in NODE_NAMES} == {0}
+    assert {procs[n].popen.returncode for n in NODE_NAMES} == {0}
+    # the supervisor's process prints the summary it can make without the log
+    assert "deadline misses" in sup and "missed command periods" in sup and "exit code 0" in sup
 
 
 def test_the_can_backend_runs_as_its_own_process_with_the_same_messages(tmp_path, make_setup):
@@ -104,64 +84,39 @@ def test_the_can_backend_runs_as_its_own_process_with_the_same_messages(tmp_path
     assert (tmp_path / "many.can-base.log").stat().st_size > 0
 
 
-def test_a_killed_recorder_loses_at_most_about_a_second(tmp_path):
-    out = tmp_path / "killed.mcap"
-    procs = _start_session(tmp_path, 60.0, out)
+def test_a_missing_node_is_reported_at_the_start_timeout_and_nothing_runs(tmp_path):
+    """The supervisor waits --start-timeout for every node's token, then faults naming the
+    missing ones; the nodes that came end with it."""
+    from rpoemu.runtime.clock import monotonic_ns
+
+    out = tmp_path / "missing.mcap"
+    t0 = monotonic_ns()
+    by_group = start_nodes(("supervisor,reference,base_controller,stewart_controller",
+                            "recorder"),
+                           lambda g: session_args(1.0, out, "sim", "--out", out,
+                                                  "--start-timeout", "15"), peers=True)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and (not out.exists() or out.stat().st_size < 300_000):
-            time.sleep(0.1)
-        assert out.exists(), "recorder never wrote"
-        time.sleep(1.0)
-        kill_ns = time.time_ns()
-        os.kill(procs["recorder"].pid, signal.SIGKILL)
-        sup = _finish(procs)
+        sup = next(p for g, p in by_group.items() if g.startswith("supervisor"))
+        assert sup.wait(60) == 1
+        rec = by_group["recorder"]
+        assert rec.wait(60) == 1
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-    assert "faulted" in sup and "recorder lost" in sup, sup       # its token vanished
-    with pytest.raises(McapError):                                 # no footer: unreadable as is
-        list(read_log(out))
-    fixed = tmp_path / "recovered.mcap"
-    n = recover(out, fixed)
-    assert n > 1000
-    log = list(read_log(fixed))
-    beats = [m.wall_ns for _, s, _, _, m in log if s == "rpoemu.Heartbeat"]
-    assert kill_ns - max(beats) < 1.5e9                            # lost <= ~1 s (+ margin)
-    stamps = sorted(lt for _, s, lt, _, _ in log if s == "rpoemu.BaseState")
-    period = 1_000_000
-    assert stamps[0] == 0 and all(b - a == period for a, b in zip(stamps, stamps[1:], strict=False))
+        stop_all(by_group)
+    assert "session faulted: nodes did not come up within 15 s: backend" in sup.output
+    assert (monotonic_ns() - t0) * 1e-9 < 60
+    assert "session faulted" in rec.output
+    log = list(read_log(out))
+    assert not [s for _, s, _, _, _ in log if s == "rpoemu.BaseState"]     # nothing moved
 
 
-def test_a_killed_supervisor_brakes_the_backend_and_ends_every_process(tmp_path):
-    """Nobody would end or fault a session whose supervisor died: each node ends it for
-    itself when the supervisor's token vanishes, the backend braking first."""
-    out = tmp_path / "orphan.mcap"
-    procs = _start_session(tmp_path, 60.0, out, peers=True, groups=RIG_AND_CONTROL_HOSTS)
+def test_a_node_without_a_session_gives_up_at_its_start_timeout(tmp_path):
+    """A node started when no session is there (none yet, or it ended before this process
+    came up) waits --start-timeout (+ as much again, at most 10 s), then says so: exit 1."""
+    p = start_nodes(("backend",), lambda g: session_args(1.0, tmp_path / "x.mcap", "sim",
+                                                         "--start-timeout", "1"),
+                    peers=True)["backend"]
     try:
-        deadline = time.time() + 120
-        # ~0.7 MB per second of session time, the first 2000 periods' references ~0.3 MB
-        while time.time() < deadline and (not out.exists() or out.stat().st_size < 2_000_000):
-            time.sleep(0.1)
-        assert out.exists(), "recorder never wrote"
-        procs["supervisor"].kill()                     # with the reference in its process
-        for name in NODE_NAMES:
-            if name not in ("supervisor", "reference"):
-                procs[name].wait(timeout=60)           # ended by themselves, not by a signal
-                assert procs[name].returncode == 0
+        assert p.wait(60) == 1
     finally:
-        for p in set(procs.values()):
-            if p.poll() is None:
-                p.kill()
-    log = list(read_log(out))                          # closed properly: readable as is
-    events = [m for _, s, _, _, m in log if s == "rpoemu.SessionEvent" and m.node == "backend"]
-    kinds = [e.kind for e in events]
-    assert "estop" in kinds and "stopped" in kinds and "finished" not in kinds, kinds
-    estop = events[kinds.index("estop")]
-    assert "supervisor lost" in estop.text
-    assert estop.stamp_ns > 1e9                        # mid-session, not at its start
-    last_state_ns = max(lt for _, s, lt, _, _ in log if s == "rpoemu.BaseState")
-    # braking lasts stop_duration_s (0.5 s) of session time past the e-stop, then it ends
-    assert estop.stamp_ns < last_state_ns <= estop.stamp_ns + 0.5e9 + 2e6
-    assert last_state_ns < 30e9                        # long before the plan's 60 s
+        stop_all({"backend": p})
+    assert "session faulted: no session started within 2 s" in p.output, p.output

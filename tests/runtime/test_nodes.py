@@ -13,6 +13,7 @@ from rpoemu.runtime.bus import Bus, zenoh_config
 from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
 from rpoemu.runtime.messages import BaseReference, EStop, Heartbeat, SessionStatus, WheelCommand
 from rpoemu.runtime.nodes.backend import BackendNode
+from rpoemu.runtime.nodes.base import Node
 from rpoemu.runtime.nodes.controllers import BaseControllerNode
 from rpoemu.runtime.nodes.reference import AHEAD_LOCKSTEP, WINDOW_PERIODS, ReferenceNode
 from rpoemu.runtime.signals import BaseReference as BaseRef
@@ -180,3 +181,44 @@ def test_a_window_that_does_not_fit_the_session_s_periods_is_reported_not_used(m
             velocity_m_s_rad_s=b.vel[:4].tolist(), acceleration_m_s2_rad_s2=b.acc[:4].tolist()))
     assert node.computed == 0 and node.malformed == 2 and list(node.waiting) == [0]
     assert [node.inbox.get_nowait()[0] for _ in range(2)] == ["_malformed"] * 2
+
+
+class _EarlyNode(Node):
+    """A direct node whose subscription delivers inside its own ``declare``, before the
+    attribute its handler uses exists (as the reference node's heartbeat could on a busy
+    peer mesh: "'ReferenceNode' object has no attribute 'seen'")."""
+
+    name = "early"
+    direct = True
+
+    def declare(self) -> None:
+        key = self.keys.heartbeat("test")
+        self.bus.subscribe(key, Heartbeat, self.inbox_sink("beat"))
+        self.bus.publisher(key).put(lambda seq: Heartbeat(stamp_ns=7, seq=seq, node="test",
+                                                          wall_ns=0))
+        self.seen: list[int] = []
+
+    def handle(self, topic, msg) -> None:
+        if topic == "beat":
+            self.seen.append(msg.stamp_ns)
+
+
+def test_a_direct_node_queues_what_comes_before_it_is_declared(make_setup):
+    from rpoemu.runtime.clock import monotonic_ns, sleep_s
+    from rpoemu.runtime.local_routes import LocalRoutes
+
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False, inline=True, local=LocalRoutes())
+    try:
+        node = _EarlyNode(make_setup(), bus)
+        assert node.seen == [] and not node.tripped      # not handled in the callback
+        node.start()
+        deadline = monotonic_ns() + 5_000_000_000
+        while node.seen != [7] and monotonic_ns() < deadline:
+            sleep_s(0.01)
+        assert node.seen == [7] and not node.tripped     # handled once declared, no fault
+        node.stop()
+        node.join()
+    finally:
+        bus.close()
+        session.close()

@@ -62,9 +62,34 @@ def test_lockstep_is_deterministic_and_transport_independent(make_setup):
     b = run_embedded(make_setup("b.mcap"), progress=False)
     c = run_embedded(make_setup("c.mcap"), bus="mesh", progress=False)
     assert a.state == b.state == c.state == "done"
+    assert a.exit_code == b.exit_code == c.exit_code == 0
+    for r in (a, b, c):                      # nothing substituted for a command
+        assert summarize(r.mcap)["missed_command_periods"] == 0
     pa, pb, pc = physics_messages(a.mcap), physics_messages(b.mcap), physics_messages(c.mcap)
     assert len(pa) > 6 * 1000
     assert pa == pb == pc
+
+
+class _SlowHostBaseController(BaseControllerNode):
+    """A controller on a loaded host: once, at 0.3 s of session time, its command comes
+    0.6 s of wall time late (three times the old 0.2 s lockstep wait)."""
+
+    def compute(self, ref, state):
+        from rpoemu.runtime.clock import sleep_s
+
+        if self.sim_ns == 300_000_000:
+            sleep_s(0.6)
+        super().compute(ref, state)
+
+
+def test_lockstep_waits_for_a_late_command_and_the_physics_do_not_change(make_setup):
+    """In lockstep nothing is substituted for a late command: it is waited for, so a loaded
+    machine gives the same physics, byte for byte, as an idle one."""
+    a = run_embedded(make_setup("a.mcap"), progress=False)
+    b = _run_with(make_setup("b.mcap"), {"base_controller": _SlowHostBaseController})
+    assert a.state == b.state == "done", b.reason
+    assert summarize(b.mcap)["missed_command_periods"] == 0
+    assert physics_messages(a.mcap) == physics_messages(b.mcap)
 
 
 def test_realtime_clock_reports_deadlines_and_jitter(make_setup):
@@ -139,13 +164,41 @@ def _events(path):
     return got
 
 
-def test_backend_without_commands_holds_zero_torque_and_reports(make_setup):
+def test_lockstep_without_commands_faults_at_the_liveness_deadline_and_brakes(make_setup):
+    """Lockstep: the backend waits for the missing command (no substitute), up to the
+    liveness deadline of wall time; then the session faults naming the missing command, and
+    the backend brakes (0 V on every wheel) for stop_duration_s."""
+    from rpoemu.runtime.clock import monotonic_ns
+
     setup = make_setup(duration=3.0)
+    setup.liveness_s = 1.0
+    t0 = monotonic_ns()
     r = _run_with(setup, {"base_controller": _SilentBaseController})
-    assert r.state == "faulted" and "command_watchdog" in r.reason
+    assert (monotonic_ns() - t0) * 1e-9 > setup.liveness_s          # it did wait
+    assert r.state == "faulted" and r.exit_code == 1
+    assert r.reason.startswith("backend: command_watchdog: lockstep: no WheelCommand for "
+                               "t = 0.300 s within the liveness deadline of 1 s"), r.reason
     assert ("backend", "command_watchdog") in _events(r.mcap)
-    volts = [m.motor_voltages_V for t, s, lt, d, m in read_log(r.mcap)
-             if s == "rpoemu.BaseState" and lt > 0.4e9]
+    s = summarize(r.mcap)
+    assert s["missed_command_periods"] == 0                  # nothing was substituted
+    states = {lt: m for t, sc, lt, d, m in read_log(r.mcap) if sc == "rpoemu.BaseState"}
+    braking = [m.motor_voltages_V for lt, m in states.items() if lt > 300_000_000]
+    assert len(braking) == round(setup.stop_duration_s * 1e9 / setup.period_ns)
+    assert np.allclose(braking, 0.0)
+    assert max(states) == 300_000_000 + round(setup.stop_duration_s * 1e9)
+
+
+def test_realtime_backend_without_commands_holds_zero_torque_and_reports(make_setup):
+    """Realtime: a command not in by its period's end is a deadline miss; after
+    watchdog_periods of them the wheels get zero torque and the session faults."""
+    setup = make_setup(duration=1.5, realtime=True)
+    r = _run_with(setup, {"base_controller": _SilentBaseController})
+    assert r.state == "faulted" and "command_watchdog" in r.reason, r.reason
+    assert ("backend", "command_watchdog") in _events(r.mcap)
+    s = summarize(r.mcap)
+    assert s["missed_command_periods"] >= setup.watchdog_periods
+    volts = [m.motor_voltages_V for t, sc, lt, d, m in read_log(r.mcap)
+             if sc == "rpoemu.BaseState" and lt > 0.4e9]
     assert volts and np.allclose(volts, 0.0)
 
 
@@ -172,8 +225,12 @@ def test_a_nan_command_is_refused_at_its_source_and_the_session_brakes(make_setu
 
 def test_controller_without_state_stops_the_session(make_setup):
     setup = make_setup(duration=3.0)
+    setup.liveness_s, setup.end_timeout_s = 1.0, 2.0
     r = _run_with(setup, {"backend": _StalledBackend})
     assert r.state == "faulted"
+    # the hung backend never confirms its drives' stop: the outcome says so
+    assert r.reason.endswith("the backend did not end within 2 s of the session's end: its "
+                             "drives' stop is not confirmed"), r.reason
     kinds = _events(r.mcap)
     assert ("base_controller", "state_watchdog") in kinds or \
         ("stewart_controller", "state_watchdog") in kinds
@@ -222,8 +279,12 @@ def test_estop_stops_the_backend_within_one_period(make_setup):
         r = sess.run_embedded(setup, progress=False)
     finally:
         sess.node_class = original
-    assert r.state == "faulted" and "operator" in r.reason
+    # an operator's stop is no fault: the session ends "stopped", and not as a success
+    assert r.state == "stopped" and r.reason == "e-stop from test: operator", r.reason
+    assert r.exit_code == 1
     log = list(read_log(r.mcap))
+    statuses = [m.state for _, sc, _, _, m in log if sc == "rpoemu.SessionStatus"]
+    assert statuses == ["armed", "running", "stopping", "stopped"]
     estop_event = next(m for t, s, lt, d, m in log if s == "rpoemu.SessionEvent"
                        and m.kind == "estop")
     k = int(round(estop_event.stamp_ns / setup.period_ns))
@@ -267,7 +328,7 @@ def test_a_backend_that_wakes_late_still_takes_the_commands_already_in(make_setu
     import zenoh
 
     from rpoemu.runtime.bus import Bus, zenoh_config
-    from rpoemu.runtime.clock import monotonic_ns
+    from rpoemu.runtime.clock import Pacer, monotonic_ns
     from rpoemu.runtime.messages import LegCommand, WheelCommand
     from rpoemu.runtime.nodes.backend import BackendNode
 
@@ -275,16 +336,20 @@ def test_a_backend_that_wakes_late_still_takes_the_commands_already_in(make_setu
     bus = Bus(session, owns_session=False, inline=True)
     node = BackendNode(make_setup(), bus)
     try:
-        stamp, past = 5_000_000, monotonic_ns() - 10_000_000
+        period = node.setup.period_ns
+        stamp = 5 * period
+        pacer = Pacer(period)
+        pacer.t0 = monotonic_ns() - 20 * period             # the loop is 14 periods late
         node.inbox.put(("wheel", WheelCommand(stamp_ns=stamp, seq=0, mode="voltage",
                                               values=[1.0] * 6)))
         node.inbox.put(("leg", LegCommand(stamp_ns=stamp, seq=0, mode="current",
                                           values=[0.5] * 6)))
-        w, leg, estop = node._collect(stamp, past, {})
+        w, leg, estop = node._collect(stamp, pacer, {})
         assert (w.values, leg.values, estop) == ([1.0] * 6, [0.5] * 6, None)
-        node.inbox.put(("wheel", WheelCommand(stamp_ns=stamp + 1, seq=1, mode="voltage",
+        stamp += period
+        node.inbox.put(("wheel", WheelCommand(stamp_ns=stamp, seq=1, mode="voltage",
                                               values=[2.0] * 6)))
-        w, leg, _ = node._collect(stamp + 1, past, {})       # the leg command never came
+        w, leg, _ = node._collect(stamp, pacer, {})          # the leg command never came
         assert w.values == [2.0] * 6 and leg is None
     finally:
         node.backend.close()

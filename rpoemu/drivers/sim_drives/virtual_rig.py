@@ -18,8 +18,8 @@ from before the session (``stalefault``: the master resets it at boot and logs i
 
 from __future__ import annotations
 
+import math
 import threading
-from dataclasses import dataclass
 
 import can
 import canopen
@@ -28,34 +28,13 @@ import numpy as np
 from rpoemu.drivers.can_config import CanConfig, eds_path
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec
 from rpoemu.drivers.sim_drives.drive402 import SimDrive402
-from rpoemu.errors import ConfigError
+from rpoemu.drivers.sim_drives.fault_drill import FaultDrill
 from rpoemu.plant_sim.backend import SimBackend
 from rpoemu.runtime.backend import BackendState
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
-FAULT_KINDS = ("emcy", "heartbeat", "sdo", "buserror", "noboot", "stalefault")
 EMCY_OVERCURRENT = 0x2310
 ENABLED, QUICK_STOP = "OPERATION ENABLED", "QUICK STOP ACTIVE"
-
-
-@dataclass(frozen=True)
-class FaultDrill:
-    kind: str
-    target: str          # a drive name, or a bus name for "buserror"
-    at_s: float = 0.0
-
-    @classmethod
-    def parse(cls, text: str) -> FaultDrill:
-        """``KIND:TARGET[@SECONDS]``, e.g. ``emcy:wheel3@0.5``."""
-        head, _, at = text.partition("@")
-        kind, _, target = head.partition(":")
-        if kind not in FAULT_KINDS or not target:
-            raise ConfigError("--can-fault", f"{text!r}: expected KIND:TARGET[@SECONDS] with "
-                              f"KIND one of {', '.join(FAULT_KINDS)}")
-        try:
-            return cls(kind, target, float(at) if at else 0.0)
-        except ValueError:
-            raise ConfigError("--can-fault", f"{text!r}: {at!r} is not a time in s") from None
 
 
 class VirtualRig:
@@ -65,11 +44,8 @@ class VirtualRig:
         self.cfg = cfg
         self.period_s = period_s
         self.drills = list(drills)
-        names = {d.name for d in cfg.drive} | {b.name for b in cfg.bus}
         for f in self.drills:
-            if f.target not in names:
-                raise ConfigError("--can-fault", f"{f.kind}:{f.target}: no drive or bus of "
-                                  "that name")
+            f.check([d.name for d in cfg.drive], [b.name for b in cfg.bus], math.inf)
         absent = {f.target for f in self.drills if f.kind == "noboot"}
         self.networks: dict[str, canopen.Network] = {}
         self.by_bus: dict[str, list[SimDrive402]] = {}

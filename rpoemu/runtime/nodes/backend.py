@@ -1,12 +1,17 @@
 """The backend node: drives the session clock, steps the backend once per period.
 
-Lockstep: publish the state of period k, wait for both commands stamped k (at most
-``lockstep_timeout_s``), step. Realtime: the same, paced by the wall clock; a command that is
-not in by the end of its period is a deadline miss; the loop itself waking more than one
-period late is an overrun. Watchdog: commands missing for ``watchdog_periods`` periods in a
-row -> zero wheel torque and legs held, reported. An e-stop, or the supervisor's liveliness
-token vanishing mid-session -> the backend's safe command within one period,
-``stop_duration_s`` of braking, then end.
+Lockstep: publish the state of period k, wait for both commands stamped k, step. Nothing is
+ever substituted for a late command: it is waited for, up to the liveness deadline
+(``liveness_s`` of wall time), past which the session faults with the cause. Realtime: the
+same, paced by the wall clock; a command that is not in by the end of its period is a
+deadline miss and the previous one is reused; the loop itself waking more than one period
+late is an overrun. Realtime watchdog: commands missing for ``watchdog_periods`` periods in a
+row -> zero wheel torque and legs held, reported. A malformed command, or two for one period
+(a second publisher on a command key), faults the session. An e-stop, or the supervisor's
+liveliness token vanishing mid-session -> the backend's safe command within one period,
+``stop_duration_s`` of braking (paced at the control period in realtime), then the drives'
+stop. Every session ends with that stop, confirmed before the last event ("finished" or
+"stopped"): a stop that is not confirmed is a fault.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import queue
 
 import numpy as np
 
+from rpoemu.errors import BusError, WatchdogError
 from rpoemu.runtime import convert
 from rpoemu.runtime.backend import BackendState, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
@@ -24,6 +30,11 @@ from rpoemu.runtime.nodes.base import ENDED, LOCKSTEP_BEAT_PERIODS, Node
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
 from rpoemu.runtime.signals import WheelCommand as WheelSignal
+
+IDLE_NS = 100_000_000
+"""While a lockstep period waits for its commands, the backend's hardware is kept alive and
+its heartbeat goes on this often (wall clock)."""
+COMMAND_TYPES = {"wheel": "WheelCommand", "leg": "LegCommand"}
 
 
 class BackendNode(Node):
@@ -34,9 +45,10 @@ class BackendNode(Node):
         self.base_pub = self.bus.publisher(self.keys.base_state)
         self.plate_pub = self.bus.publisher(self.keys.platform_state)
         for topic, key, t in (("wheel", self.keys.base_cmd, WheelCommand),
-                              ("leg", self.keys.platform_cmd, LegCommand),
-                              ("estop", self.keys.estop, EStop)):
-            self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
+                              ("leg", self.keys.platform_cmd, LegCommand)):
+            self.bus.subscribe(key, t, self.inbox_sink(topic),
+                               lambda what: self.inbox.put(("_bad_command", what)))
+        self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
         self.backend = backend_class(self.setup.backend).from_setup(self.setup)
         self.stats = {"steps": 0, "missed_command_periods": 0, "deadline_misses": 0,
                       "overruns": 0, "watchdog_trips": 0, "late_ns": []}
@@ -55,21 +67,30 @@ class BackendNode(Node):
 
     def _main(self) -> None:
         try:
-            self.backend.prepare()
-            for text in self.backend.notices:
-                self.event("notice", text)
-            self._ready()
-            self._run()
-            done = self.backend.emergency_stop()      # the end: hardware stopped, confirmed
-            if done:
-                self.event("fault" if "FAILED" in done else "drives_stopped", done)
-        except Exception as err:  # noqa: BLE001 - fault the session, never the process
-            done = self.backend.emergency_stop()      # the motors first, then the report
-            self.fault(err, f" -> {done}" if done else "")
+            try:
+                self.backend.prepare()
+                for text in self.backend.notices:
+                    self.event("notice", text)
+                self._ready()
+                end = self._run()
+            except Exception as err:  # noqa: BLE001 - fault the session, never the process
+                report = self.backend.emergency_stop()    # the motors first, then the report
+                self.fault(err, f" -> {report.text}" if report.text else "")
+                return
+            report = self.backend.emergency_stop()        # every end: the drives stopped
+            if not report.confirmed:
+                self.event("fault", f"the drives' stop is not confirmed: {report.text}")
+            elif report.text:
+                self.event("drives_stopped", report.text)
+            if end is not None:
+                self.event(*end)
+        except BusError as err:           # the bus is gone: its token's loss says it all
+            self.fault(err)
         finally:
             self.backend.close()
 
-    def _wait_running(self) -> bool:
+    def _wait_running(self) -> EStop | bool:
+        """True once running; an e-stop that came first; False if the session ended."""
         while not self.stop_flag.is_set():
             try:
                 topic, msg = self.inbox.get(timeout=0.05)
@@ -78,13 +99,28 @@ class BackendNode(Node):
                 continue
             if topic == "status" and msg.state == "running":
                 return True
-            if topic == "estop" or (topic == "status" and msg.state in ENDED):
+            if topic == "estop":
+                return msg
+            if topic == "status" and msg.state in ENDED:
                 return False                # e.g. the supervisor gave up arming
         return False
 
-    def _run(self) -> None:
-        if not self._wait_running():
-            return
+    def _final_stats(self, **extra) -> str:
+        late = np.array(self.stats.pop("late_ns", None) or [0])
+        self.stats.update({"jitter_p50_us": float(np.percentile(late, 50) / 1e3),
+                           "jitter_p99_us": float(np.percentile(late, 99) / 1e3),
+                           "jitter_max_us": float(late.max() / 1e3), **extra})
+        return json.dumps(self.stats)
+
+    def _run(self) -> tuple[str, str] | None:
+        """The session's loop; returns its last event (kind, text), None if it never ran."""
+        started = self._wait_running()
+        if isinstance(started, EStop):
+            self.event("estop", f"e-stop from {started.source} ({started.reason}) before the "
+                       "session started: nothing moved")
+            return "stopped", self._final_stats(at_step=0, loop_wall_s=0.0, states_published=0)
+        if not started:
+            return None
         setup = self.setup
         q_b, v_b, q_m, qd_m = setup.initial_state()
         loop_t0 = monotonic_ns()
@@ -95,23 +131,24 @@ class BackendNode(Node):
         missed = 0
         pending: dict[tuple[str, int], object] = {}
         for k in range(setup.steps):
-            if self.stop_flag.is_set():            # the session is being torn down
-                break
             stamp = k * setup.period_ns
-            deadline = monotonic_ns() + round(setup.wait_s * 1e9) if pacer is None else \
-                pacer.t0 + (k + 1) * setup.period_ns
-            got_w, got_l, estop = self._collect(stamp, deadline, pending)
+            try:
+                if self.stop_flag.is_set():
+                    raise WatchdogError("teardown", "the session is being torn down")
+                got_w, got_l, estop = self._collect(stamp, pacer, pending)
+            except WatchdogError as err:
+                if err.kind != "teardown":           # a fault: the supervisor hears it
+                    self.event(err.kind, str(err))
+                estop = EStop(stamp_ns=stamp, seq=0, source=self.name, reason=str(err))
             if estop is not None:
-                self._emergency_stop(k, estop)
-                return
+                return self._emergency_stop(k, estop, pacer, loop_t0)
             if got_w is not None and got_l is not None:
                 missed = 0
                 wheel, leg = convert.wheel_command(got_w), convert.leg_command(got_l)
-            else:
+            else:                                   # realtime only: lockstep waits
                 missed += 1
                 self.stats["missed_command_periods"] += 1
-                if pacer is not None:
-                    self.stats["deadline_misses"] += 1
+                self.stats["deadline_misses"] += 1
                 if missed == setup.watchdog_periods:
                     self.stats["watchdog_trips"] += 1
                     self.event("command_watchdog", f"no command for {missed} periods at "
@@ -126,15 +163,17 @@ class BackendNode(Node):
             self.publish(k + 1, self.backend.step(wheel, leg))
             self.stats["steps"] += 1
             self._beat(due=pacer is None and (k + 1) % LOCKSTEP_BEAT_PERIODS == 0)
-        late = np.array(self.stats.pop("late_ns") or [0])
-        self.stats.update({"jitter_p50_us": float(np.percentile(late, 50) / 1e3),
-                           "jitter_p99_us": float(np.percentile(late, 99) / 1e3),
-                           "jitter_max_us": float(late.max() / 1e3),
-                           "loop_wall_s": (monotonic_ns() - loop_t0) * 1e-9})
-        self.event("finished", json.dumps(self.stats))
+        return "finished", self._final_stats(loop_wall_s=(monotonic_ns() - loop_t0) * 1e-9,
+                                             states_published=setup.steps + 1)
 
-    def _collect(self, stamp: int, deadline_ns: int, pending: dict):
-        """Both commands for ``stamp`` (or None) and an e-stop, if one came in."""
+    def _collect(self, stamp: int, pacer: Pacer | None, pending: dict):
+        """Both commands for ``stamp`` (realtime: None for one not in by the period's end)
+        and an e-stop, if one came in.
+        :raises WatchdogError: lockstep, a command not in within the liveness deadline; a
+            malformed command; a second command for one period"""
+        lockstep = pacer is None
+        deadline = monotonic_ns() + round(self.setup.liveness_s * 1e9) if lockstep else \
+            pacer.t0 + (stamp // self.setup.period_ns + 1) * self.setup.period_ns
         while True:
             w, leg = pending.pop(("wheel", stamp), None), pending.pop(("leg", stamp), None)
             if w is not None and leg is not None:
@@ -143,28 +182,54 @@ class BackendNode(Node):
                 pending[("wheel", stamp)] = w
             if leg is not None:
                 pending[("leg", stamp)] = leg
-            timeout = (deadline_ns - monotonic_ns()) * 1e-9
+            now = monotonic_ns()
+            timeout_ns = min(deadline - now, IDLE_NS) if lockstep else deadline - now
             try:                        # past the deadline, still take what is already in
-                topic, msg = self.inbox.get(timeout=timeout) if timeout > 0 else \
-                    self.inbox.get_nowait()
+                topic, msg = self.inbox.get(timeout=timeout_ns * 1e-9) if timeout_ns > 0 \
+                    else self.inbox.get_nowait()
             except queue.Empty:
-                if timeout <= 0 or self.stop_flag.is_set():
-                    return (pending.pop(("wheel", stamp), None),
-                            pending.pop(("leg", stamp), None), None)
+                if self.stop_flag.is_set():
+                    raise WatchdogError("teardown", "the session is being torn down") from None
+                if not lockstep:
+                    if timeout_ns <= 0:
+                        return (pending.pop(("wheel", stamp), None),
+                                pending.pop(("leg", stamp), None), None)
+                    continue
+                if monotonic_ns() >= deadline:
+                    raise self._late(stamp, pending) from None
+                self.backend.idle()                       # a lockstep wait: keep links alive
+                self._beat()
                 continue
             if topic == "estop":
                 return None, None, msg
-            if topic in ("wheel", "leg") and msg.stamp_ns >= stamp:
+            if topic in COMMAND_TYPES and msg.stamp_ns >= stamp:
+                if (topic, msg.stamp_ns) in pending:
+                    raise WatchdogError("command_conflict", f"two {COMMAND_TYPES[topic]}s for "
+                                        f"t = {msg.stamp_ns * 1e-9:.3f} s: a second publisher "
+                                        "on a command key")
                 pending[(topic, msg.stamp_ns)] = msg
+            elif topic == "_bad_command":
+                raise WatchdogError("malformed_command", f"a malformed command: {msg}")
             elif topic == "_malformed":
                 self.event("malformed", msg)
 
-    def _emergency_stop(self, k: int, estop: EStop) -> None:
+    def _late(self, stamp: int, pending: dict) -> WatchdogError:
+        missing = [COMMAND_TYPES[t] for t in COMMAND_TYPES if (t, stamp) not in pending]
+        return WatchdogError("command_watchdog", f"lockstep: no {' and no '.join(missing)} for "
+                             f"t = {stamp * 1e-9:.3f} s within the liveness deadline of "
+                             f"{self.setup.liveness_s:g} s")
+
+    def _emergency_stop(self, k: int, estop: EStop, pacer: Pacer | None, loop_t0: int
+                        ) -> tuple[str, str]:
+        """The safe command for ``stop_duration_s`` of session time, a period at a time (in
+        realtime on the wall clock, as the drives would see it); then the last event."""
         self.event("estop", f"e-stop from {estop.source} ({estop.reason}) at "
                    f"t = {k * self.setup.period_ns * 1e-9:.3f} s: braking")
         wheel, leg = self.backend.safe_command()
         n = max(1, round(self.setup.stop_duration_s * 1e9 / self.setup.period_ns))
         for j in range(n):
+            if pacer is not None:
+                pacer.wait(k + j + 1)
             self.publish(k + j + 1, self.backend.step(wheel, leg))
-        self.event("stopped", json.dumps({"at_step": k, **{
-            key: v for key, v in self.stats.items() if key != "late_ns"}}))
+        return "stopped", self._final_stats(at_step=k, braking_steps=n, states_published=k + n + 1,
+                                            loop_wall_s=(monotonic_ns() - loop_t0) * 1e-9)

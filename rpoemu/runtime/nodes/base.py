@@ -1,14 +1,18 @@
-"""The node skeleton: inbox, heartbeat, liveliness, events, a fault path that never crashes."""
+"""The node skeleton: inbox, heartbeat, liveliness, events, a fault path that never crashes
+(a node's thread that dies of an exception reports it, with its traceback, and the
+supervisor faults the session)."""
 
 from __future__ import annotations
 
 import queue
+import sys
 import threading
+import traceback
 
-from rpoemu.errors import BusError
+from rpoemu.errors import BusError, RpoemuError
 from rpoemu.runtime.bus import Bus
 from rpoemu.runtime.clock import monotonic_ns, wall_ns
-from rpoemu.runtime.messages import Heartbeat, Message, SessionEvent, SessionStatus
+from rpoemu.runtime.messages import EStop, Heartbeat, Message, SessionEvent, SessionStatus
 from rpoemu.runtime.setup import SessionSetup
 
 HEARTBEAT_NS = 100_000_000
@@ -16,10 +20,11 @@ LOCKSTEP_BEAT_PERIODS = 500
 """In lockstep the backend also beats every so many periods: the reference node's window
 follows its beats, and at 10 Hz of wall time alone a loop faster than the window allows
 (2000 periods: 20x) would run out of references."""
-ENDED = ("done", "faulted")
+ENDED = ("done", "faulted", "stopped")
 SUPERVISED = ("armed", "running", "stopping")
 """States in which the supervisor's loss ends the session; before arming, a node waits for
 another supervisor."""
+LOST = "supervisor lost (liveliness token gone)"
 
 
 class Node:
@@ -43,12 +48,20 @@ class Node:
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()   # C: 0.1 vs 1.1 us put + get
         self.stop_flag = threading.Event()
         self.session_state = "idle"
+        self.session_reason = ""
         self._state_lock = threading.Lock()   # status and token callbacks run on two threads
         self._supervisor_gone = False
         self.malformed = 0
         self._thread: threading.Thread | None = None
         self._events = bus.publisher(self.keys.event)
         self._heartbeat = bus.publisher(self.keys.heartbeat(self.name))
+        self.estop_pub = bus.publisher(self.keys.estop)
+        self._declared = False
+        self.tripped = False
+        """Set by the first fault (one report): a direct handler then ignores what comes, and
+        the node's thread ends."""
+        """Until ``declare`` has run, a direct handler queues what comes (a subscription
+        may deliver before the node's own attributes exist)."""
         self._last_beat = 0
         self._lock = threading.Lock()
         self.sim_ns = 0
@@ -57,6 +70,7 @@ class Node:
         if self.name != "supervisor":
             bus.watch_liveliness(self.keys.alive("supervisor"), self._on_supervisor_token)
         self.declare()
+        self._declared = True
         if not self.token_when_ready:
             self._ready()
 
@@ -77,6 +91,11 @@ class Node:
     def inbox_sink(self, topic: str):
         if self.direct:
             def handle_now(msg) -> None:
+                if not self._declared:             # the thread handles it, once declared
+                    self.inbox.put((topic, msg))
+                    return
+                if self.tripped:
+                    return
                 with self._lock:
                     try:
                         self.handle(topic, msg)
@@ -96,6 +115,7 @@ class Node:
             # the status and the token's loss come on two threads, in either order
             lost = self._supervisor_gone and msg.state in SUPERVISED
             self.session_state = "faulted" if lost else msg.state
+            self.session_reason = LOST if lost else msg.reason
         if lost:
             self.supervisor_lost()
         else:
@@ -106,7 +126,7 @@ class Node:
             self._supervisor_gone = not alive
             if alive or self.session_state not in SUPERVISED:
                 return
-            self.session_state = "faulted"
+            self.session_state, self.session_reason = "faulted", LOST
         self.supervisor_lost()
 
     def supervisor_lost(self) -> None:
@@ -117,6 +137,11 @@ class Node:
     def event(self, kind: str, text: str) -> None:
         self._events.put(lambda seq: SessionEvent(stamp_ns=self.sim_ns, seq=seq, node=self.name,
                                                   kind=kind, text=text))
+
+    def send_estop(self, reason: str) -> None:
+        """An e-stop on the bus (every backend brakes on it), from this node."""
+        self.estop_pub.put(lambda seq: EStop(stamp_ns=self.sim_ns, seq=seq, source=self.name,
+                                             reason=reason))
 
     def _beat(self, due: bool = False) -> None:
         """A heartbeat every HEARTBEAT_NS of wall time, or now if ``due``."""
@@ -134,7 +159,7 @@ class Node:
 
     def _main(self) -> None:
         try:
-            while not self.stop_flag.is_set():
+            while not self.stop_flag.is_set() and not self.tripped:
                 try:
                     topic, msg = self.inbox.get(timeout=self.poll_s)
                 except queue.Empty:
@@ -153,17 +178,31 @@ class Node:
 
     def fault(self, err: Exception, detail: str = "") -> None:
         """Report a fault; a node whose bus is gone has no one to tell (its lost liveliness
-        token faults the session), and one being stopped has nothing to add."""
-        if isinstance(err, BusError) and self.stop_flag.is_set():
+        token faults the session), and one being stopped has nothing to add. An exception
+        that is not one of rpoemu's own is a bug: its traceback goes to stderr and into the
+        event (the supervisor's reason keeps the first line)."""
+        if self.tripped or (isinstance(err, BusError) and self.stop_flag.is_set()):
             return
+        self.tripped = True
+        text = f"{type(err).__name__}: {err}{detail}"
+        if not isinstance(err, RpoemuError):
+            trace = "".join(traceback.format_exception(err)).rstrip()
+            sys.stderr.write(f"rpoemu: node {self.name} failed:\n{trace}\n")
+            text += f"\n{trace}"
         try:
-            self.event("fault", f"{type(err).__name__}: {err}{detail}")
+            self.event("fault", text)
         except BusError:
             pass
 
     def stop(self) -> None:
         self.stop_flag.set()
 
-    def join(self, timeout: float = 5.0) -> None:
+    def join(self, timeout: float = 5.0) -> bool:
+        """Wait for the node's thread, ``timeout`` at most; whether it ended."""
         if self._thread is not None:
             self._thread.join(timeout)
+            return not self._thread.is_alive()
+        return True
+
+    def is_alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()

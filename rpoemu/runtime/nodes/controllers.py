@@ -1,8 +1,9 @@
 """Controller nodes: wrap the pure controllers; a command per state, stamped like the state.
 
 Each state is matched by its stamp to its sample of a reference window; a state that comes
-before its window waits for it. Watchdog: a controller that receives no state for
-``watchdog_periods`` periods while running stops the session with an e-stop."""
+before its window waits for it. Watchdog: a controller that receives no state while running
+for ``watchdog_periods`` periods (realtime) or the liveness deadline (lockstep) stops the
+session with an e-stop."""
 
 from __future__ import annotations
 
@@ -18,7 +19,6 @@ from rpoemu.runtime.controllers.stewart_ct import StewartController
 from rpoemu.runtime.messages import (
     BaseReference,
     BaseState,
-    EStop,
     Message,
     PlatformReference,
     PlatformState,
@@ -37,13 +37,11 @@ class _ControllerNode(Node):
     direct = True
 
     def declare(self) -> None:
-        self.estop_pub = self.bus.publisher(self.keys.estop)
         self.windows: deque[tuple[int, int, ReferenceWindow]] = deque()
         """(first stamp, end stamp, arrays) of the windows not yet passed, in stamp order."""
         self.waiting: dict[int, Message] = {}
         """States that came before their window, by stamp."""
         self.last_state_ns = monotonic_ns()
-        self.tripped = False
         self.computed = 0
         self.reset()
 
@@ -95,22 +93,19 @@ class _ControllerNode(Node):
             for old in [s for s in self.waiting if s < cut]:
                 del self.waiting[old]
 
-    def fault(self, err: Exception, detail: str = "") -> None:
-        self.tripped = True         # one report; the supervisor stops the session on it
-        super().fault(err, detail)
-
     def tick(self) -> None:
         if self.session_state != "running" or self.tripped:
             return
-        limit = self.setup.watchdog_periods * self.setup.wait_s * 1e9
+        limit = self.setup.input_timeout_ns
         if not self.computed:                 # hardware may enable its drives first
             limit = max(limit, FIRST_STATE_GRACE_S * 1e9)
         if monotonic_ns() - self.last_state_ns > limit:
             self.tripped = True
-            reason = f"no state for {self.setup.watchdog_periods} periods"
+            reason = (f"no state for {limit * 1e-9:g} s (lockstep)"
+                      if self.setup.lockstep else
+                      f"no state for {self.setup.watchdog_periods} periods")
             self.event("state_watchdog", reason)
-            self.estop_pub.put(lambda seq: EStop(stamp_ns=self.sim_ns, seq=seq,
-                                                 source=self.name, reason=reason))
+            self.send_estop(reason)
 
 
 class BaseControllerNode(_ControllerNode):

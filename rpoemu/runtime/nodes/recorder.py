@@ -71,15 +71,23 @@ class RecorderNode(Node):
 
     def _write(self, key: str, data: bytes, stamp_ns: int, seq: int, raw: bool = False
                ) -> None:
-        """A write error faults the node from ``tick``."""
+        """Any error here (a write error, or a bug) faults the node from ``tick``: it runs
+        inside other nodes' puts and Zenoh's callbacks, which must not swallow it."""
         try:
-            t = self._types[key]
-        except KeyError:
-            t = self._types[key] = None if raw else self.keys.type_of(key)
-        try:
+            try:
+                t = self._types[key]
+            except KeyError:
+                t = self._types[key] = None if raw else self.keys.type_of(key)
             self.writer.write(key, t, data, stamp_ns, stamp_ns, seq)
         except RecordingError as err:
             self.error = self.error or err
+            return
+        except Exception as err:  # noqa: BLE001 - reported by tick, with the cause
+            if self.error is None:
+                self.error = RecordingError(f"recording {key} failed: "
+                                            f"{type(err).__name__}: {err}")
+                self.error.__cause__ = err
+            return
         if t is not Heartbeat:
             self.recorded += 1
 

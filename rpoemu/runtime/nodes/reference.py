@@ -29,10 +29,6 @@ class ReferenceNode(Node):
     def declare(self) -> None:
         self.base_pub = self.bus.publisher(self.keys.base_ref)
         self.plate_pub = self.bus.publisher(self.keys.platform_ref)
-        # flow control from the backend's heartbeat, not from every state
-        self.direct = self.setup.lockstep
-        self.bus.subscribe(self.keys.heartbeat("backend"), Heartbeat, self.inbox_sink("beat"),
-                           self._on_malformed)
         b = self.setup.plan.base
         self.base = (b.pos, b.vel, b.acc)
         self.plate = self.setup.plate_reference()
@@ -42,6 +38,11 @@ class ReferenceNode(Node):
         if not self.setup.lockstep:
             self.poll_s = 0.002
         self.started_ns = None
+        # flow control from the backend's heartbeat, not from every state; subscribed last,
+        # when everything its callback reads exists
+        self.direct = self.setup.lockstep
+        self.bus.subscribe(self.keys.heartbeat("backend"), Heartbeat, self.inbox_sink("beat"),
+                           self._on_malformed)
 
     def handle(self, topic, msg) -> None:
         if topic == "beat":

@@ -1,17 +1,30 @@
-"""Supervisor: the session state machine idle -> armed -> running -> stopping -> done, or
-faulted. Arms when every node's liveliness token is up; faults on a watchdog, an e-stop, a
-node fault or a node whose token disappears (then it sends the e-stop itself)."""
+"""Supervisor: the session state machine idle -> armed -> running -> done, or -> stopping ->
+stopped (an e-stop or an interrupt: the backend brakes, its drives confirm the stop), or
+faulted. Arms when every node's liveliness token is up; faults on a watchdog, a node's
+fault, a node whose token disappears (then it sends the e-stop itself), a backend that makes
+no progress, or a stop the backend does not confirm in time. An end is final."""
 
 from __future__ import annotations
 
 import threading
+from collections import deque
 
-from rpoemu.runtime.clock import monotonic_ns
+from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.messages import EStop, Heartbeat, SessionEvent, SessionStatus
 from rpoemu.runtime.nodes.base import ENDED, Node
-from rpoemu.runtime.setup import NODE_NAMES
+from rpoemu.runtime.setup import NODE_NAMES, STATE_LIVENESS_FACTOR
 
-FAULT_EVENTS = {"command_watchdog", "state_watchdog", "fault", "estop"}
+FAULT_EVENTS = {"command_watchdog", "state_watchdog", "fault", "malformed_command",
+                "command_conflict"}
+ARM_TIMEOUT_S = 20.0
+"""How long the embedded session waits for its nodes' tokens (they are built before, so it
+is seconds at most); node processes get ``multiprocess.START_TIMEOUT_S``."""
+PROGRESS_FACTOR = STATE_LIVENESS_FACTOR + 1
+"""The backend's clock standing still for this many liveness deadlines faults the session
+(the backend's and the controllers' deadlines, shorter, name the cause first)."""
+STOP_CONFIRM_S = 10.0
+"""Past the braking itself, how long the backend may take to report its drives stopped."""
+EVENTS_KEPT = 200
 
 
 class Supervisor(Node):
@@ -19,14 +32,23 @@ class Supervisor(Node):
 
     def declare(self) -> None:
         self.status_pub = self.bus.publisher(self.keys.status)
-        self.estop_pub = self.bus.publisher(self.keys.estop)
         self.alive: set[str] = set()
         self.state = "idle"
         self.reason = ""
         self.finished = threading.Event()
         self.stats: str = ""
         self.sim_progress_ns = 0
+        self.ended_ns: int | None = None
+        """The backend's session time when the session ended (as its heartbeats told)."""
         self.estop_sent = False
+        self.stop_reason = ""
+        """Why the session is stopping on purpose (an e-stop or an interrupt)."""
+        self.events: deque[SessionEvent] = deque(maxlen=EVENTS_KEPT)
+        """The session's events as the supervisor saw them (the summary of a node process)."""
+        self._transition = threading.Lock()      # the main thread arms, this one ends
+        now = monotonic_ns()
+        self.last_tick_ns = self._progress_at_ns = self._stopping_since_ns = now
+        self._progress_seen_ns = -1
         self.bus.subscribe(self.keys.event, SessionEvent, self.inbox_sink("event"),
                            self._on_malformed)
         self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
@@ -45,24 +67,55 @@ class Supervisor(Node):
     def _on_alive(self, key: str, alive: bool) -> None:
         self.inbox.put(("alive", (key.rsplit("/", 1)[-1], alive)))
 
-    def set_state(self, state: str, reason: str = "") -> None:
-        self.state, self.reason = state, reason
-        self.status_pub.put(lambda seq: SessionStatus(stamp_ns=self.sim_progress_ns, seq=seq,
-                                                      state=state, reason=reason))
+    # -- transitions (from this node's thread and, arming, from the main thread)
+    def set_state(self, state: str, reason: str = "", only_from: tuple[str, ...] = ()) -> bool:
+        """Publish a new state; an ended session stays ended, and with ``only_from`` the
+        change happens only from those states. Returns whether it happened."""
+        with self._transition:
+            if self.state in ENDED or (only_from and self.state not in only_from):
+                return False
+            self.state, self.reason = state, reason
+            if state in ENDED:
+                self.ended_ns = self.sim_progress_ns
+            if state == "stopping":
+                self._stopping_since_ns = monotonic_ns()
+            self.status_pub.put(lambda seq: SessionStatus(stamp_ns=self.sim_progress_ns,
+                                                          seq=seq, state=state, reason=reason))
         if state in ENDED:
             self.finished.set()
+        return True
 
     def all_alive(self) -> bool:
         return set(NODE_NAMES) <= self.alive | {self.name}
 
-    def fault(self, reason: str, send_estop: bool = True) -> None:
+    def fault_session(self, reason: str, send_estop: bool = True) -> None:
+        """End the session as faulted; the e-stop first, so every backend brakes."""
         if self.state in ENDED:
             return
         if send_estop and not self.estop_sent:
             self.estop_sent = True
-            self.estop_pub.put(lambda seq: EStop(stamp_ns=self.sim_progress_ns, seq=seq,
-                                                 source=self.name, reason=reason))
+            self.send_estop(reason)
         self.set_state("faulted", reason)
+
+    def fault(self, err: Exception, detail: str = "") -> None:
+        """This node's own thread failed: report it like any node, and fault the session
+        here (no one else would)."""
+        super().fault(err, detail)
+        self.fault_session(f"supervisor: fault: {type(err).__name__}: {err}")
+
+    def request_stop(self, reason: str) -> None:
+        """Stop the session the normal way (e.g. on SIGINT); safe from a signal handler's
+        waiter: the change happens in this node's thread."""
+        self.inbox.put(("stop", reason))
+
+    def _stop(self, reason: str) -> None:
+        if self.state in ("armed", "running"):
+            self.stop_reason = reason
+            self.estop_sent = True
+            self.send_estop(reason)
+            self.set_state("stopping", reason)
+        elif self.state == "idle":
+            self.set_state("stopped", f"{reason} before the session started; nothing moved")
 
     def handle(self, topic, msg) -> None:
         if topic == "alive":
@@ -71,39 +124,75 @@ class Supervisor(Node):
                 self.alive.add(node)
             else:
                 self.alive.discard(node)
-                if self.state in ("armed", "running"):
-                    self.fault(f"node {node} lost (liveliness token gone)")
+                if self.state in ("armed", "running", "stopping"):
+                    self.fault_session(f"node {node} lost (liveliness token gone)")
+        elif topic == "stop":
+            self._stop(msg)
         elif topic == "estop":
             self.estop_sent = True
-            if self.state in ("armed", "running"):
-                self.state = "stopping"
-                self.reason = f"e-stop from {msg.source}: {msg.reason}"
+            if self.state in ("armed", "running") and not self.stop_reason:
+                self.stop_reason = msg.reason if msg.source == self.name else \
+                    f"e-stop from {msg.source}: {msg.reason}"
+                self.set_state("stopping", self.stop_reason)
         elif topic == "event":
-            if msg.kind == "finished" and self.state == "running":
-                self.stats = msg.text
+            self._on_event(msg)
+
+    def _on_event(self, msg: SessionEvent) -> None:
+        self.events.append(msg)
+        if msg.kind in ("finished", "stopped"):
+            self.stats = msg.text
+        if msg.kind == "finished":
+            if self.state == "running":
                 self.set_state("done", "trajectory complete")
-            elif msg.kind == "stopped":
-                self.stats = msg.text
-                self.fault(self.reason or "stopped", send_estop=False)
-            elif msg.kind in FAULT_EVENTS and self.state in ("idle", "armed", "running",
-                                                             "stopping"):
-                if msg.kind != "estop":
-                    self.fault(f"{msg.node}: {msg.kind}: {msg.text}")
+            elif self.state == "stopping":        # the end came before the e-stop did
+                self.set_state("stopped", f"{self.stop_reason} (at the trajectory's end)")
+        elif msg.kind == "stopped":
+            if self.state == "stopping" and self.stop_reason:
+                self.set_state("stopped", self.stop_reason)
+            else:
+                self.fault_session(self.reason or f"{msg.node} stopped", send_estop=False)
+        elif msg.kind in FAULT_EVENTS:
+            first = msg.text.split("\n", 1)[0]
+            self.fault_session(f"{msg.node}: {msg.kind}: {first}")
 
-    def arm_and_run(self, timeout_s: float = 20.0, settle_s: float = 0.3) -> bool:
-        """Wait for every node's token, let declarations settle, then start the session."""
-        from rpoemu.runtime.clock import sleep_s
+    def tick(self) -> None:
+        """Deadlines: the backend's clock must move while running, and a stop must be
+        confirmed (the backend's "stopped") within the braking time and STOP_CONFIRM_S."""
+        now = self.last_tick_ns = monotonic_ns()
+        if self.state == "running":
+            if self.sim_progress_ns != self._progress_seen_ns:
+                self._progress_seen_ns, self._progress_at_ns = self.sim_progress_ns, now
+            limit_s = PROGRESS_FACTOR * self.setup.liveness_s
+            if now - self._progress_at_ns > limit_s * 1e9:
+                self.fault_session(f"no progress for {limit_s:g} s: the backend's clock stands "
+                                   f"at t = {self.sim_progress_ns * 1e-9:.3f} s")
+        elif self.state == "stopping":
+            limit_s = self.setup.stop_duration_s + STOP_CONFIRM_S
+            if now - self._stopping_since_ns > limit_s * 1e9:
+                self.fault_session(f"{self.stop_reason}: the backend did not confirm its stop "
+                                   f"within {limit_s:g} s", send_estop=False)
 
+    def arm_and_run(self, timeout_s: float = ARM_TIMEOUT_S, settle_s: float = 0.3,
+                    interrupted=lambda: "") -> bool:
+        """Wait for every node's token, let declarations settle, then start the session.
+        ``interrupted()`` returns a reason to give up (a signal); False if it did not start."""
         t0 = monotonic_ns()
         while not self.all_alive():
-            if self.state == "faulted":                    # e.g. the backend's bring-up failed
+            if self.state in ENDED:                        # e.g. the backend's bring-up failed
+                return False
+            if reason := interrupted():
+                self.request_stop(reason)
                 return False
             if monotonic_ns() - t0 > timeout_s * 1e9:
                 missing = sorted(set(NODE_NAMES) - self.alive - {self.name})
-                self.fault(f"nodes did not come up: {', '.join(missing)}")
+                self.fault_session(f"nodes did not come up within {timeout_s:g} s: "
+                                   f"{', '.join(missing)}")
                 return False
             sleep_s(0.02)
-        self.set_state("armed")
+        if not self.set_state("armed", only_from=("idle",)):
+            return False
         sleep_s(settle_s)
-        self.set_state("running")
-        return True
+        if reason := interrupted():
+            self.request_stop(reason)        # armed: the backend ends on the e-stop
+            return False
+        return self.set_state("running", only_from=("armed",))

@@ -1,0 +1,109 @@
+"""Argument types of the command line: every number and endpoint is checked where argparse
+parses it, so a bad value exits 2 naming its option before any file, bus or drive is opened.
+
+Each type knows values it must refuse (``bad_examples``): ``tests/test_cli_bad_input.py``
+walks the parser and tries them on every option, so a new option cannot skip validation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+
+
+class Number:
+    """An int or float within bounds, finite; ``Number(float, gt=0)`` for a positive
+    duration. Refusals say the bound (argparse prefixes the option's name)."""
+
+    def __init__(self, kind: type = float, *, gt: float | None = None, ge: float | None = None,
+                 le: float | None = None, unit: str = "") -> None:
+        self.kind, self.gt, self.ge, self.le, self.unit = kind, gt, ge, le, unit
+        self.__name__ = kind.__name__          # argparse names the type in its messages
+
+    def __call__(self, text: str) -> float | int:
+        try:
+            value = self.kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if self.kind is int else 'a number'}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be finite")
+        for ok, words, bound in ((self.gt is None or value > self.gt, "more than", self.gt),
+                                 (self.ge is None or value >= self.ge, "at least", self.ge),
+                                 (self.le is None or value <= self.le, "at most", self.le)):
+            if not ok:
+                raise argparse.ArgumentTypeError(f"{text}: must be {words} {bound:g}"
+                                                 f"{' ' + self.unit if self.unit else ''}")
+        return value
+
+    def bad_examples(self) -> list[str]:
+        """Values this type must refuse: out of each bound, not finite, not a number."""
+        out = ["nan", "inf", "x"] if self.kind is float else ["1.5", "x"]
+        low = self.gt if self.gt is not None else self.ge
+        if low is not None:
+            out.append(str(low if self.gt is not None else low - 1))
+            out.append(str(low - 5))
+        if self.le is not None:
+            out.append(str(self.le + 1))
+        return out
+
+
+POSITIVE_S = Number(float, gt=0, unit="s")
+POSITIVE_HZ = Number(float, gt=0, unit="Hz")
+
+_ENDPOINT = re.compile(r"^(?P<proto>tcp|udp|tls|quic|ws)/(?P<host>\[[0-9a-fA-F:]+\]|[^/:\[\]]+)"
+                       r":(?P<port>\d{1,5})(?P<rest>[?#].*)?$")
+
+
+class Endpoint:
+    """A Zenoh endpoint ``proto/host:port`` (tcp, udp, tls, quic, ws), optionally with Zenoh's
+    ``?metadata`` or ``#config`` tail. Port 0 (the kernel picks one) only where listening."""
+
+    __name__ = "endpoint"
+
+    def __init__(self, listen: bool) -> None:
+        self.listen = listen
+
+    def __call__(self, text: str) -> str:
+        m = _ENDPOINT.match(text)
+        if m is None:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a Zenoh endpoint: expected PROTO/HOST:PORT, e.g. "
+                "tcp/127.0.0.1:7447 (PROTO one of tcp, udp, tls, quic, ws)")
+        port = int(m["port"])
+        if not (0 if self.listen else 1) <= port <= 65535:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: port {port} out of range (1-65535"
+                f"{', or 0 for any free port' if self.listen else ''})")
+        return text
+
+    def bad_examples(self) -> list[str]:
+        return ["notanendpoint", "tcp/127.0.0.1", "tcp/127.0.0.1:70000", "serial/x:1"] + \
+            ([] if self.listen else ["tcp/127.0.0.1:0"])
+
+
+LISTEN_ENDPOINT = Endpoint(listen=True)
+CONNECT_ENDPOINT = Endpoint(listen=False)
+
+
+class Drill:
+    """``KIND:TARGET[@SECONDS]`` for ``--can-fault``; the target is checked against the rig
+    and the time against the plan later, before anything opens."""
+
+    __name__ = "fault drill"
+
+    def __call__(self, text: str):
+        from rpoemu.drivers.sim_drives.fault_drill import FaultDrill
+        from rpoemu.errors import ConfigError
+
+        try:
+            return FaultDrill.parse(text)
+        except ConfigError as err:
+            raise argparse.ArgumentTypeError(err.reason) from None
+
+    def bad_examples(self) -> list[str]:
+        return ["emcy", "bogus:wheel1", "emcy:wheel1@-1", "emcy:wheel1@x", "emcy:wheel1@nan"]
+
+
+DRILL = Drill()

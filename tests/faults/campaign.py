@@ -1,0 +1,209 @@
+"""How the campaign injects each fault into a real session: nodes replaced in an embedded
+session, ``rpoemu run`` and ``rpoemu node`` processes signalled or killed, a rogue publisher
+on the bus, a log disk made full by RLIMIT_FSIZE, the CAN fault drills."""
+
+from __future__ import annotations
+
+import resource
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rpoemu.runtime.launch import start_nodes, stop_all
+from rpoemu.runtime.nodes import NODES
+from rpoemu.runtime.nodes.backend import BackendNode
+from rpoemu.runtime.nodes.controllers import BaseControllerNode
+from rpoemu.runtime.session import run_embedded
+from tests.faults.evidence import Row, detected, lost_states, motors_told, readable
+
+REPO = Path(__file__).resolve().parents[2]
+TRAJ = REPO / "examples" / "flyaround.csv"
+RIG = REPO / "examples" / "rig.toml"
+SESSION = REPO / "examples" / "session.toml"
+SESSION_CAN = REPO / "examples" / "session_can.toml"
+
+
+class SilentBaseController(BaseControllerNode):
+    """Alive, but stops commanding at 0.3 s of session time."""
+
+    def compute(self, ref, state):
+        if self.sim_ns < 300_000_000:
+            super().compute(ref, state)
+
+
+class StalledBackend(BackendNode):
+    """Alive, but stops for 3 s of wall time at 0.3 s of session time (a hung loop)."""
+
+    def publish(self, k, s):
+        if k * self.setup.period_ns == 300_000_000:
+            time.sleep(3.0)
+        super().publish(k, s)
+
+
+def embedded(make_setup, name: str, replace: dict | None = None, during=None, **kw):
+    """An embedded session with nodes replaced and ``during(setup, made)`` run beside it
+    (``made``: role -> (node, bus), filled as the session builds them)."""
+    from rpoemu.runtime import session as sess
+
+    liveness = kw.pop("liveness_s", 1.0)
+    setup = make_setup(f"{name}.mcap", **kw)
+    setup.liveness_s = liveness
+    saved, original, made = dict(NODES), sess.node_class, {}
+
+    def spy(role):
+        cls = original(role)
+
+        def build(setup_, bus):
+            made[role] = (cls(setup_, bus), bus)
+            return made[role][0]
+        return build
+
+    try:
+        for role, cls in (replace or {}).items():
+            NODES[role] = (cls.__module__, cls.__name__)
+        sess.node_class = spy
+        if during is not None:
+            threading.Thread(target=during, args=(setup, made), daemon=True).start()
+        return setup, run_embedded(setup, progress=False)
+    finally:
+        sess.node_class = original
+        NODES.clear()
+        NODES.update(saved)
+
+
+def at_session_time(made: dict, sim_ns: int, timeout_s: float = 60) -> None:
+    deadline = time.monotonic() + timeout_s
+    while ("backend" not in made or made["backend"][0].sim_ns < sim_ns) and \
+            time.monotonic() < deadline:
+        time.sleep(0.002)
+
+
+def rogue_put(payload_of, at_ns: int = 1_000_000_000):
+    """``during`` for ``embedded``: at ``at_ns`` of session time, a raw put of
+    ``payload_of(setup, now_ns)`` (key, bytes) on the session's Zenoh session: a publisher
+    that is none of the session's nodes."""
+    def during(setup, made) -> None:
+        at_session_time(made, at_ns)
+        key, data = payload_of(setup, made["backend"][0].sim_ns)
+        made["supervisor"][1].session.put(key, data)
+    return during
+
+
+def row_of_result(fault: str, injected: str, result, can_prefix: Path | None = None) -> Row:
+    log, how = readable(result.mcap)
+    motors, held = motors_told(log, can_prefix)
+    return Row(fault, injected, detected(log, state=result.state), motors, held,
+               lost_states(log, _published(result.stats)) + f" ({how})", result.state,
+               result.exit_code, result.reason)
+
+
+def _published(stats: str) -> int | None:
+    import json
+
+    return json.loads(stats).get("states_published") if stats else None
+
+
+def cli_run(tmp: Path, name: str, *args, signals=(), limit_file_bytes: int | None = None,
+            timeout_s: float = 180):
+    """``rpoemu run`` as a process; ``signals``: (seconds after the log has its first 300 KB,
+    signal) pairs. Returns (exit code, stdout, stderr, log path)."""
+    out = tmp / f"{name}.mcap"
+    preexec = None
+    if limit_file_bytes is not None:
+        def preexec():   # SIGXFSZ is ignored by Python: a write past the limit fails, EFBIG
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit_file_bytes, limit_file_bytes))
+    p = subprocess.Popen([sys.executable, "-m", "rpoemu.cli", "run", str(TRAJ), "--out",
+                          str(out), "--no-progress", *map(str, args)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
+    try:
+        if signals:
+            _until_size(out, 300_000, p)
+            t0 = time.monotonic()
+            for after_s, sig in signals:
+                time.sleep(max(0.0, t0 + after_s - time.monotonic()))
+                p.send_signal(sig)
+        stdout, stderr = p.communicate(timeout=timeout_s)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    return p.returncode, stdout, stderr, out
+
+
+def _until_size(path: Path, size: int, p, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and (not path.exists() or path.stat().st_size < size):
+        if p.poll() is not None:
+            raise AssertionError(f"{p.args} ended early: {p.communicate()}")
+        time.sleep(0.05)
+
+
+def reason_line(stdout: str) -> tuple[str, str]:
+    """(state, reason) from a summary's first line ``session STATE: REASON``."""
+    for line in stdout.splitlines():
+        if line.startswith("session "):
+            head, _, reason = line[len("session "):].partition(": ")
+            return head, reason
+    return "?", stdout[-300:]
+
+
+def row_of_cli(fault: str, injected: str, code: int, stdout: str, out: Path,
+               can_prefix: Path | None = None, backend_alive: bool = True) -> Row:
+    """A row from a log and what a process printed (its summary: the cause, the events the
+    supervisor heard, the states the backend published)."""
+    log, how = readable(out)
+    motors, held = motors_told(log, can_prefix, backend_alive)
+    if held is None and "event backend: estop: " in stdout and "braking" in stdout:
+        motors = "braked (the backend's events as the supervisor heard them; not in the log)"
+    state, reason = reason_line(stdout)
+    published = _number_after(stdout, "states published")
+    return Row(fault, injected, detected(log, stdout, state), motors, held,
+               lost_states(log, published) + f" ({how})", state, code, reason)
+
+
+def _number_after(text: str, label: str) -> int | None:
+    for line in text.splitlines():
+        if line.strip().startswith(label):
+            return int(line.split()[-1])
+    return None
+
+
+def node_args(duration: float, out: Path, *extra) -> list[str]:
+    return [str(a) for a in (TRAJ, "--duration", duration, "--rig", RIG, "--session",
+                             SESSION, "--plant-rate", 1000, "--out", out, *extra)]
+
+
+SIX = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
+       "backend")
+
+
+def kill_role(tmp: Path, role: str, sig: int = signal.SIGKILL, router: bool = False,
+              duration: float = 60.0):
+    """The role in a process of its own, the other five sharing one, as peers (or clients
+    of a router, which is then the victim when ``role`` is "router"). Once the log has 2 MB
+    (a few seconds into the session), ``sig`` goes to the victim. Returns the processes, the
+    log, and the victim's session time at the signal (from the backend's heartbeats)."""
+    out = tmp / f"kill-{role}.mcap"
+    others = ",".join(n for n in SIX if n != role)
+    groups = (role, others) if role in SIX else (others,)
+    by_group = start_nodes(groups, lambda g: node_args(duration, out), peers=not router)
+    try:
+        victim = by_group["router"] if role == "router" else by_group[role]
+        _until_size(out, 2_000_000, victim.popen)
+        signalled_ns = time.time_ns()
+        victim.signal(sig)
+        ends = {g: p.wait(90) for g, p in by_group.items() if p is not victim}
+    finally:
+        stop_all(by_group)
+    return by_group, ends, out, signalled_ns
+
+
+def session_time_at(log, wall_ns: int) -> float | None:
+    """The backend's session time at a wall-clock instant, from its heartbeats."""
+    beats = sorted((m.wall_ns, m.stamp_ns) for _, s, _, _, m in log
+                   if s == "rpoemu.Heartbeat" and m.node == "backend")
+    before = [b for b in beats if b[0] <= wall_ns]
+    return before[-1][1] * 1e-9 if before else None

@@ -1,0 +1,71 @@
+"""``docs/faults.md``: the fault campaign's table, written from a run; its outcome columns
+read back for the comparison with a fresh run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tests.faults.evidence import Row, mask
+
+COLUMNS = ("fault", "injected", "detected at (s)", "motors told", "braking (s)",
+           "messages lost", "state", "exit", "cause as printed")
+HEAD = """# The fault campaign
+
+Written by `tests/faults/test_campaign.py` from a real run of every fault (real Zenoh
+sessions and processes, MCAP files, CANopen frames on python-can's virtual buses; this
+2-core VM). `make test` fails when a fresh run's outcomes (fault, motors told, state, exit,
+cause with its numbers masked) differ from this table; the timings (injected, detected,
+braking, losses) are this run's. `RPOEMU_WRITE_FAULTS=1 make test` rewrites it.
+
+- **detected at**: session time of the first evidence in the log (a fault, watchdog or
+  e-stop event, or a status leaving "running"); none when the recorder itself was killed.
+- **motors told**: "braked at 0 V": every state after the backend's e-stop event has 0 V on
+  every wheel (the safe command: shorted windings, legs on their brakes), for **braking**
+  seconds of session time; on CAN, then the quick stop (CiA 402 controlword 0x0002 by SDO)
+  each drive got, and how many drives confirmed it (their SDO response, from the candump
+  files).
+- **messages lost**: base states missing between the first and the last in the log (gaps),
+  and those the backend published after the log's end (as its final statistics say); "closed"
+  or "recovered" is how the log was read (a killed recorder leaves a log to recover).
+- **exit**: of `rpoemu run`, or of the supervisor's `rpoemu node` process (for a killed
+  supervisor, of the other nodes' process); 0 only for a completed trajectory.
+
+"""
+FOOT = """
+Not in the table: an unauthorised publisher on a secured bus (the mutual-TLS bus with an ACL is
+its own issue); today any process that reaches the bus can publish, and what such a publisher
+can do is bounded by the rows above (a malformed or second command faults the session).
+"""
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def write_table(rows: list[Row], path: Path) -> str:
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in rows:
+        lines.append("| " + " | ".join(_cell(v) for v in (
+            r.fault, r.injected, r.detected, r.motors, r.braking_s, r.lost, r.state,
+            r.exit_code, r.cause)) + " |")
+    text = HEAD + "\n".join(lines) + "\n" + FOOT
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return text
+
+
+def committed_outcomes(path: Path) -> list[tuple]:
+    """The outcome columns of each row of a written table, masked as ``Row.outcome``."""
+    out = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("| ") or line.startswith("| fault |"):
+            continue
+        cells = [c.strip().replace("\\|", "|") for c in line.strip("|").split(" | ")]
+        values = dict(zip(COLUMNS, cells, strict=True))
+        out.append((values["fault"], values["motors told"], values["state"], values["exit"],
+                    mask(values["cause as printed"])))
+    return out

@@ -1,0 +1,186 @@
+"""Bad input on the command line exits 2 naming its option (or file:line), before anything is
+opened or moves. The table of single values is generated from the parser itself: every option
+with a type brings values its type must refuse, and an option with a bare ``float``/``int``
+type fails the first test, so a new option cannot skip validation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rpoemu.cli import build_parser, main
+from tests.conftest import REPO
+
+TRAJ = str(REPO / "examples" / "flyaround.csv")
+SESSION_CAN = str(REPO / "examples" / "session_can.toml")
+POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check",): [TRAJ],
+               ("run",): [TRAJ], ("node",): ["backend", TRAJ], ("gen",): ["vbar", "--out", "x.oem"],
+               ("router",): [], ("schema",): [], ("can-budget",): [],
+               ("validate", "base"): [], ("validate", "stewart"): []}
+"""What each command needs besides the option under test (nothing here opens anything)."""
+
+
+def _commands(parser: argparse.ArgumentParser, path=()):
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield path, parser
+    for action in subs:
+        for name, sub in action.choices.items():
+            yield from _commands(sub, (*path, name))
+
+
+def _typed_options():
+    for path, parser in _commands(build_parser()):
+        for action in parser._actions:
+            if action.option_strings and action.type is not None:
+                yield path, action
+
+
+def test_every_command_has_positionals_in_the_table():
+    assert {path for path, _ in _commands(build_parser())} == set(POSITIONALS)
+
+
+def test_every_typed_option_uses_a_checking_type():
+    """A bare float/int would take nan, inf, 0 or -5 where a positive number is meant."""
+    plain = [(path, a.option_strings[0]) for path, a in _typed_options()
+             if not hasattr(a.type, "bad_examples")]
+    assert not plain, f"options with an unchecked type: {plain}"
+    assert len(list(_typed_options())) >= 20
+
+
+BAD_VALUES = [(path, action.option_strings[0], value) for path, action in _typed_options()
+              for value in action.type.bad_examples()]
+
+
+@pytest.mark.parametrize(("path", "option", "value"), BAD_VALUES,
+                         ids=[f"{' '.join(p)} {o} {v}" for p, o, v in BAD_VALUES])
+def test_the_parser_refuses_a_bad_value_naming_its_option(path, option, value, capsys):
+    with pytest.raises(SystemExit) as exited:
+        main([*path, *POSITIONALS[path], option, value])
+    assert exited.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {option}" in err and "Traceback" not in err, err
+
+
+def _gen(profile, *extra):
+    return ["gen", profile, "--out", "{tmp}/g.oem", *extra]
+
+
+def _run(*extra):
+    return ["run", TRAJ, "--out", "{tmp}/r.mcap", "--no-progress", *extra]
+
+
+CROSS = [
+    # numbers that do not fit the session or the plan
+    (_run("--plant-rate", "500"), "--plant-rate: 500 Hz is not an integer multiple of the "
+                                  "control rate 1000 Hz"),
+    (_run("--plant-rate", "1500"), "--plant-rate: 1500 Hz is not an integer multiple"),
+    (_run("--duration", "5000"), "--duration: 5000 s is longer than the plan"),
+    # options of a backend not chosen
+    (_run("--can-fault", "emcy:wheel1"), "--can-fault: applies to --backend can only"),
+    (_run("--can-interface", "virtual"), "--can-interface: applies to --backend can only"),
+    (_run("--arm"), "--arm: applies to --backend can only"),
+    (_run("--metrology", "plant"), "--metrology: applies to --backend can only"),
+    # CAN options that do not fit the rig, the plan or the interface
+    (_run("--backend", "can", "--session", SESSION_CAN, "--can-fault", "emcy:wheel9"),
+     "--can-fault: emcy:wheel9: the rig has no drive 'wheel9'"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--can-fault", "buserror:wheel1"),
+     "--can-fault: buserror:wheel1: the rig has no bus 'wheel1'"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--duration", "1",
+          "--can-fault", "emcy:wheel1@500"), "--can-fault: emcy:wheel1@500: the session ends"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--arm"),
+     "--arm: virtual CAN buses need no arming"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--can-interface", "pcan"),
+     "--realtime: lockstep on real CAN interfaces"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--can-interface", "pcan", "--realtime",
+          "--can-fault", "emcy:wheel1"), "--can-fault: fault drills run on the virtual bus"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--can-interface", "pcan", "--realtime",
+          "--plant-rate", "1000"), "--plant-rate: there is no simulated plant"),
+    (_run("--backend", "can", "--session", SESSION_CAN, "--can-interface", "pcan", "--realtime",
+          "--metrology", "plant"), "--metrology: 'plant' needs the simulated plant"),
+    # node processes
+    (["node", "supervisor", TRAJ, "--backend", "can", "--session", SESSION_CAN,
+      "--can-fault", "emcy:wheel1"], "--can-fault: applies to the process of the backend node"),
+    (["node", "backend", TRAJ, "--zenoh-config", str(REPO / "deploy/zenoh/client.json5"),
+      "--connect", "tcp/127.0.0.1:7447"], "--connect: --zenoh-config gives the endpoints"),
+    (["router", "--zenoh-config", str(REPO / "deploy/zenoh/router.json5"),
+      "--listen", "tcp/127.0.0.1:7447"], "--listen: --zenoh-config gives the endpoints"),
+    # the generator: other profiles' options, endless files
+    (_gen("flyaround", "--start-m", "5"), "--start-m: does not apply to the flyaround profile"),
+    (_gen("vbar", "--radius-m", "5"), "--radius-m: does not apply to the vbar profile"),
+    (_gen("vbar", "--step-s", "1e-6"), "--step-s: 1e-06 s over"),
+    (_gen("drift", "--step-s", "1e-5", "--duration-s", "600"), "--step-s: 1e-05 s over 600 s"),
+    (_gen("vbar", "--schedule", "10:0"), "--schedule: 10:0: ranges must be >= 0 and speeds > 0"),
+    (_gen("vbar", "--holds", "3:-5"), "--holds: 3:-5: ranges must be >= 0 and hold times >= 0"),
+    (_gen("drift", "--state", "0,0,0,0,nan,0"), "--state: expected six finite numbers"),
+]
+
+
+@pytest.mark.parametrize(("argv", "said"), CROSS, ids=[" ".join(a[:4]) + " " + a[-1]
+                                                        for a, _ in CROSS])
+def test_an_option_that_does_not_fit_is_bad_input_and_nothing_opens(argv, said, tmp_path,
+                                                                      capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"rpoemu: error: {said}" in err, err
+    assert list(tmp_path.iterdir()) == []              # no log, no raw frames, no file
+
+
+def test_a_duplicated_node_id_names_the_line_of_the_duplicate(tmp_path, capsys):
+    text = (REPO / "examples" / "rig.toml").read_text()
+    first = text.index('node_id = 4\nkind = "smartmotor"')
+    text = text[:first] + text[first:].replace("node_id = 4", "node_id = 2", 1)
+    rig = tmp_path / "dup.toml"
+    rig.write_text(text)
+    line = text[:first].count("\n") + 1                 # the fourth wheel's node_id
+    assert main(["rig", "check", str(rig)]) == 2
+    err = capsys.readouterr().err
+    assert f"{rig}:{line}: `can.drive[3].node_id` node id 2 used twice on base" in err, err
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", TRAJ, "--json", "--duration", "0"],                       # argparse's own error
+    ["run", TRAJ, "--json", "--plant-rate", "500"],                   # a check of ours
+    ["check", TRAJ, "--json", "--rig", "/nonexistent/rig.toml"],       # a file
+    ["validate", "base", "--json", "--duration", "0.5"],
+], ids=["parser", "plant-rate", "file", "validate"])
+def test_json_is_one_object_on_stdout_even_for_an_error(argv, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exited:
+        code = exited.code
+    out = capsys.readouterr().out
+    assert code == 2
+    assert json.loads(out) == {"error": json.loads(out)["error"], "exit": 2}
+    assert json.loads(out)["error"]
+
+
+def test_an_infeasible_run_with_json_prints_one_object(tmp_path, capsys):
+    """A lab scale that puts the plate below the floor (as in the preflight tests)."""
+    text = (REPO / "examples" / "session.toml").read_text().replace("distance_scale = 0.2",
+                                                                   "distance_scale = 0.5")
+    session = tmp_path / "big.toml"
+    session.write_text(text)
+    code = main(["run", str(REPO / "examples" / "vbar_final_approach.oem"), "--session",
+                 str(session), "--json", "--out", str(tmp_path / "f.mcap")])
+    out = capsys.readouterr().out
+    assert code == 1
+    got = json.loads(out)
+    assert got["state"] == "infeasible" and got["exit"] == 1 and not got["preflight"]["feasible"]
+    assert got["preflight"]["first_violation"]["constraint"] == "floor_m"
+    assert not (tmp_path / "f.mcap").exists()
+
+
+def test_a_reader_that_goes_away_ends_the_output_quietly():
+    """``rpoemu check ... | head``: the pipe closes before the output is written."""
+    p = subprocess.Popen([sys.executable, "-m", "rpoemu.cli", "check", TRAJ],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()                                   # the reader is gone at once
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141
+    assert err == "", err
