@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import zenoh
+from timing import calibration_line
 
 from rpoemu.runtime.analysis import summarize
 from rpoemu.runtime.bus import listening_on, zenoh_config
@@ -136,6 +137,7 @@ def main() -> None:
     ap.add_argument("--realtime-s", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=1, help="runs per lockstep row")
     a = ap.parse_args()
+    print(calibration_line(), flush=True)
 
     def show(what: str, run) -> None:
         rtfs = [run() for _ in range(a.repeat)]

@@ -19,11 +19,16 @@ from rpoemu.cli_args import (
     POSITIVE_S,
     Number,
 )
-from rpoemu.errors import InputError, NotArmedError, RpoemuError
+from rpoemu.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_CHECK_FAILED,
+    EXIT_OK,
+    InputError,
+    Interrupted,
+    NotArmedError,
+    RpoemuError,
+)
 from rpoemu.rig import default_rig_path, load_rig
-
-EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-ROUTER_DEFAULT = "tcp/127.0.0.1:7447"
 
 
 def _cmd_validate_base(args: argparse.Namespace) -> int:
@@ -129,7 +134,9 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
     if args.zenoh_config and args.listen:
         raise InputError("--listen", "--zenoh-config gives the endpoints; give one of them")
-    return run_router(args.listen or ROUTER_DEFAULT, args.zenoh_config)
+    from rpoemu.runtime.setup import DEFAULT_ROUTER
+
+    return run_router(args.listen or DEFAULT_ROUTER, args.zenoh_config)
 
 
 def _node_names(text: str) -> tuple[str, ...]:
@@ -286,8 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rtr = sub.add_parser("router", help="run a Zenoh router (loopback, scouting off) until "
                          "interrupted")
-    rtr.add_argument("--listen", type=LISTEN_ENDPOINT, help=f"endpoint (default "
-                     f"{ROUTER_DEFAULT}; port 0: any free port, printed)")
+    rtr.add_argument("--listen", type=LISTEN_ENDPOINT, help="endpoint (default "
+                     "tcp/127.0.0.1:7447; port 0: any free port, printed)")
     rtr.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh router "
                      "configuration (deploy/zenoh/router.json5); replaces --listen")
     rtr.set_defaults(func=_cmd_router)
@@ -356,18 +363,28 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (InputError, NotArmedError) as err:
         return _fail(err, EXIT_BAD_INPUT)
+    except Interrupted as err:
+        return _fail(err, err.exit_code)
     except RpoemuError as err:
+        return _fail(err, EXIT_CHECK_FAILED)
+    except OSError as err:                # a file or directory it could not use
+        if isinstance(err, BrokenPipeError):
+            return _quiet_broken_pipe()
         return _fail(err, EXIT_CHECK_FAILED)
     except KeyboardInterrupt:             # before or after a session: nothing was moving
         print("rpoemu: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:               # the reader went away (| head): say nothing more
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 141
 
 
-def _fail(err: RpoemuError, code: int) -> int:
+def _quiet_broken_pipe() -> int:
+    """The reader went away (``| head``): say nothing more (Python's own flush at exit would
+    otherwise complain about stdout)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
+
+
+def _fail(err: Exception, code: int) -> int:
     print(f"rpoemu: error: {err}", file=sys.stderr)
     if "--json" in _ARGV:
         print(json.dumps({"error": str(err), "exit": code}))

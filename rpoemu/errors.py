@@ -15,6 +15,7 @@
      +-- BusError             the Zenoh bus could not be brought up (links to endpoints)
      +-- DeliveryError        a reader in this process failed on a message (faults the session)
      +-- RecordingError       the MCAP log could not be written (disk full, file gone)
+     +-- Interrupted          a signal came before any session started (exit 128 + N)
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
           +-- NotArmedError   hardware was asked to move without --arm and the rig name
           +-- WatchdogError   an input missing past its deadline, malformed or duplicated
@@ -25,6 +26,10 @@ the original so the cause stays visible.
 """
 
 from __future__ import annotations
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+"""Exit codes: 0 ok, 1 a check failed or the session did not complete, 2 bad input (and 128 + N
+after signal N, 141 for a closed stdout: see rpoemu.cli.main)."""
 
 
 class RpoemuError(Exception):
@@ -99,6 +104,17 @@ class DeliveryError(RpoemuError):
 
 class RecordingError(RpoemuError):
     """The session's MCAP log could not be written."""
+
+
+class Interrupted(RpoemuError):  # noqa: N818 (an event, not an error)
+    """SIGINT or SIGTERM before the session started (e.g. while linking): nothing moved.
+
+    :param signum: the signal's number (the exit code is 128 + it)
+    """
+
+    def __init__(self, signum: int, text: str) -> None:
+        self.exit_code = 128 + signum
+        super().__init__(text)
 
 
 class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)

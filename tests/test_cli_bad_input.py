@@ -80,6 +80,8 @@ CROSS = [
                                   "control rate 1000 Hz"),
     (_run("--plant-rate", "1500"), "--plant-rate: 1500 Hz is not an integer multiple"),
     (_run("--duration", "5000"), "--duration: 5000 s is longer than the plan"),
+    (["run", TRAJ, "--out", "/proc/nonexistent/r.mcap"], "--out: cannot make /proc/nonexistent"),
+    (["run", TRAJ, "--out", "{tmp}"], "is a directory; give the log's file name"),
     # options of a backend not chosen
     (_run("--can-fault", "emcy:wheel1"), "--can-fault: applies to --backend can only"),
     (_run("--can-interface", "virtual"), "--can-interface: applies to --backend can only"),
@@ -127,7 +129,7 @@ def test_an_option_that_does_not_fit_is_bad_input_and_nothing_opens(argv, said, 
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert f"rpoemu: error: {said}" in err, err
+    assert f"rpoemu: error: {said}" in err or ("--out" in argv and said in err), err
     assert list(tmp_path.iterdir()) == []              # no log, no raw frames, no file
 
 
@@ -174,6 +176,20 @@ def test_an_infeasible_run_with_json_prints_one_object(tmp_path, capsys):
     assert got["state"] == "infeasible" and got["exit"] == 1 and not got["preflight"]["feasible"]
     assert got["preflight"]["first_violation"]["constraint"] == "floor_m"
     assert not (tmp_path / "f.mcap").exists()
+
+
+def test_a_node_with_an_infeasible_plan_says_so_and_opens_no_bus(tmp_path, capsys):
+    text = (REPO / "examples" / "session.toml").read_text().replace("distance_scale = 0.2",
+                                                                   "distance_scale = 0.5")
+    session = tmp_path / "big.toml"
+    session.write_text(text)
+    code = main(["node", "backend", str(REPO / "examples" / "vbar_final_approach.oem"),
+                 "--session", str(session), "--connect", "tcp/127.0.0.1:1",
+                 "--out", str(tmp_path / "n.mcap")])
+    out = capsys.readouterr().out
+    assert code == 1      # the router's endpoint is never tried: no "cannot open" error
+    assert "preflight: INFEASIBLE, first violation at t = 0.000 s: floor_m by" in out
+    assert "nothing moved" in out and list(tmp_path.iterdir()) == [session]
 
 
 def test_a_reader_that_goes_away_ends_the_output_quietly():

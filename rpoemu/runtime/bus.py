@@ -91,7 +91,7 @@ def outgoing_links(session: zenoh.Session, listen: list[str]) -> int:
 
 
 def wait_for_links(session: zenoh.Session, connect: list[str], listen: list[str],
-                   timeout_s: float = 30.0) -> None:
+                   timeout_s: float = 30.0, abort: Callable[[], str] = lambda: "") -> None:
     """Block until the session has opened a link to every endpoint it connects to.
 
     Peers with gossip off do not route for each other: a message reaches a peer only over a
@@ -102,6 +102,8 @@ def wait_for_links(session: zenoh.Session, connect: list[str], listen: list[str]
     Links that later nodes opened to this one do not count."""
     deadline = monotonic_ns() + round(timeout_s * 1e9)
     while (n := outgoing_links(session, listen)) < len(connect):
+        if reason := abort():
+            raise BusError(f"{reason} while linking to {connect}: nothing was started")
         if monotonic_ns() > deadline:
             raise BusError(f"no link to every endpoint of {connect} after {timeout_s:g} s "
                            f"({n} of {len(connect)} linked)")
@@ -244,8 +246,9 @@ class Bus:
 
     @classmethod
     def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0,
-             local: LocalRoutes | None = None) -> Bus:
-        """Open a session and wait for its links (``wait_for_links``)."""
+             local: LocalRoutes | None = None, abort: Callable[[], str] = lambda: "") -> Bus:
+        """Open a session and wait for its links (``wait_for_links``; ``abort()`` giving a
+        reason, e.g. a signal, ends the wait with a BusError)."""
         connect, listen = endpoints_of(config, "connect"), endpoints_of(config, "listen")
         try:
             session = zenoh.open(config)
@@ -256,7 +259,7 @@ class Bus:
             if any(port_of(e) == "0" for e in listen):
                 listen = listening_on(session) or listen
             bus.listening = listen
-            wait_for_links(session, connect, listen, link_timeout_s)
+            wait_for_links(session, connect, listen, link_timeout_s, abort)
         except BusError:
             bus.close()
             raise

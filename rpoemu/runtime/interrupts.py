@@ -11,19 +11,16 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class Interrupts:
     """``with Interrupts() as stop:`` installs the handlers in the main thread and restores
-    the previous ones on leaving."""
+    the previous ones on leaving; ``reason`` is "" until a signal came."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
-        self.count = 0
-        self.event = threading.Event()
         self._saved: dict[int, object] = {}
 
     def __enter__(self) -> Interrupts:
@@ -36,15 +33,13 @@ class Interrupts:
             signal.signal(sig, handler)
 
     def _on_signal(self, signum: int, frame) -> None:
-        self.count += 1
+        name = signal.Signals(signum).name
         if self.signum is None:
             self.signum = signum
-            self.event.set()
-            os.write(2, f"\nrpoemu: {signal.Signals(signum).name}: stopping the session "
-                        "(braking, then quick stop)\n".encode())
-        else:                                # os.write: safe inside a signal handler
-            os.write(2, f"\nrpoemu: {signal.Signals(signum).name} again: the stop is under "
-                        "way (braking, then quick stop); it ends by itself\n".encode())
+            _say(f"\nrpoemu: {name}: stopping the session (braking, then quick stop)\n")
+        else:
+            _say(f"\nrpoemu: {name} again: the stop is under way (braking, then quick stop); "
+                 "it ends by itself\n")
 
     @property
     def reason(self) -> str:
@@ -53,3 +48,12 @@ class Interrupts:
     @property
     def exit_code(self) -> int | None:
         return 128 + self.signum if self.signum else None
+
+
+def _say(text: str) -> None:
+    """os.write: safe in a signal handler; a stderr that went away (``2>&1 | tee`` and its
+    reader killed by the same Ctrl-C) must not turn the stop into an exception."""
+    try:
+        os.write(2, text.encode())
+    except OSError:
+        pass

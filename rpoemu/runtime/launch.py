@@ -65,8 +65,11 @@ class Proc:
         """Its exit code, once ended and its output read (``lines``).
         :raises subprocess.TimeoutExpired: if it does not end in time"""
         code = self.popen.wait(timeout=timeout_s)
-        while (line := self._queue.get(timeout=5.0)) is not None:
-            self.lines.append(line)
+        try:                              # the reader thread ends with the pipe's end
+            while (line := self._queue.get(timeout=5.0)) is not None:
+                self.lines.append(line)
+        except queue.Empty:               # a grandchild holds the pipe: what came is enough
+            return code
         self._queue.put(None)             # a later call ends at once
         return code
 
@@ -80,8 +83,12 @@ class Proc:
 
 
 def _listening(proc: Proc, marker: str) -> list[str]:
+    """Where a process says it listens. :raises BusError: if it says nowhere"""
     line = proc.wait_line(marker)
-    return json.loads(line.split(marker, 1)[1])
+    where = json.loads(line.split(marker, 1)[1])
+    if not where or any(e.endswith(":0") for e in where):
+        raise BusError(f"{proc.popen.args[3:5]} could not tell where it listens: {line!r}")
+    return where
 
 
 def start_router(extra: Sequence[str] = (), **popen) -> tuple[Proc, str]:

@@ -83,7 +83,10 @@ class LogWriter:
             try:
                 self._w.finish()
             finally:
-                self._f.close()
+                try:
+                    self._f.close()              # flushes what is buffered: may fail too
+                except OSError as err:
+                    raise RecordingError(f"closing {self.path}: {err}") from err
 
 
 def read_log(path: str | Path, log_time_order: bool = True

@@ -23,6 +23,7 @@ from typing import BinaryIO
 import zstandard
 
 from rpoemu.errors import RecordingError
+from rpoemu.runtime.clock import monotonic_ns
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, \
@@ -36,6 +37,10 @@ _MESSAGE = struct.Struct("<BQHIQQ")                 # + channel, sequence, log_t
 _MESSAGE_FIXED = _MESSAGE.size - _RECORD.size
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 MAX_QUEUED_CHUNKS = 64
+STALL_S = 2.0
+"""A disk that takes a whole queue of chunks (16 MB) and this long more is stalled: the
+writer's callers get a RecordingError instead of blocking for ever (in an embedded session
+they are every publisher, the backend's loop included)."""
 """Chunks waiting for the writer thread before ``add_message`` blocks (a stalled disk then
 slows the session instead of filling memory)."""
 ZSTD_LEVEL = 1
@@ -153,16 +158,23 @@ class McapWriter:
         self._put(("flush", done))
         return done
 
-    def wait(self, done: threading.Event) -> None:
+    def wait(self, done: threading.Event, timeout_s: float = 10 * STALL_S) -> None:
+        """:raises RecordingError: on a write error, or when the disk stalls past
+        ``timeout_s``"""
+        deadline = monotonic_ns() + round(timeout_s * 1e9)
         while not done.wait(0.1):
             self._check()
+            if monotonic_ns() > deadline:
+                self._stalled(f"a flush not done within {timeout_s:g} s")
         self._check()
 
     def finish(self) -> None:
         """Write what is left, the data-end record, the summary and the footer."""
         self._close_chunk()
         self._put(("stop",))
-        self._thread.join()
+        self._thread.join(10 * STALL_S)
+        if self._thread.is_alive():
+            self._stalled(f"its writer still busy {10 * STALL_S:g} s after the end")
         self._check()
         self._write(_record(OP_DATA_END, _U32.pack(self._crc)))
         summary_start = self._pos
@@ -198,7 +210,14 @@ class McapWriter:
 
     def _put(self, job: tuple) -> None:
         self._check()
-        self._jobs.put(job)
+        try:
+            self._jobs.put(job, timeout=STALL_S)
+        except queue.Full:
+            self._stalled(f"{MAX_QUEUED_CHUNKS} chunks waiting for {STALL_S:g} s more")
+
+    def _stalled(self, what: str) -> None:
+        self._error = self._error or TimeoutError(f"the disk stalled: {what}")
+        self._check()
 
     def _check(self) -> None:
         if self._error is not None:

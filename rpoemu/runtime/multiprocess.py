@@ -14,11 +14,12 @@ from __future__ import annotations
 import gc
 import json
 import signal
+import sys
 import threading
 
 import zenoh
 
-from rpoemu.errors import InputError
+from rpoemu.errors import BusError, InputError, Interrupted
 from rpoemu.runtime.bus import (
     Bus,
     endpoints_of,
@@ -29,16 +30,21 @@ from rpoemu.runtime.bus import (
     zenoh_config,
 )
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
-from rpoemu.runtime.ending import outcome, wait_for_backend, wait_for_end
+from rpoemu.runtime.ending import (
+    estop_here,
+    outcome,
+    taken_down,
+    wait_for_backend,
+    wait_for_end,
+)
 from rpoemu.runtime.interrupts import Interrupts
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.run import print_summary
 from rpoemu.runtime.run_checks import CAN_ONLY
-from rpoemu.runtime.setup import NODE_NAMES
+from rpoemu.runtime.setup import DEFAULT_ROUTER, NODE_NAMES
 
-ROUTER = "tcp/127.0.0.1:7447"
 RECORDER_QUIET_S = 0.5
 AFTER_STOP_S = 15.0
 """A process that was interrupted waits this long (plus the braking) for the session to
@@ -60,7 +66,8 @@ def run_router(listen: str, zenoh_file: str | None = None) -> int:
         raise BusError(f"the router cannot listen on {endpoints_of(cfg, 'listen')}: {err}") \
             from err
     try:
-        print(f"rpoemu router listening on {json.dumps(listening_on(session))}", flush=True)  # noqa: T201
+        where = listening_on(session) or endpoints_of(cfg, "listen")
+        print(f"rpoemu router listening on {json.dumps(where)}", flush=True)  # noqa: T201
         stop.wait()
     finally:
         session.close()
@@ -94,7 +101,7 @@ def run_node(args) -> int:
         for attr, option in CAN_ONLY:
             if getattr(args, attr, None):
                 raise InputError(option, "applies to the process of the backend node only")
-    connect = args.connect or ([] if args.listen else [ROUTER])
+    connect = args.connect or ([] if args.listen else [DEFAULT_ROUTER])
     cfg = node_config(args.zenoh_config, args.listen or [], connect)
     setup, report = build_setup(args)
     if not preflight_verdict(setup, report, print):
@@ -103,70 +110,79 @@ def run_node(args) -> int:
         setup.backend_options["armed"] = confirm_arming(args, setup.rig)
     with Interrupts() as interrupts:
         routes = LocalRoutes()           # the group's messages to each other skip Zenoh
-        root = Bus.open(cfg, local=routes)   # linked to all its endpoints before any token
+        if connect:
+            print(f"rpoemu node: linking to {', '.join(connect)}", file=sys.stderr,  # noqa: T201
+                  flush=True)
+        try:
+            root = Bus.open(cfg, local=routes, abort=lambda: interrupts.reason)
+        except BusError as err:
+            if interrupts.signum is not None:
+                raise Interrupted(interrupts.signum, str(err)) from err
+            raise
         if args.listen and any(port_of(e) == "0" for e in args.listen):
             print(f"rpoemu node listening on {json.dumps(root.listening)}", flush=True)  # noqa: T201
         buses = [root, *(Bus(root.session, owns_session=False, local=routes)
                          for _ in names[1:])]
-        nodes = {}
-        try:
+        nodes: dict = {}
+        problems: list[str] = []
+        with taken_down(nodes, buses, problems):
             for name, bus in zip(names, buses, strict=True):
                 nodes[name] = node_class(name)(setup, bus)
             gc.collect()     # then keep what exists out of every collection during the session:
             gc.freeze()      # a full collection over it stalls the node for 17+ ms
             for name in names:
                 nodes[name].start()
-            return _until_the_end(nodes, interrupts, args.start_timeout)
-        finally:
-            gc.unfreeze()
-            for node in nodes.values():
-                node.stop()
-            for node in nodes.values():
-                node.join()
-            if "recorder" in nodes:
-                nodes["recorder"].finish()
-            for bus in reversed(buses):
-                bus.close()
+            state, reason = _until_the_end(nodes, interrupts, args.start_timeout, problems)
+        end = outcome(state, reason, tuple(problems), interrupts)
+        _report(nodes, end)
+        return end.exit_code
 
 
-def _until_the_end(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> int:
+def _until_the_end(nodes: dict, interrupts: Interrupts, start_timeout_s: float,
+                   problems: list[str]) -> tuple[str, str]:
     """Wait for the session's end: the supervisor arms, runs and reports it; the other nodes
     follow its status. Then the backend finishes braking and stops its drives, and the
-    recorder takes the last messages until the bus is quiet. The supervisor's process
-    prints the summary it can make without the log."""
+    recorder takes the last messages until the bus is quiet. The session's end as this
+    process saw it; what went wrong on the way out goes to ``problems``."""
     sup, rec, backend = nodes.get("supervisor"), nodes.get("recorder"), nodes.get("backend")
     interrupted = lambda: interrupts.reason        # noqa: E731
     if sup is not None:
         sup.arm_and_run(timeout_s=start_timeout_s, interrupted=interrupted)
-        wait_for_end(sup, interrupted)
+        if gave_up := wait_for_end(sup, interrupted):
+            problems.append(gave_up)
+            estop_here(nodes, gave_up)
         state, reason = sup.state, sup.reason
     else:
         state, reason = _follow(nodes, interrupts, start_timeout_s)
-    if backend is not None and backend.session_state == "idle":
-        backend.stop()                 # no session came: its wait for one ends now
-    problem = wait_for_backend(backend)
+    problems.append(wait_for_backend(backend))
     if rec is not None:
         rec.wait_until_quiet(RECORDER_QUIET_S)
     elif sup is not None:
         sleep_s(1.0)                   # the others see the final status before it goes
-    end = outcome(state, reason, problem, interrupts.exit_code)
-    if sup is not None:
-        stats = json.loads(sup.stats) if sup.stats else {}
-        print_summary({**stats, "state": end.state, "reason": end.reason, "exit": end.exit_code,
-                       "ended_s": None if sup.ended_ns is None else sup.ended_ns * 1e-9,
-                       "events": [{"node": e.node, "kind": e.kind, "text": e.text}
-                                  for e in sup.events]})
-    else:
+    return state, reason
+
+
+def _report(nodes: dict, end) -> None:
+    """The supervisor's process prints the summary it can make without the log; another
+    process the outcome it saw."""
+    sup = nodes.get("supervisor")
+    if sup is None:
         print(f"session {end.state}: {end.reason} (as {', '.join(nodes)} saw it)\n"  # noqa: T201
               f"  exit code {end.exit_code}", flush=True)
-    return end.exit_code
+        return
+    stats = json.loads(sup.stats) if sup.stats else {}
+    print_summary({**stats, "state": end.state, "reason": end.reason, "exit": end.exit_code,
+                   "ended_s": None if sup.ended_ns is None else sup.ended_ns * 1e-9,
+                   "events": [{"node": e.node, "kind": e.kind, "text": e.text}
+                              for e in sup.events]})
 
 
 def _follow(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> tuple[str, str]:
     """A process without the supervisor: until its nodes see the session end. A signal sends
-    the e-stop from here (the supervisor and every backend hear it); a session that does not
-    start within the start timeout (no supervisor, or one that ended before this process
-    came up) ends the wait."""
+    the e-stop from here, whatever the state (this process's backend, the supervisor and
+    every other backend hear it); a session that does not start within the start timeout
+    (no supervisor, or one that ended before this process came up) ends the wait, its
+    backend stopped all the same (it may have seen "running" just now)."""
     first = next(iter(nodes.values()))
     t0 = monotonic_ns()
     stop_sent_ns = None
@@ -176,14 +192,16 @@ def _follow(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> tupl
         if states <= set(ENDED):
             return first.session_state, first.session_reason
         if interrupts.reason and stop_sent_ns is None:
+            stop_sent_ns = monotonic_ns()
+            estop_here(nodes, f"{interrupts.reason} (process of {', '.join(nodes)})")
             if states == {"idle"}:
                 return "stopped", f"{interrupts.reason} before the session started"
-            stop_sent_ns = monotonic_ns()
-            first.send_estop(f"{interrupts.reason} (process of {', '.join(nodes)})")
         if stop_sent_ns is not None and monotonic_ns() - stop_sent_ns > (
                 AFTER_STOP_S + first.setup.stop_duration_s) * 1e9:
             return "faulted", f"{interrupts.reason}: the session did not end after the e-stop"
         if states == {"idle"} and monotonic_ns() - t0 > start_limit_ns:
-            return "faulted", (f"no session started within {start_limit_ns * 1e-9:g} s (no "
-                               "supervisor, or its session ended before this process came up)")
+            reason = (f"no session started within {start_limit_ns * 1e-9:g} s (no "
+                      "supervisor, or its session ended before this process came up)")
+            estop_here(nodes, reason)
+            return "faulted", reason
         sleep_s(0.1)

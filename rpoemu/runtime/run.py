@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -12,7 +13,7 @@ from pathlib import Path
 from rpoemu import __version__
 from rpoemu.config_io import find_line
 from rpoemu.drivers.can_config import budgets, is_virtual, with_interface
-from rpoemu.errors import ConfigError, NotArmedError
+from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, ConfigError, InputError, NotArmedError
 from rpoemu.rig import RigConfig, at_control_rate, load_rig
 from rpoemu.runtime.run_checks import (
     check_backend_options,
@@ -23,8 +24,6 @@ from rpoemu.runtime.run_checks import (
 from rpoemu.session_config import load_session
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
-
-EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def git_commit() -> str:
@@ -75,11 +74,25 @@ def build_setup(args):
     check_duration(args, float(plan.base.t_s[-1] - plan.base.t_s[0]))
     if args.duration is not None:
         plan = truncate(plan, args.duration)
-    out = Path(args.out)
+    out = writable_output(args.out)
     setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
                          plant_rate_Hz=plant_rate, metadata=session_metadata(args, out))
     setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9)
     return setup, report
+
+
+def writable_output(path: str) -> Path:
+    """``--out``: its directory made if missing, and writable; :raises InputError: else"""
+    out = Path(path)
+    if out.is_dir():
+        raise InputError("--out", f"{out} is a directory; give the log's file name")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError("--out", f"cannot make {out.parent}: {err.strerror}") from err
+    if not os.access(out.parent, os.W_OK):
+        raise InputError("--out", f"{out.parent} is not writable")
+    return out
 
 
 def can_options(args, rig: RigConfig, out: Path, session_s: float) -> dict:
@@ -170,14 +183,14 @@ def run_main(args) -> int:
     say(f"preflight: feasible ({report.samples} samples); running "
         f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
         f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
-    with Interrupts() as interrupts:
+    with Interrupts() as interrupts:   # a signal during the summary changes nothing either
         result = run_embedded(setup, bus=args.bus, progress=not (args.no_progress or args.json),
                               interrupts=interrupts)
-    summary = session_summary(result)
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print_summary(summary)
+        summary = session_summary(result)
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print_summary(summary)
     return summary["exit"]
 
 

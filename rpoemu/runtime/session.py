@@ -19,7 +19,13 @@ import zenoh
 
 from rpoemu.runtime.bus import Bus, zenoh_config
 from rpoemu.runtime.clock import monotonic_ns
-from rpoemu.runtime.ending import outcome, wait_for_backend, wait_for_end
+from rpoemu.runtime.ending import (
+    estop_here,
+    outcome,
+    taken_down,
+    wait_for_backend,
+    wait_for_end,
+)
 from rpoemu.runtime.interrupts import Interrupts
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
@@ -76,11 +82,11 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
     """The whole session; with ``interrupts`` (installed by the caller) a signal stops it the
     normal way. Returns once the backend has stopped its drives (or ``end_timeout_s``)."""
     buses, extra = open_buses(bus)
-    nodes = {}
+    nodes: dict = {}
     t0 = monotonic_ns()
-    problem = ""
+    problems: list[str] = []
     interrupted = (lambda: interrupts.reason) if interrupts is not None else (lambda: "")
-    try:
+    with taken_down(nodes, buses, problems, extra):
         for name, bus in zip(NODE_NAMES, buses, strict=True):
             nodes[name] = node_class(name)(setup, bus)
         sup = nodes["supervisor"]
@@ -90,33 +96,29 @@ def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True
         gc.collect()     # then keep what exists out of every collection during the session:
         gc.freeze()      # a full collection over it stalls every thread for 17+ ms
         sup.arm_and_run(interrupted=interrupted)
-        wait_for_end(sup, interrupted, _progress(setup, sup, t0) if progress else lambda: None)
-        problem = wait_for_backend(nodes["backend"])
+        if gave_up := wait_for_end(sup, interrupted, _progress(setup, sup, t0) if progress
+                                   else lambda: None):
+            problems.append(gave_up)
+            estop_here(nodes, gave_up)           # no one else will stop the backend now
+        problems.append(wait_for_backend(nodes["backend"]))
         nodes["recorder"].wait_until_quiet(DRAIN_QUIET_S)
-    finally:
-        gc.unfreeze()
-        for name in reversed(NODE_NAMES):
-            if name in nodes:
-                nodes[name].stop()
-        for name in reversed(NODE_NAMES):
-            if name in nodes:
-                nodes[name].join()
-        if "recorder" in nodes:
-            nodes["recorder"].finish()
-        for bus in reversed(buses):
-            bus.close()
-        for s in extra:
-            s.close()
     if progress and sys.stderr.isatty():
-        sys.stderr.write("\n")
+        _write_err("\n")
     wall = (monotonic_ns() - t0) * 1e-9
-    sup = nodes["supervisor"]
-    end = outcome(sup.state, sup.reason, problem,
-                  interrupts.exit_code if interrupts is not None else None)
+    end = outcome(sup.state, sup.reason, tuple(problems), interrupts)
     return RunResult(end.state, end.reason, Path(setup.metadata["out"]), sup.stats, wall,
                      end.exit_code, [{"node": e.node, "kind": e.kind, "text": e.text}
                                      for e in sup.events],
                      None if sup.ended_ns is None else sup.ended_ns * 1e-9)
+
+
+def _write_err(text: str) -> None:
+    """Progress on stderr; a stderr that went away (its pipe's reader killed) is no fault."""
+    try:
+        sys.stderr.write(text)
+        sys.stderr.flush()
+    except OSError:
+        pass
 
 
 def _progress(setup: SessionSetup, sup, t0: int):
@@ -136,7 +138,6 @@ def _progress(setup: SessionSetup, sup, t0: int):
         bar = "#" * int(30 * sim / total) if total else ""
         line = (f"[{bar:30s}] sim {sim:8.2f}/{total:.2f} s  RTF "
                 f"{sim / wall if wall else 0:5.2f}x  base error "
-                f"{sup.tracking_err_m * 1e3:7.3f} mm")
-        sys.stderr.write(f"\r{line}" if tty else f"{line}\n")
-        sys.stderr.flush()
+                f"{sup.reported_base_error_m * 1e3:7.3f} mm")
+        _write_err(f"\r{line}" if tty else f"{line}\n")
     return show

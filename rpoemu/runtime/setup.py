@@ -14,6 +14,8 @@ from rpoemu.traj.rotations import matrix_to_euler_zyx
 
 NODE_NAMES = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
               "backend")
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+"""Where ``rpoemu router`` listens, and node processes connect, unless told otherwise."""
 START_TIMEOUT_S = 60.0
 """Default of ``rpoemu node --start-timeout``: how long the supervisor waits for every node's
 token, and another node for the session to start. A node process plans and loads (or, on a

@@ -23,26 +23,46 @@ _POSITIVE_M = Number(float, gt=0, unit="m")
 _POSITIVE_S = Number(float, gt=0, unit="s")
 
 
+PROFILE_DEFAULTS = {
+    "start_m": 20.0, "end_m": 0.5, "schedule": "10:0.10,3:0.05,0:0.03", "holds": "11:60,3:30",
+    "accel_m_s2": 0.005, "radius_m": 10.0, "angle_deg": 90.0, "duration_s": 600.0,
+    "state": "0,-20,0,0,0.01,0",
+}
+"""The profile options' defaults (the parser's are None, so a given one is told apart)."""
+PROFILE_OPTIONS = {
+    "vbar": {"start_m", "end_m", "schedule", "holds", "accel_m_s2"},
+    "rbar": {"start_m", "end_m", "schedule", "holds", "accel_m_s2"},
+    "flyaround": {"radius_m", "angle_deg", "duration_s"},
+    "drift": {"state", "duration_s"},
+}
+"""The profile options each profile uses; another profile's, given, is an error."""
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    d = PROFILE_DEFAULTS
     p.add_argument("profile", choices=PROFILES)
     orbit = p.add_mutually_exclusive_group()
     orbit.add_argument("--altitude-km", type=Number(float, gt=0, le=1e6, unit="km"),
                        default=None, help="circular target orbit altitude (default 400 km)")
     orbit.add_argument("--mean-motion-rad-s", type=Number(float, gt=0, le=1.0, unit="rad/s"),
                        help="target mean motion n")
-    p.add_argument("--start-m", type=_POSITIVE_M, default=20.0, help="start range (vbar, rbar)")
-    p.add_argument("--end-m", type=_POSITIVE_M, default=0.5, help="final range (vbar, rbar)")
-    p.add_argument("--schedule", default="10:0.10,3:0.05,0:0.03",
-                   help="closing speed by range: 'above_m:speed_m_s,...' (vbar, rbar)")
-    p.add_argument("--holds", default="11:60,3:30", help="hold points 'range_m:seconds,...'")
-    p.add_argument("--accel-m-s2", type=Number(float, gt=0, unit="m/s^2"), default=0.005,
-                   help="speed changes at this rate")
-    p.add_argument("--radius-m", type=_POSITIVE_M, default=10.0, help="fly-around radius")
-    p.add_argument("--angle-deg", type=Number(float, gt=0, le=3600, unit="deg"), default=90.0,
-                   help="fly-around angle")
-    p.add_argument("--duration-s", type=_POSITIVE_S, default=600.0, help="flyaround, drift")
-    p.add_argument("--state", default="0,-20,0,0,0.01,0",
-                   help="drift initial state 'x,y,z,xd,yd,zd' (m, m/s, RTN)")
+    p.add_argument("--start-m", type=_POSITIVE_M, help=f"start range (vbar, rbar; default "
+                   f"{d['start_m']:g})")
+    p.add_argument("--end-m", type=_POSITIVE_M, help=f"final range (vbar, rbar; default "
+                   f"{d['end_m']:g})")
+    p.add_argument("--schedule", help="closing speed by range: 'above_m:speed_m_s,...' (vbar, "
+                   f"rbar; default {d['schedule']})")
+    p.add_argument("--holds", help=f"hold points 'range_m:seconds,...' (default {d['holds']})")
+    p.add_argument("--accel-m-s2", type=Number(float, gt=0, unit="m/s^2"),
+                   help=f"speed changes at this rate (default {d['accel_m_s2']:g})")
+    p.add_argument("--radius-m", type=_POSITIVE_M, help=f"fly-around radius (default "
+                   f"{d['radius_m']:g})")
+    p.add_argument("--angle-deg", type=Number(float, gt=0, le=3600, unit="deg"),
+                   help=f"fly-around angle (default {d['angle_deg']:g})")
+    p.add_argument("--duration-s", type=_POSITIVE_S, help=f"flyaround, drift (default "
+                   f"{d['duration_s']:g})")
+    p.add_argument("--state", help="drift initial state 'x,y,z,xd,yd,zd' (m, m/s, RTN; "
+                   f"default {d['state']})")
     p.add_argument("--step-s", type=_POSITIVE_S, default=1.0, help="sample spacing in the file")
     p.add_argument("--epoch", default="2026-01-01T00:00:00", help="epoch of the first sample")
     p.add_argument("--out", required=True, help="FILE.oem (an AEM is written beside it) or "
@@ -50,26 +70,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--attitude-out", help="AEM path (default: the OEM path with .aem)")
 
 
-PROFILE_OPTIONS = {
-    "vbar": {"start_m", "end_m", "schedule", "holds", "accel_m_s2"},
-    "rbar": {"start_m", "end_m", "schedule", "holds", "accel_m_s2"},
-    "flyaround": {"radius_m", "angle_deg", "duration_s"},
-    "drift": {"state", "duration_s"},
-}
-"""The profile options each profile uses; another profile's given is an error."""
-
-
 def _check_options(args: argparse.Namespace) -> None:
-    """Options of another profile, given on the command line, would do nothing."""
-    defaults = argparse.ArgumentParser()
-    add_arguments(defaults)
-    base = vars(defaults.parse_args([args.profile, "--out", "x.oem"]))
+    """Options of another profile would do nothing: refused; the profile's own take their
+    defaults when not given."""
     used = PROFILE_OPTIONS[args.profile]
-    for key in set().union(*PROFILE_OPTIONS.values()) - used:
-        if getattr(args, key) != base[key]:
+    for key in sorted(set(PROFILE_DEFAULTS) - used):
+        if getattr(args, key) is not None:
             raise InputError(f"--{key.replace('_', '-')}", f"does not apply to the "
                              f"{args.profile} profile (it uses "
                              f"{', '.join('--' + k.replace('_', '-') for k in sorted(used))})")
+    for key in used:
+        if getattr(args, key) is None:
+            setattr(args, key, PROFILE_DEFAULTS[key])
     if args.out and Path(args.out).suffix.lower() == ".csv" and args.attitude_out:
         raise InputError("--attitude-out", "a CSV file holds the attitude itself")
 

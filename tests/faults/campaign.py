@@ -15,9 +15,10 @@ from pathlib import Path
 from rpoemu.runtime.launch import start_nodes, stop_all
 from rpoemu.runtime.nodes import NODES
 from rpoemu.runtime.nodes.backend import BackendNode
-from rpoemu.runtime.nodes.controllers import BaseControllerNode
 from rpoemu.runtime.session import run_embedded
 from tests.faults.evidence import Row, detected, lost_states, motors_told, readable
+from tests.runtime.conftest import node_cli_args
+from tests.runtime.test_session import _keeping_nodes, _until_session_time
 
 REPO = Path(__file__).resolve().parents[2]
 TRAJ = REPO / "examples" / "flyaround.csv"
@@ -26,16 +27,9 @@ SESSION = REPO / "examples" / "session.toml"
 SESSION_CAN = REPO / "examples" / "session_can.toml"
 
 
-class SilentBaseController(BaseControllerNode):
-    """Alive, but stops commanding at 0.3 s of session time."""
-
-    def compute(self, ref, state):
-        if self.sim_ns < 300_000_000:
-            super().compute(ref, state)
-
-
-class StalledBackend(BackendNode):
-    """Alive, but stops for 3 s of wall time at 0.3 s of session time (a hung loop)."""
+class StallingBackend(BackendNode):
+    """Alive, but stops for 3 s of wall time at 0.3 s of session time (a loop that hangs,
+    then goes on: the session has faulted meanwhile, so it brakes)."""
 
     def publish(self, k, s):
         if k * self.setup.period_ns == 300_000_000:
@@ -52,19 +46,10 @@ def embedded(make_setup, name: str, replace: dict | None = None, during=None, **
     setup = make_setup(f"{name}.mcap", **kw)
     setup.liveness_s = liveness
     saved, original, made = dict(NODES), sess.node_class, {}
-
-    def spy(role):
-        cls = original(role)
-
-        def build(setup_, bus):
-            made[role] = (cls(setup_, bus), bus)
-            return made[role][0]
-        return build
-
     try:
         for role, cls in (replace or {}).items():
             NODES[role] = (cls.__module__, cls.__name__)
-        sess.node_class = spy
+        sess.node_class = _keeping_nodes(original, made)
         if during is not None:
             threading.Thread(target=during, args=(setup, made), daemon=True).start()
         return setup, run_embedded(setup, progress=False)
@@ -74,19 +59,12 @@ def embedded(make_setup, name: str, replace: dict | None = None, during=None, **
         NODES.update(saved)
 
 
-def at_session_time(made: dict, sim_ns: int, timeout_s: float = 60) -> None:
-    deadline = time.monotonic() + timeout_s
-    while ("backend" not in made or made["backend"][0].sim_ns < sim_ns) and \
-            time.monotonic() < deadline:
-        time.sleep(0.002)
-
-
 def rogue_put(payload_of, at_ns: int = 1_000_000_000):
     """``during`` for ``embedded``: at ``at_ns`` of session time, a raw put of
     ``payload_of(setup, now_ns)`` (key, bytes) on the session's Zenoh session: a publisher
     that is none of the session's nodes."""
     def during(setup, made) -> None:
-        at_session_time(made, at_ns)
+        _until_session_time(made, at_ns)
         key, data = payload_of(setup, made["backend"][0].sim_ns)
         made["supervisor"][1].session.put(key, data)
     return during
@@ -110,7 +88,7 @@ def cli_run(tmp: Path, name: str, *args, signals=(), limit_file_bytes: int | Non
             timeout_s: float = 180):
     """``rpoemu run`` as a process; ``signals``: (seconds after the log has its first 300 KB,
     signal) pairs. Returns (exit code, stdout, stderr, log path)."""
-    out = tmp / f"{name}.mcap"
+    out = fresh(tmp / f"{name}.mcap")
     preexec = None
     if limit_file_bytes is not None:
         def preexec():   # SIGXFSZ is ignored by Python: a write past the limit fails, EFBIG
@@ -133,12 +111,21 @@ def cli_run(tmp: Path, name: str, *args, signals=(), limit_file_bytes: int | Non
     return p.returncode, stdout, stderr, out
 
 
+def fresh(log: Path) -> Path:
+    """The log's path with nothing left there by an earlier run of the same fault (a log
+    already 2 MB long would be taken for this session's progress)."""
+    for old in log.parent.glob(f"{log.stem}.*"):
+        old.unlink()
+    return log
+
+
 def _until_size(path: Path, size: int, p, timeout_s: float = 120) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and (not path.exists() or path.stat().st_size < size):
         if p.poll() is not None:
             raise AssertionError(f"{p.args} ended early: {p.communicate()}")
         time.sleep(0.05)
+    assert path.exists() and path.stat().st_size >= size, f"{path} never reached {size} B"
 
 
 def reason_line(stdout: str) -> tuple[str, str]:
@@ -151,14 +138,19 @@ def reason_line(stdout: str) -> tuple[str, str]:
 
 
 def row_of_cli(fault: str, injected: str, code: int, stdout: str, out: Path,
-               can_prefix: Path | None = None, backend_alive: bool = True) -> Row:
+               can_prefix: Path | None = None, backend_alive: bool = True,
+               status_logged: bool = True) -> Row:
     """A row from a log and what a process printed (its summary: the cause, the events the
-    supervisor heard, the states the backend published)."""
+    supervisor heard, the states the backend published). ``status_logged``: the final status
+    reached the recorder (not when the supervisor or the bus itself died)."""
     log, how = readable(out)
     motors, held = motors_told(log, can_prefix, backend_alive)
     if held is None and "event backend: estop: " in stdout and "braking" in stdout:
         motors = "braked (the backend's events as the supervisor heard them; not in the log)"
     state, reason = reason_line(stdout)
+    statuses = [m.state for _, s, _, _, m in log if s == "rpoemu.SessionStatus"]
+    if how == "closed" and status_logged:     # the log's last status says what was printed
+        assert statuses[-1] == state, (fault, statuses, state)
     published = _number_after(stdout, "states published")
     return Row(fault, injected, detected(log, stdout, state), motors, held,
                lost_states(log, published) + f" ({how})", state, code, reason)
@@ -171,11 +163,6 @@ def _number_after(text: str, label: str) -> int | None:
     return None
 
 
-def node_args(duration: float, out: Path, *extra) -> list[str]:
-    return [str(a) for a in (TRAJ, "--duration", duration, "--rig", RIG, "--session",
-                             SESSION, "--plant-rate", 1000, "--out", out, *extra)]
-
-
 SIX = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
        "backend")
 
@@ -186,10 +173,11 @@ def kill_role(tmp: Path, role: str, sig: int = signal.SIGKILL, router: bool = Fa
     of a router, which is then the victim when ``role`` is "router"). Once the log has 2 MB
     (a few seconds into the session), ``sig`` goes to the victim. Returns the processes, the
     log, and the victim's session time at the signal (from the backend's heartbeats)."""
-    out = tmp / f"kill-{role}.mcap"
+    out = fresh(tmp / f"kill-{role}.mcap")
     others = ",".join(n for n in SIX if n != role)
     groups = (role, others) if role in SIX else (others,)
-    by_group = start_nodes(groups, lambda g: node_args(duration, out), peers=not router)
+    by_group = start_nodes(groups, lambda g: node_cli_args(duration, "sim", "--out", out),
+                           peers=not router)
     try:
         victim = by_group["router"] if role == "router" else by_group[role]
         _until_size(out, 2_000_000, victim.popen)

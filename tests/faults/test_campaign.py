@@ -21,6 +21,8 @@ from rpoemu.runtime.codec import encode
 from rpoemu.runtime.messages import WheelCommand
 from tests.faults import campaign as c
 from tests.faults.evidence import Row, readable
+from tests.runtime.conftest import node_cli_args
+from tests.runtime.test_session import _SilentBaseController
 
 EXPECTED = {
     # fault: (state, exit code, motors (regex), cause (regex))
@@ -86,9 +88,11 @@ EXPECTED = {
                                      r"e-stop from backend: interrupted: SIGINT \(process of "
                                      r"backend\)"),
 }
-UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost")}
+UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost"),
+             "stale state (backend stalls 3 s)": (r"(base|stewart)_controller", "<a controller>")}
 """Causes whose detail depends on an order nothing fixes: with the router gone, every
-node's token vanishes at once, and whichever the supervisor hears first is named."""
+node's token vanishes at once, and whichever the supervisor hears first is named; both
+controllers miss the stalled backend's states at the same time."""
 ROWS: dict[str, Row] = {}
 
 
@@ -99,21 +103,11 @@ def _stable(outcome: tuple) -> tuple:
     return (fault, *rest, cause)
 
 
-def _stale_command_lockstep(tmp, make_setup):
-    _, r = c.embedded(make_setup, "stale-cmd", {"base_controller": c.SilentBaseController},
-                      duration=3.0)
-    return c.row_of_result("stale command (lockstep)", "controller stops at 0.3 s", r)
-
-
-def _stale_command_realtime(tmp, make_setup):
-    _, r = c.embedded(make_setup, "stale-cmd-rt", {"base_controller": c.SilentBaseController},
-                      duration=1.5, realtime=True)
-    return c.row_of_result("stale command (realtime)", "controller stops at 0.3 s", r)
-
-
-def _stale_state(tmp, make_setup):
-    _, r = c.embedded(make_setup, "stale-state", {"backend": c.StalledBackend}, duration=3.0)
-    return c.row_of_result("stale state (backend stalls 3 s)", "backend hangs at 0.3 s", r)
+def _embedded(name: str, stem: str, injected: str, replace: dict, **kw):
+    def run(tmp, make_setup):
+        _, r = c.embedded(make_setup, stem, replace, **kw)
+        return c.row_of_result(name, injected, r)
+    return run
 
 
 def _rogue(name: str, payload):
@@ -135,7 +129,7 @@ def _garbage(setup, now_ns):
 
 
 def _second(setup, now_ns):
-    stamp = now_ns + 20 * setup.period_ns      # a period not yet reached: both are pending
+    stamp = now_ns - 10 * setup.period_ns      # a period whose command was applied already
     return setup.keys.base_cmd, encode(WheelCommand(stamp_ns=stamp, seq=0, mode="voltage",
                                                     values=[12.0] * 6))
 
@@ -152,6 +146,8 @@ def _signal(name, sigs, *args, can=False):
         stem = re.sub(r"\W+", "-", name).strip("-").lower()
         code, out, err, log = c.cli_run(tmp, stem, "--duration", 30, *args, signals=sigs)
         assert "Traceback" not in err, err
+        if len(sigs) > 1:                  # the second came while the first stop was under way
+            assert "SIGINT again: the stop is under way" in err, err
         return c.row_of_cli(name, f"{', '.join(signal.Signals(s).name for _, s in sigs)} "
                             "mid-session", code, out, log,
                             log.with_suffix("") if can else None)
@@ -177,7 +173,8 @@ def _kill(role, router=False):
         at = c.session_time_at(log, signalled_ns)
         r = c.row_of_cli(f"SIGKILL {role}", f"SIGKILL at t = {at:.2f} s" if at else
                          "SIGKILL", ends[told], procs[told].output, out,
-                         backend_alive=role != "backend")
+                         backend_alive=role != "backend",
+                         status_logged=role not in ("supervisor", "router"))
         if role == "recorder":         # what a killed recorder loses: since its last flush
             last_ns = max(m.wall_ns for _, s, _, _, m in log if s == "rpoemu.Heartbeat")
             r.lost += f"; the log ends {(signalled_ns - last_ns) * 1e-9:.2f} s before the kill"
@@ -190,9 +187,10 @@ def _interrupt_node(tmp, make_setup):
     process reports the stop (exit 1: the trajectory did not complete)."""
     from rpoemu.runtime.launch import start_nodes, stop_all
 
-    out = tmp / "node-sigint.mcap"
+    out = c.fresh(tmp / "node-sigint.mcap")
     others = ",".join(n for n in c.SIX if n != "backend")
-    procs = start_nodes(("backend", others), lambda g: c.node_args(60.0, out), peers=True)
+    procs = start_nodes(("backend", others),
+                        lambda g: node_cli_args(60.0, "sim", "--out", out), peers=True)
     try:
         c._until_size(out, 2_000_000, procs["backend"].popen)
         procs["backend"].signal(signal.SIGINT)
@@ -207,9 +205,15 @@ def _interrupt_node(tmp, make_setup):
 
 
 RUNS = {
-    "stale command (lockstep)": _stale_command_lockstep,
-    "stale command (realtime)": _stale_command_realtime,
-    "stale state (backend stalls 3 s)": _stale_state,
+    "stale command (lockstep)": _embedded(
+        "stale command (lockstep)", "stale-cmd", "controller stops at 0.3 s",
+        {"base_controller": _SilentBaseController}, duration=3.0),
+    "stale command (realtime)": _embedded(
+        "stale command (realtime)", "stale-cmd-rt", "controller stops at 0.3 s",
+        {"base_controller": _SilentBaseController}, duration=1.5, realtime=True),
+    "stale state (backend stalls 3 s)": _embedded(
+        "stale state (backend stalls 3 s)", "stale-state", "backend hangs at 0.3 s",
+        {"backend": c.StallingBackend}, duration=3.0),
     "NaN on base/cmd": _rogue("NaN on base/cmd", _nan),
     "malformed bytes on base/cmd": _rogue("malformed bytes on base/cmd", _garbage),
     "a second publisher on base/cmd": _rogue("a second publisher on base/cmd", _second),

@@ -22,6 +22,16 @@ def session_args(out: Path, duration: float = 1.5, **kw) -> argparse.Namespace:
     return argparse.Namespace(**base)
 
 
+def node_cli_args(duration: float, backend: str = "sim", *extra) -> list[str]:
+    """``rpoemu node GROUP`` arguments after the group's name, for every process of one
+    session (the fly-around, the example rig; the sim plant at 1 kHz)."""
+    session = "session.toml" if backend == "sim" else "session_can.toml"
+    args = [REPO / "examples/flyaround.csv", "--duration", duration, "--backend", backend,
+            "--rig", REPO / "examples/rig.toml", "--session", REPO / "examples" / session,
+            *(["--plant-rate", 1000] if backend == "sim" else []), *extra]
+    return [str(a) for a in args]
+
+
 @pytest.fixture
 def make_setup(tmp_path):
     from rpoemu.runtime.run import build_setup

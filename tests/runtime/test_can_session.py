@@ -92,9 +92,12 @@ def test_can_run_tracks_like_the_sim_run_within_the_drive_quantisation(runs):
 
 
 def test_can_lockstep_is_deterministic(runs):
+    from rpoemu.runtime.analysis import summarize
+
     def physics(path):
         return sorted((t, lt, d) for t, s, lt, d, _ in read_log(path) if s in PHYSICS)
     assert physics(runs["can1"][1]) == physics(runs["can2"][1])
+    assert {summarize(runs[k][1])["missed_command_periods"] for k in runs} == {0}
 
 
 def test_every_frame_is_recorded_and_the_rpdos_carry_the_logged_commands(runs):

@@ -86,7 +86,10 @@ def test_lockstep_waits_for_a_late_command_and_the_physics_do_not_change(make_se
     """In lockstep nothing is substituted for a late command: it is waited for, so a loaded
     machine gives the same physics, byte for byte, as an idle one."""
     a = run_embedded(make_setup("a.mcap"), progress=False)
-    b = _run_with(make_setup("b.mcap"), {"base_controller": _SlowHostBaseController})
+    # on its own session (a mesh): the late command comes from another thread, so the
+    # backend really waits for it (on the shared bus it would be computed inside the put)
+    b = _run_with(make_setup("b.mcap"), {"base_controller": _SlowHostBaseController},
+                  bus="mesh")
     assert a.state == b.state == "done", b.reason
     assert summarize(b.mcap)["missed_command_periods"] == 0
     assert physics_messages(a.mcap) == physics_messages(b.mcap)
@@ -139,7 +142,7 @@ class _StalledBackend(BackendNode):
         super().publish(k, s)
 
 
-def _run_with(setup, replace: dict, during=None):
+def _run_with(setup, replace: dict, during=None, bus: str = "shared"):
     from rpoemu.runtime import session as sess
     from rpoemu.runtime.nodes import NODES
 
@@ -149,7 +152,7 @@ def _run_with(setup, replace: dict, during=None):
             NODES[name] = (cls.__module__, cls.__name__)
         if during is not None:
             threading.Timer(0.0, during).start()
-        return sess.run_embedded(setup, progress=False)
+        return sess.run_embedded(setup, bus=bus, progress=False)
     finally:
         NODES.clear()
         NODES.update(saved)
@@ -253,9 +256,11 @@ def _keeping_nodes(node_class, made: dict):
 def _until_session_time(made: dict, sim_ns: int) -> None:
     """Wait until the backend's clock passed ``sim_ns``: events timed in session time, not
     wall time, land mid-session however fast the loop runs."""
-    from rpoemu.runtime.clock import sleep_s
+    from rpoemu.runtime.clock import monotonic_ns, sleep_s
 
+    deadline = monotonic_ns() + 60_000_000_000
     while "backend" not in made or made["backend"][0].sim_ns < sim_ns:
+        assert monotonic_ns() < deadline, f"the session never reached {sim_ns * 1e-9} s"
         sleep_s(0.005)
 
 

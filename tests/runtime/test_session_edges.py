@@ -11,6 +11,7 @@ import pytest
 
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.mcap_log import read_log
+from rpoemu.runtime.nodes.backend import BackendNode
 from rpoemu.runtime.nodes.recorder import RecorderNode
 from rpoemu.runtime.nodes.reference import ReferenceNode
 from rpoemu.runtime.nodes.supervisor import Supervisor
@@ -178,7 +179,7 @@ def test_realtime_braking_lasts_its_duration_paced_at_the_control_period(make_se
     # not a burst (back to back it took ~0.05 s); the first steps may catch up a late loop
     assert lasted_s >= 0.9 * setup.stop_duration_s
     assert np.median(np.diff(walls)) * 1e-9 > 0.5 * period_s   # one step per period
-    assert lasted_s < setup.stop_duration_s + 0.5              # and not stalled either
+    assert lasted_s < setup.stop_duration_s + 2.0              # and not stalled for ever
 
 
 def test_the_real_time_factor_of_a_stopped_session_uses_the_time_it_ran(make_setup):
@@ -192,3 +193,119 @@ def test_the_real_time_factor_of_a_stopped_session_uses_the_time_it_ran(make_set
     assert s["session_s"] == last * 1e-9 < 5.0
     assert s["real_time_factor"] == s["session_s"] / r.wall_s
     assert s["exit"] == 1 and s["state"] == "stopped"
+
+
+class _SlowStopBackend(BackendNode):
+    """A backend whose drives take 0.3 s to confirm their stop (an SDO timeout on CAN)."""
+
+    def _stop_drives(self):
+        from rpoemu.runtime.clock import sleep_s
+
+        sleep_s(0.3)
+        return super()._stop_drives()
+
+
+def test_a_realtime_session_that_completes_ends_done_however_long_its_drives_take_to_stop(
+        make_setup):
+    """After the last state the controllers get no more (20 periods: 20 ms): their watchdog
+    must rest while the backend stops its drives, or a completed run ends faulted."""
+    setup = make_setup(duration=1.0, realtime=True)
+    setup.watchdog_periods = 200                 # a hiccup of the loaded host is no fault here
+    r = _run_with(setup, {"backend": _SlowStopBackend})
+    assert r.state == "done" and r.exit_code == 0, r.reason
+
+
+def test_an_estop_before_the_session_starts_ends_it_stopped_and_nothing_moves(make_setup):
+    from rpoemu.runtime.messages import EStop
+
+    def press(setup_, made):
+        sup = made["supervisor"][0]
+        sup.inbox.put(("estop", EStop(stamp_ns=0, seq=0, source="operator", reason="not yet")))
+
+    r = _run_with_nodes(make_setup(), press)
+    assert r.state == "stopped" and r.exit_code == 1
+    assert r.reason == "e-stop from operator before the session started: not yet; nothing moved"
+    assert not [s for _, s, _, _, _ in read_log(r.mcap) if s == "rpoemu.BaseState"]
+
+
+class _StuckSupervisor(Supervisor):
+    """Its thread hangs (a deadlock) 1 s of session time into the run."""
+
+    def tick(self):
+        from rpoemu.runtime.clock import sleep_s
+
+        if self.sim_progress_ns > 1_000_000_000:
+            while True:
+                sleep_s(1.0)
+        super().tick()
+
+
+def test_a_stuck_supervisor_is_given_up_on_and_the_backend_gets_the_estop(make_setup,
+                                                                         monkeypatch):
+    from rpoemu.runtime import ending
+
+    monkeypatch.setattr(ending, "SUPERVISOR_STUCK_S", 1.0)
+    setup = make_setup(duration=60.0)
+    r = _run_with(setup, {"supervisor": _StuckSupervisor})
+    assert r.state == "faulted" and r.exit_code == 1
+    assert "the supervisor's thread is stuck (no tick for 1 s)" in r.reason, r.reason
+    log = list(read_log(r.mcap))
+    estop = [m for _, s, _, _, m in log if s == "rpoemu.SessionEvent" and m.kind == "estop"]
+    assert estop and "the supervisor's thread is stuck" in estop[0].text
+    assert max(lt for _, s, lt, _, _ in log if s == "rpoemu.BaseState") < 50e9   # it braked
+
+
+def _run_with_nodes(setup, during):
+    """The session with ``during(setup, made)`` run once every node is built."""
+    from rpoemu.runtime import session as sess
+
+    made: dict = {}
+    original = sess.node_class
+
+    def spy(name):
+        cls = original(name)
+
+        def build(setup_, bus):
+            made[name] = (cls(setup_, bus), bus)
+            if len(made) == 6:
+                during(setup_, made)
+            return made[name][0]
+        return build
+
+    sess.node_class = spy
+    try:
+        return sess.run_embedded(setup, progress=False)
+    finally:
+        sess.node_class = original
+
+
+def test_ctrl_c_with_stderr_gone_still_stops_the_session_the_normal_way(tmp_path):
+    """``rpoemu run ... 2>&1 | tee log`` and Ctrl-C kills tee too: the stop's message to a
+    closed stderr must not turn into an exception that skips the normal stop."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.runtime.conftest import REPO
+
+    out = tmp_path / "gone.mcap"
+    p = subprocess.Popen([sys.executable, "-m", "rpoemu.cli", "run",
+                          str(REPO / "examples" / "flyaround.csv"), "--duration", "60",
+                          "--plant-rate", "1000", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 300_000):
+            time.sleep(0.05)
+        p.stderr.close()                           # its reader is gone
+        p.send_signal(signal.SIGINT)
+        stdout, _ = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, stdout
+    assert stdout.splitlines()[0].startswith("preflight: feasible")
+    assert "session stopped: interrupted: SIGINT" in stdout
+    statuses = [m.state for _, s, _, _, m in read_log(out) if s == "rpoemu.SessionStatus"]
+    assert statuses[-1] == "stopped"

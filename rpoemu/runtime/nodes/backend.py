@@ -23,7 +23,7 @@ import numpy as np
 
 from rpoemu.errors import BusError, WatchdogError
 from rpoemu.runtime import convert
-from rpoemu.runtime.backend import BackendState, backend_class
+from rpoemu.runtime.backend import BackendState, StopReport, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
 from rpoemu.runtime.messages import EStop, LegCommand, WheelCommand
 from rpoemu.runtime.nodes.base import ENDED, LOCKSTEP_BEAT_PERIODS, Node
@@ -31,10 +31,14 @@ from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
 from rpoemu.runtime.signals import WheelCommand as WheelSignal
 
+USED_KEPT = 5_000
+"""Periods of applied stamps remembered: a second command for one of them is a conflict."""
 IDLE_NS = 100_000_000
 """While a lockstep period waits for its commands, the backend's hardware is kept alive and
 its heartbeat goes on this often (wall clock)."""
 COMMAND_TYPES = {"wheel": "WheelCommand", "leg": "LegCommand"}
+TEARDOWN = WatchdogError("teardown", "the session is being torn down")
+"""Not a fault: the process ends the session (it brakes all the same)."""
 
 
 class BackendNode(Node):
@@ -51,7 +55,13 @@ class BackendNode(Node):
         self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
         self.backend = backend_class(self.setup.backend).from_setup(self.setup)
         self.stats = {"steps": 0, "missed_command_periods": 0, "deadline_misses": 0,
-                      "overruns": 0, "watchdog_trips": 0, "late_ns": []}
+                      "overruns": 0, "watchdog_trips": 0}
+        self._late_ns = np.zeros(0 if self.setup.lockstep else self.setup.steps, np.int64)
+        """Realtime: how late each period's loop woke (an array: a list of 3.6 M ints, for an
+        hour at 1 kHz, took 0.4 s to summarise at the end, while the session still ran)."""
+        self._used: dict[str, set[int]] = {t: set() for t in COMMAND_TYPES}
+        """Stamps of the commands already applied, recent ones: one more for them is a second
+        publisher."""
 
     def supervisor_lost(self) -> None:
         """Brake as for an e-stop: a session nobody supervises must not keep moving."""
@@ -65,6 +75,13 @@ class BackendNode(Node):
                                                              s.volts_V))
         self.plate_pub.put(lambda seq: convert.platform_state_msg(t, seq, s))
 
+    def _stop_drives(self) -> StopReport:
+        """The backend's own stop (it must not raise; one that does did not confirm)."""
+        try:
+            return self.backend.emergency_stop()
+        except Exception as err:  # noqa: BLE001 - a stop that failed is a report, not a crash
+            return StopReport(f"emergency stop failed: {type(err).__name__}: {err}", False)
+
     def _main(self) -> None:
         try:
             try:
@@ -74,10 +91,10 @@ class BackendNode(Node):
                 self._ready()
                 end = self._run()
             except Exception as err:  # noqa: BLE001 - fault the session, never the process
-                report = self.backend.emergency_stop()    # the motors first, then the report
+                report = self._stop_drives()              # the motors first, then the report
                 self.fault(err, f" -> {report.text}" if report.text else "")
                 return
-            report = self.backend.emergency_stop()        # every end: the drives stopped
+            report = self._stop_drives()                  # every end: the drives stopped
             if not report.confirmed:
                 self.event("fault", f"the drives' stop is not confirmed: {report.text}")
             elif report.text:
@@ -106,7 +123,8 @@ class BackendNode(Node):
         return False
 
     def _final_stats(self, **extra) -> str:
-        late = np.array(self.stats.pop("late_ns", None) or [0])
+        late = self._late_ns[:self.stats["steps"]] if not self.setup.lockstep else []
+        late = late if len(late) else np.zeros(1, np.int64)
         self.stats.update({"jitter_p50_us": float(np.percentile(late, 50) / 1e3),
                            "jitter_p99_us": float(np.percentile(late, 99) / 1e3),
                            "jitter_max_us": float(late.max() / 1e3), **extra})
@@ -134,10 +152,10 @@ class BackendNode(Node):
             stamp = k * setup.period_ns
             try:
                 if self.stop_flag.is_set():
-                    raise WatchdogError("teardown", "the session is being torn down")
+                    raise TEARDOWN
                 got_w, got_l, estop = self._collect(stamp, pacer, pending)
             except WatchdogError as err:
-                if err.kind != "teardown":           # a fault: the supervisor hears it
+                if err is not TEARDOWN:             # a fault: the supervisor hears it
                     self.event(err.kind, str(err))
                 estop = EStop(stamp_ns=stamp, seq=0, source=self.name, reason=str(err))
             if estop is not None:
@@ -145,6 +163,7 @@ class BackendNode(Node):
             if got_w is not None and got_l is not None:
                 missed = 0
                 wheel, leg = convert.wheel_command(got_w), convert.leg_command(got_l)
+                self._applied(stamp)
             else:                                   # realtime only: lockstep waits
                 missed += 1
                 self.stats["missed_command_periods"] += 1
@@ -157,8 +176,7 @@ class BackendNode(Node):
                     wheel = WheelSignal(WheelMode.DISABLED, np.zeros(6))
                     leg = self.backend.safe_command()[1] if leg.mode != LegMode.LOCKED else leg
             if pacer is not None:
-                late = pacer.wait(k + 1)
-                self.stats["late_ns"].append(late)
+                late = self._late_ns[k] = pacer.wait(k + 1)
                 self.stats["overruns"] += late > setup.period_ns
             self.publish(k + 1, self.backend.step(wheel, leg))
             self.stats["steps"] += 1
@@ -189,7 +207,7 @@ class BackendNode(Node):
                     else self.inbox.get_nowait()
             except queue.Empty:
                 if self.stop_flag.is_set():
-                    raise WatchdogError("teardown", "the session is being torn down") from None
+                    raise TEARDOWN from None
                 if not lockstep:
                     if timeout_ns <= 0:
                         return (pending.pop(("wheel", stamp), None),
@@ -202,16 +220,28 @@ class BackendNode(Node):
                 continue
             if topic == "estop":
                 return None, None, msg
-            if topic in COMMAND_TYPES and msg.stamp_ns >= stamp:
-                if (topic, msg.stamp_ns) in pending:
+            if topic == "status" and msg.state in ENDED:     # the e-stop's second line
+                return None, None, EStop(stamp_ns=stamp, seq=0, source="supervisor",
+                                         reason=f"session {msg.state}: {msg.reason}")
+            if topic in COMMAND_TYPES:
+                if (topic, msg.stamp_ns) in pending or msg.stamp_ns in self._used[topic] \
+                        or (lockstep and msg.stamp_ns < stamp):
                     raise WatchdogError("command_conflict", f"two {COMMAND_TYPES[topic]}s for "
                                         f"t = {msg.stamp_ns * 1e-9:.3f} s: a second publisher "
                                         "on a command key")
-                pending[(topic, msg.stamp_ns)] = msg
+                if msg.stamp_ns >= stamp:        # realtime: a late one's period has passed
+                    pending[(topic, msg.stamp_ns)] = msg
             elif topic == "_bad_command":
                 raise WatchdogError("malformed_command", f"a malformed command: {msg}")
             elif topic == "_malformed":
                 self.event("malformed", msg)
+
+    def _applied(self, stamp: int) -> None:
+        for used in self._used.values():
+            used.add(stamp)
+            if len(used) > 2 * USED_KEPT:          # keep the recent ones only
+                cut = stamp - USED_KEPT * self.setup.period_ns
+                used.difference_update([s for s in used if s < cut])
 
     def _late(self, stamp: int, pending: dict) -> WatchdogError:
         missing = [COMMAND_TYPES[t] for t in COMMAND_TYPES if (t, stamp) not in pending]

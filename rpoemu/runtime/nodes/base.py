@@ -57,11 +57,11 @@ class Node:
         self._heartbeat = bus.publisher(self.keys.heartbeat(self.name))
         self.estop_pub = bus.publisher(self.keys.estop)
         self._declared = False
+        """Until ``declare`` has run, a direct handler queues what comes (a subscription
+        may deliver before the node's own attributes exist)."""
         self.tripped = False
         """Set by the first fault (one report): a direct handler then ignores what comes, and
         the node's thread ends."""
-        """Until ``declare`` has run, a direct handler queues what comes (a subscription
-        may deliver before the node's own attributes exist)."""
         self._last_beat = 0
         self._lock = threading.Lock()
         self.sim_ns = 0
@@ -191,7 +191,7 @@ class Node:
             text += f"\n{trace}"
         try:
             self.event("fault", text)
-        except BusError:
+        except RpoemuError:              # the bus is gone, or a reader failed on the event
             pass
 
     def stop(self) -> None:

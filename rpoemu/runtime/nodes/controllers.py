@@ -43,6 +43,9 @@ class _ControllerNode(Node):
         """States that came before their window, by stamp."""
         self.last_state_ns = monotonic_ns()
         self.computed = 0
+        self.had_last_state = False
+        """The plan's last state came: no more will (the watchdog rests while the backend
+        stops its drives)."""
         self.reset()
 
     def reset(self) -> None:
@@ -75,6 +78,8 @@ class _ControllerNode(Node):
             return
         self.last_state_ns = monotonic_ns()
         stamp = msg.stamp_ns
+        if stamp >= self.setup.steps * period:
+            self.had_last_state = True
         windows = self.windows
         while windows and windows[0][1] <= stamp:       # passed: states come in stamp order
             windows.popleft()
@@ -94,7 +99,7 @@ class _ControllerNode(Node):
                 del self.waiting[old]
 
     def tick(self) -> None:
-        if self.session_state != "running" or self.tripped:
+        if self.session_state != "running" or self.tripped or self.had_last_state:
             return
         limit = self.setup.input_timeout_ns
         if not self.computed:                 # hardware may enable its drives first

@@ -40,7 +40,6 @@ class Supervisor(Node):
         self.sim_progress_ns = 0
         self.ended_ns: int | None = None
         """The backend's session time when the session ended (as its heartbeats told)."""
-        self.estop_sent = False
         self.stop_reason = ""
         """Why the session is stopping on purpose (an e-stop or an interrupt)."""
         self.events: deque[SessionEvent] = deque(maxlen=EVENTS_KEPT)
@@ -52,7 +51,8 @@ class Supervisor(Node):
         self.bus.subscribe(self.keys.event, SessionEvent, self.inbox_sink("event"),
                            self._on_malformed)
         self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
-        self.tracking_err_m = 0.0
+        self.reported_base_error_m = 0.0
+        """The base controller's latest tracking error (its heartbeat), for the progress bar."""
         # progress from the 10 Hz heartbeats, not from every 1 kHz state
         self.bus.subscribe(self.keys.heartbeat("*"), Heartbeat, self._on_progress)
         self.bus.watch_liveliness(self.keys.alive_all, self._on_alive)
@@ -62,7 +62,7 @@ class Supervisor(Node):
         if msg.node == "backend":
             self.sim_progress_ns = max(self.sim_progress_ns, msg.stamp_ns)
         elif msg.node == "base_controller":
-            self.tracking_err_m = msg.tracking_error_m
+            self.reported_base_error_m = msg.tracking_error_m
 
     def _on_alive(self, key: str, alive: bool) -> None:
         self.inbox.put(("alive", (key.rsplit("/", 1)[-1], alive)))
@@ -79,29 +79,39 @@ class Supervisor(Node):
                 self.ended_ns = self.sim_progress_ns
             if state == "stopping":
                 self._stopping_since_ns = monotonic_ns()
-            self.status_pub.put(lambda seq: SessionStatus(stamp_ns=self.sim_progress_ns,
-                                                          seq=seq, state=state, reason=reason))
-        if state in ENDED:
-            self.finished.set()
+            try:
+                self.status_pub.put(lambda seq: SessionStatus(
+                    stamp_ns=self.sim_progress_ns, seq=seq, state=state, reason=reason))
+            finally:                     # ended here even if the bus refused the status
+                if state in ENDED:
+                    self.finished.set()
         return True
 
     def all_alive(self) -> bool:
         return set(NODE_NAMES) <= self.alive | {self.name}
 
     def fault_session(self, reason: str, send_estop: bool = True) -> None:
-        """End the session as faulted; the e-stop first, so every backend brakes."""
+        """End the session as faulted; the e-stop first, so every backend brakes (an
+        e-stop is harmless to repeat: it is sent on every fault)."""
         if self.state in ENDED:
             return
-        if send_estop and not self.estop_sent:
-            self.estop_sent = True
-            self.send_estop(reason)
-        self.set_state("faulted", reason)
+        try:
+            if send_estop:
+                self.send_estop(reason)
+        finally:
+            self.set_state("faulted", reason)
 
     def fault(self, err: Exception, detail: str = "") -> None:
         """This node's own thread failed: report it like any node, and fault the session
-        here (no one else would)."""
-        super().fault(err, detail)
-        self.fault_session(f"supervisor: fault: {type(err).__name__}: {err}")
+        here (no one else would); a bus that refuses even that leaves ``finished`` set."""
+        try:
+            super().fault(err, detail)
+        finally:
+            try:
+                self.fault_session(f"supervisor: fault: {type(err).__name__}: {err}")
+            except Exception:  # noqa: BLE001 - the bus is gone; the waiting thread sees it
+                self.state, self.reason = "faulted", f"supervisor: fault: {err}"
+                self.finished.set()
 
     def request_stop(self, reason: str) -> None:
         """Stop the session the normal way (e.g. on SIGINT); safe from a signal handler's
@@ -111,7 +121,6 @@ class Supervisor(Node):
     def _stop(self, reason: str) -> None:
         if self.state in ("armed", "running"):
             self.stop_reason = reason
-            self.estop_sent = True
             self.send_estop(reason)
             self.set_state("stopping", reason)
         elif self.state == "idle":
@@ -129,8 +138,10 @@ class Supervisor(Node):
         elif topic == "stop":
             self._stop(msg)
         elif topic == "estop":
-            self.estop_sent = True
-            if self.state in ("armed", "running") and not self.stop_reason:
+            if self.state == "idle":          # before arming: the session must not start
+                self.set_state("stopped", f"e-stop from {msg.source} before the session "
+                               f"started: {msg.reason}; nothing moved")
+            elif self.state in ("armed", "running") and not self.stop_reason:
                 self.stop_reason = msg.reason if msg.source == self.name else \
                     f"e-stop from {msg.source}: {msg.reason}"
                 self.set_state("stopping", self.stop_reason)
@@ -194,5 +205,9 @@ class Supervisor(Node):
         sleep_s(settle_s)
         if reason := interrupted():
             self.request_stop(reason)        # armed: the backend ends on the e-stop
+            return False
+        if not self.all_alive():             # a token lost while arming: heard as idle
+            missing = sorted(set(NODE_NAMES) - self.alive - {self.name})
+            self.fault_session(f"node {', '.join(missing)} lost while arming")
             return False
         return self.set_state("running", only_from=("armed",))
