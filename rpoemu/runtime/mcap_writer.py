@@ -37,12 +37,12 @@ _MESSAGE = struct.Struct("<BQHIQQ")                 # + channel, sequence, log_t
 _MESSAGE_FIXED = _MESSAGE.size - _RECORD.size
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 MAX_QUEUED_CHUNKS = 64
+"""Chunks waiting for the writer thread before ``add_message`` blocks (a stalled disk then
+slows the session instead of filling memory)."""
 STALL_S = 2.0
 """A disk that takes a whole queue of chunks (16 MB) and this long more is stalled: the
 writer's callers get a RecordingError instead of blocking for ever (in an embedded session
 they are every publisher, the backend's loop included)."""
-"""Chunks waiting for the writer thread before ``add_message`` blocks (a stalled disk then
-slows the session instead of filling memory)."""
 ZSTD_LEVEL = 1
 """On a session's JSON, level 1 compresses 2.1x faster than zstandard's default level 3 and
 smaller (ratio 3.58 against 3.14; docs/benchmarks.md, fifth pass): the writer thread's CPU is

@@ -35,17 +35,34 @@ def git_commit() -> str:
         return "unknown"
 
 
-def session_metadata(args, out: Path) -> dict[str, str]:
+def session_metadata(args, out: Path, plant_rate_Hz: float | None = None) -> dict[str, str]:
+    """What the log records to repeat and judge the run: the files (their text and hash),
+    the version, the options as given, and when it started (UTC, ISO 8601)."""
+    from datetime import UTC, datetime
+
+    from rpoemu.runtime.clock import wall_ns
+
     files = [args.trajectory] + [f for f in (args.attitude, args.target) if f]
     digest = hashlib.sha256()
     for f in files:
         digest.update(Path(f).read_bytes())
+    options = {k: v if isinstance(v, (str, int, float, bool, type(None))) else
+               [str(x) for x in v] if isinstance(v, (list, tuple)) else str(v)
+               for k, v in sorted(vars(args).items()) if k != "func"}
+    started = datetime.fromtimestamp(wall_ns() * 1e-9, UTC)
     return {"out": str(out), "rig_toml": Path(args.rig).read_text(),
             "session_toml": Path(args.session).read_text(),
             "trajectory_files": " ".join(str(f) for f in files),
             "trajectory_sha256": digest.hexdigest(), "rpoemu_version": __version__,
             "git_commit": git_commit(), "backend": args.backend,
-            "clock": "realtime" if args.realtime else "lockstep"}
+            "clock": "realtime" if args.realtime else "lockstep",
+            "plant_rate_Hz": "" if plant_rate_Hz is None else f"{plant_rate_Hz:g}",
+            "can_interface": getattr(args, "can_interface", None) or "",
+            "can_faults": " ".join(str(f) for f in getattr(args, "can_fault", None) or ()),
+            "metrology": getattr(args, "metrology", None) or "",
+            "bus_layout": getattr(args, "bus", None) or ",".join(getattr(args, "name", ())),
+            "options_json": json.dumps(options, sort_keys=True),
+            "started_utc": started.isoformat(timespec="microseconds")}
 
 
 def truncate(plan: Plan, seconds: float) -> Plan:
@@ -76,7 +93,8 @@ def build_setup(args):
         plan = truncate(plan, args.duration)
     out = writable_output(args.out)
     setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
-                         plant_rate_Hz=plant_rate, metadata=session_metadata(args, out))
+                         plant_rate_Hz=plant_rate,
+                         metadata=session_metadata(args, out, plant_rate))
     setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9)
     return setup, report
 

@@ -41,6 +41,9 @@ class FaultDrill:
                               "seconds >= 0")
         return cls(kind, target, at_s)
 
+    def __str__(self) -> str:
+        return f"{self.kind}:{self.target}" + (f"@{self.at_s:g}" if self.at_s else "")
+
     def check(self, drives: list[str], buses: list[str], session_s: float) -> None:
         """The target exists on the rig (a bus for ``buserror``, a drive otherwise) and the
         drill fires inside the session. :raises ConfigError: otherwise"""
