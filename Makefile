@@ -15,7 +15,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -e '.[test]'
 	touch $(STAMP)
 
+# the report test drives Debian's Chromium (Playwright with that executable: no download)
+SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
 test: $(STAMP)
+	@command -v chromium >/dev/null || $(SUDO) apt-get install -y --no-install-recommends chromium
 	$(BIN)/ruff check rpoemu tests bench examples
 	$(BIN)/pytest
 

@@ -326,6 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
                       f"long (+10 s) for the session to start (default {START_TIMEOUT_S:g})")
     node.set_defaults(func=_cmd_node)
 
+    from rpoemu.log.commands import add_commands as add_log_commands
+
+    add_log_commands(sub)
+
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
     from rpoemu.traj.generate import add_arguments
 

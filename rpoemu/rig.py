@@ -205,6 +205,16 @@ class LegActuator(Strict):
     force_limit_N: Positive
     speed_limit_m_s: Positive
 
+    @property
+    def rad_per_m(self) -> float:
+        """Motor angle per leg length: gear x one screw turn per lead."""
+        return 2.0 * math.pi * self.gear_ratio / self.screw_lead_m
+
+    @property
+    def force_per_A(self) -> float:
+        """Leg force per drive ampere: efficiency x torque constant x rad_per_m."""
+        return self.efficiency * self.torque_constant_Nm_per_A * self.rad_per_m
+
 
 class PlatformParams(Strict):
     geometry: PlatformGeometry

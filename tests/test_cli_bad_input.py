@@ -20,7 +20,10 @@ SESSION_CAN = str(REPO / "examples" / "session_can.toml")
 POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check",): [TRAJ],
                ("run",): [TRAJ], ("node",): ["backend", TRAJ], ("gen",): ["vbar", "--out", "x.oem"],
                ("router",): [], ("schema",): [], ("can-budget",): [],
-               ("validate", "base"): [], ("validate", "stewart"): []}
+               ("validate", "base"): [], ("validate", "stewart"): [],
+               ("analyze",): ["x.mcap"], ("log", "info"): ["x.mcap"],
+               ("log", "recover"): ["x.mcap", "-o", "y.mcap"],
+               ("export",): ["x.mcap", "-o", "d"], ("compare",): ["x.mcap", "y.mcap"]}
 """What each command needs besides the option under test (nothing here opens anything)."""
 
 

@@ -51,13 +51,12 @@ def pack_platform(p: PlatformParams) -> PackedPlatform:
     g, t, leg, a = p.geometry, p.top_plate, p.leg, p.actuator
     bj = np.array(g.base_joints_m, dtype=float)
     bj[:, 2] += g.mount_height_m
-    rad_per_m = 2.0 * math.pi * a.gear_ratio / a.screw_lead_m
+    rad_per_m = a.rad_per_m
     inert = np.array([t.mass_kg, *t.principal_inertia_kgm2, leg.cylinder_mass_kg,
                       leg.cylinder_transverse_inertia_kgm2, leg.cylinder_com_from_base_joint_m,
                       leg.piston_mass_kg, leg.piston_transverse_inertia_kgm2,
                       leg.piston_com_from_top_joint_m, a.rotor_inertia_kgm2 * rad_per_m**2])
-    force_per_A = a.efficiency * a.torque_constant_Nm_per_A * rad_per_m
-    act = np.array([force_per_A, a.current_limit_A, a.supply_voltage_V, a.winding_resistance_ohm,
+    act = np.array([a.force_per_A, a.current_limit_A, a.supply_voltage_V, a.winding_resistance_ohm,
                     a.back_emf_V_s_per_rad, rad_per_m, a.force_limit_N, a.speed_limit_m_s])
     return PackedPlatform(bj, np.array(g.top_joints_m, dtype=float), inert, act,
                           g.mount_height_m + g.nominal_height_m)

@@ -33,6 +33,9 @@ from rpoemu.runtime.signals import WheelCommand as WheelSignal
 
 USED_KEPT = 5_000
 """Periods of applied stamps remembered: a second command for one of them is a conflict."""
+LATENESS_EDGES_US = (0, 5, 10, 20, 50, 100, 200, 500, 1_000, 2_000, 5_000, 10_000, 20_000,
+                     50_000, 100_000)
+"""Bins of the realtime loop's lateness in its final statistics (the last bin: beyond)."""
 IDLE_NS = 100_000_000
 """While a lockstep period waits for its commands, the backend's hardware is kept alive and
 its heartbeat goes on this often (wall clock)."""
@@ -124,6 +127,10 @@ class BackendNode(Node):
 
     def _final_stats(self, **extra) -> str:
         late = self._late_ns[:self.stats["steps"]] if not self.setup.lockstep else []
+        if len(late):                   # realtime: how late the loop woke, as a histogram
+            counts = np.histogram(late * 1e-3, bins=[*LATENESS_EDGES_US, np.inf])[0]
+            self.stats["lateness_hist_us"] = {"edges": list(LATENESS_EDGES_US),
+                                              "counts": counts.tolist()}
         late = late if len(late) else np.zeros(1, np.int64)
         self.stats.update({"jitter_p50_us": float(np.percentile(late, 50) / 1e3),
                            "jitter_p99_us": float(np.percentile(late, 99) / 1e3),

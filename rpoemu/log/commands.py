@@ -1,0 +1,202 @@
+"""``rpoemu analyze`` and ``rpoemu log info|recover``: thin over :mod:`rpoemu.log`.
+Exit 0 ok, 1 a requirement failed (or the log has no states), 2 bad input."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
+
+
+def window(text: str) -> tuple[float, float]:
+    """``START:END`` in seconds of session time, 0 <= START < END."""
+    start, sep, end = text.partition(":")
+    try:
+        a, b = float(start), float(end)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected START:END in seconds") from None
+    if not (sep and math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
+        raise argparse.ArgumentTypeError(f"{text!r}: needs 0 <= START < END, both finite")
+    return a, b
+
+
+window.bad_examples = lambda: ["5", "5:2", "-1:3", "a:b", "0:inf"]  # type: ignore[attr-defined]
+
+
+def add_commands(sub) -> None:
+    an = sub.add_parser("analyze", help="emulation fidelity (lab and orbital frame), tracking, "
+                        "effort, timing, events, docking verdict of one log (exit 1 if a "
+                        "requirement fails)")
+    an.add_argument("log", help="an rpoemu MCAP log (a truncated one is read as far as it "
+                    "goes)")
+    an.add_argument("--json", action="store_true", help="print one JSON object")
+    an.add_argument("--window", type=window, metavar="START:END",
+                    help="only states between these session times (s)")
+    an.add_argument("--require", metavar="FILE.toml", help="thresholds on the analysis' "
+                    "numbers (examples/requirements/idss.toml): exit 1 naming each missed")
+    an.add_argument("--report", metavar="DIR", help="write one self-contained HTML file and "
+                    "its figures (PNG) into DIR")
+    an.set_defaults(func=cmd_analyze)
+
+    log = sub.add_parser("log", help="log files: info, recover")
+    log_sub = log.add_subparsers(dest="log_command", required=True)
+    info = log_sub.add_parser("info", help="channels, counts, rates, duration, provenance, "
+                              "whether the file is complete")
+    info.add_argument("log")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.set_defaults(func=cmd_info)
+    rec = log_sub.add_parser("recover", help="copy every complete chunk of a log cut short "
+                             "(a killed recorder, a full disk) into a readable one")
+    rec.add_argument("log")
+    rec.add_argument("-o", "--out", required=True, metavar="OUT.mcap")
+    rec.set_defaults(func=cmd_recover)
+
+    from rpoemu.log import compare, export
+
+    export.add_command(sub)
+    compare.add_command(sub)
+
+
+def cmd_analyze(args) -> int:
+    from rpoemu.log.metrics import run_analysis
+    from rpoemu.log.requirements import check, load_requirements
+
+    reqs = load_requirements(args.require) if args.require else None   # before reading
+    result, analysis = run_analysis(_existing(args.log), args.window)
+    if reqs is not None:
+        result["requirements"] = {"file": args.require, "name": reqs.meta.name,
+                                  "rows": check(result, reqs)}
+    failed = [r for r in result.get("requirements", {}).get("rows", []) if not r["met"]]
+    no_states = result["states"] == 0
+    result["exit"] = EXIT_CHECK_FAILED if failed or no_states else EXIT_OK
+    if args.report:
+        from rpoemu.log.report import write_report
+
+        result["report"] = str(write_report(result, analysis.series, Path(args.report)))
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print_analysis(result)
+    return result["exit"]
+
+
+def _existing(path: str) -> Path:
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(path, "no such log file")
+    return p
+
+
+def _fmt(v: float, unit: str) -> str:
+    scale, shown = {"m": (1e3, "mm"), "rad": (1e3, "mrad")}.get(unit, (1.0, unit))
+    return f"{v * scale:10.4g} {shown}"
+
+
+def print_analysis(r: dict) -> None:
+    p = r["provenance"]
+    print(f"{r['log']}: {'complete' if r['complete'] else 'TRUNCATED'}; rig {p['rig']!r}, "
+          f"{p['clock']} on {p['backend']}, rpoemu {p['rpoemu_version']}")
+    if not r["complete"]:
+        print(f"  {r['truncated']}")
+    end = r["end"]
+    print(f"session {end['state']}: {end['reason']}")
+    if r["states"] == 0:
+        print("the log holds no states: nothing to analyse")
+        return
+    for title, block in (("emulation fidelity (plate against its plan), lab frame",
+                          r["fidelity"].get("lab")),
+                         ("emulation fidelity, orbital frame (RTN, orbit units)",
+                          r["fidelity"].get("orbit")),
+                         ("base tracking", r.get("base_tracking"))):
+        if not block or not block.get("samples"):
+            continue
+        print(f"{title}: {block['samples']} samples; RMS / p99 / max (at t)")
+        for axis, s in block.items():
+            if isinstance(s, dict) and "rms" in s:
+                unit = "rad" if axis.endswith("_rad") else "m"
+                print(f"  {axis:14s} {_fmt(s['rms'], unit)} {_fmt(s['p99'], unit)} "
+                      f"{_fmt(s['max'], unit)} (t = {s['t_max_s']:.3f} s)")
+    for ph in r.get("phases", []):
+        s = ph["plate_position_m"]
+        print(f"  phase {ph['phase']:14s} {ph['start_s']:8.2f}-{ph['end_s']:8.2f} s: plate "
+              f"RMS {s.get('rms', 0) * 1e6:.4g} um, max {s.get('max', 0) * 1e6:.4g} um")
+    w = r.get("effort", {}).get("wheels", {})
+    if w:
+        print(f"effort: wheel current RMS max {max(w['current_rms_A']):.4g} A "
+              f"({w['current_rms_over_rating'] * 100:.3g} % of the continuous rating), "
+              f"at the drive limit {max(w['time_at_limit_s']):.3g} s; electrical energy "
+              f"{w['electrical_energy_J']:.4g} J")
+    t = r["timing"]
+    print(f"timing: {t['session_s']:.3f} s of session; deadline misses "
+          f"{t.get('deadline_misses', '-')}, missed command periods "
+          f"{t.get('missed_command_periods', '-')}; sequence gaps "
+          f"{sum(c['seq_gaps'] for c in t['channels'].values())}")
+    for e in r["events"]:
+        if e["kind"] not in ("finished", "stopped"):
+            print(f"  event t = {e['t_s']:.3f} s {e['node']}: {e['kind']}: {e['text']}")
+    d = r.get("docking")
+    if d:
+        print(f"docking at t = {d['at_s']:.3f} s (range {d['range_m']:.4g} m): closing "
+              f"{d['closing_rate_m_s']:.4g} m/s, lateral {d['lateral_rate_m_s']:.3g} m/s, "
+              f"misalignment {d['lateral_misalignment_m']:.3g} m, pitch/yaw "
+              f"{d['pitch_yaw_misalignment_deg']:.3g} deg, roll "
+              f"{d['roll_misalignment_deg']:.3g} deg")
+    for row in r.get("requirements", {}).get("rows", []):
+        verdict = "met" if row["met"] else f"NOT MET: {row['problem']}"
+        print(f"  require {row['metric']}: {verdict}")
+
+
+def cmd_info(args) -> int:
+    from rpoemu.log.model import Log
+
+    log = Log(_existing(args.log))
+    channels: dict[str, dict] = {}
+    for batch, _ in log.batches({}):
+        c = channels.setdefault(batch.channel.topic, {"schema": batch.channel.schema,
+                                                      "count": 0, "first_ns": None,
+                                                      "last_ns": None})
+        c["count"] += len(batch.payloads)
+        lo, hi = int(batch.log_time_ns.min()), int(batch.log_time_ns.max())
+        c["first_ns"] = lo if c["first_ns"] is None else min(c["first_ns"], lo)
+        c["last_ns"] = hi if c["last_ns"] is None else max(c["last_ns"], hi)
+    first = min((c["first_ns"] for c in channels.values()), default=0)
+    last = max((c["last_ns"] for c in channels.values()), default=0)
+    span = (last - first) * 1e-9
+    for c in channels.values():
+        c["rate_Hz"] = c["count"] / span if span > 0 else 0.0
+    out = {"log": str(log.path), "bytes": log.path.stat().st_size,
+           "complete": not log.truncated, "truncated": log.truncated,
+           "messages": sum(c["count"] for c in channels.values()),
+           "duration_s": span, "channels": channels,
+           "provenance": log.provenance.to_dict()}
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return EXIT_OK
+    print(f"{out['log']}: {out['bytes']} bytes, {out['messages']} messages, "
+          f"{span:.3f} s, {'complete' if out['complete'] else 'TRUNCATED: ' + log.truncated}")
+    for k, v in out["provenance"].items():
+        if v and k != "options":
+            print(f"  {k:18s} {v}")
+    for topic, c in sorted(channels.items()):
+        print(f"  {topic:44s} {c['schema']:26s} {c['count']:9d}  {c['rate_Hz']:9.2f} Hz")
+    return EXIT_OK
+
+
+def cmd_recover(args) -> int:
+    from rpoemu.log.model import Log
+    from rpoemu.runtime.mcap_log import recover
+
+    src = _existing(args.log)
+    out = Path(args.out)
+    if out.resolve() == src.resolve():
+        raise InputError("--out", "must not be the log itself")
+    log = Log(src)
+    for _ in log.batches({}):
+        pass
+    n = recover(src, out)
+    state = "was complete already" if not log.truncated else "was cut short"
+    print(f"{src} {state}: {n} messages of its complete chunks written to {out}")
+    return EXIT_OK if n or not log.truncated else EXIT_CHECK_FAILED

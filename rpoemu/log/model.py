@@ -1,0 +1,166 @@
+"""A session log as data: ``Log(path)``, its provenance (what the log records of the run:
+the rig and session files, trajectory hash, version, options, start), its batches of
+columns in one pass, and whole tables for what fits in memory."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rpoemu.errors import ConfigError, InputError, RecordingError
+from rpoemu.log.decode import Columns, Decoders
+from rpoemu.log.scan import Batch, LogScan
+
+
+@dataclass
+class Provenance:
+    """What the log says about the run that wrote it."""
+
+    metadata: dict[str, str]
+    rig: object | None = None              # RigConfig, parsed from the log's own rig text
+    session: object | None = None          # SessionConfig
+    problems: list[str] = field(default_factory=list)
+    """What could not be read (a rig file of another version, say): the analysis goes on
+    without what needs it."""
+
+    @property
+    def rig_name(self) -> str:
+        return self.rig.rig.name if self.rig is not None else ""
+
+    @property
+    def control_rate_Hz(self) -> float | None:
+        return self.session.split.control_rate_Hz if self.session is not None else None
+
+    @property
+    def options(self) -> dict:
+        try:
+            return json.loads(self.metadata.get("options_json", "{}"))
+        except ValueError:
+            return {}
+
+    def to_dict(self) -> dict:
+        keys = ("rpoemu_version", "git_commit", "backend", "clock", "trajectory_files",
+                "trajectory_sha256", "plant_rate_Hz", "can_interface", "can_faults",
+                "metrology", "bus_layout", "started_utc")
+        return {"rig": self.rig_name, **{k: self.metadata.get(k, "") for k in keys},
+                "options": self.options, "problems": self.problems}
+
+
+def provenance_of(metadata: dict[str, str]) -> Provenance:
+    from rpoemu.rig import parse_rig
+    from rpoemu.session_config import parse_session
+
+    p = Provenance(metadata)
+    for attr, key, parse in (("rig", "rig_toml", parse_rig),
+                             ("session", "session_toml", parse_session)):
+        text = metadata.get(key)
+        if text is None:
+            p.problems.append(f"the log holds no {key}")
+            continue
+        try:
+            setattr(p, attr, parse(text, f"<the log's {key}>"))
+        except (ConfigError, InputError) as err:
+            p.problems.append(f"the log's {key} does not read as this version's: {err}")
+    return p
+
+
+COALESCE = 8192
+"""Messages gathered before they are decoded and handed on (a few MB of JSON)."""
+FIRST = {"rpoemu.BaseReference": 0, "rpoemu.PlatformReference": 0}
+"""Handed on first in a round: what the states are compared with."""
+
+
+class Log:
+    """One log file. ``batches(fields)`` reads it once, chunk by chunk; ``table`` gathers
+    one channel's columns whole (for a log that fits in memory)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise InputError(str(path), "no such log file")
+        self._decoders = Decoders()
+        self.truncated = ""
+        self.missing: dict[str, set[str]] = {}
+        """Fields a schema asked for that the log's messages do not have (another version)."""
+        self._metadata: dict[str, str] | None = None
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        """The run's metadata record (read from the file's head)."""
+        if self._metadata is None:
+            scan = LogScan(self.path)
+            for _ in scan:                        # the metadata comes before any message
+                break
+            self._metadata = scan.header.metadata.get("rpoemu", {})
+        return self._metadata
+
+    @property
+    def provenance(self) -> Provenance:
+        return provenance_of(self.metadata)
+
+    def batches(self, fields: dict[str, tuple[str, ...]], coalesce: int = COALESCE
+                ) -> Iterator[tuple[Batch, Columns]]:
+        """(raw batch, its columns) for every channel whose schema is in ``fields`` (the
+        fields asked of it); other channels come with empty columns (their counts and
+        sequence numbers still count). Chunks are gathered into batches of about
+        ``coalesce`` messages (numpy's cost per call is then paid per thousands of
+        messages, not per tens); a batch's messages are in file order, and references are
+        handed on before the states of the same round. Sets ``truncated``.
+        :raises RecordingError: a corrupt chunk"""
+        scan = LogScan(self.path)
+        held: dict[int, list[Batch]] = {}
+        count = 0
+        for batch in scan:
+            held.setdefault(batch.channel.id, []).append(batch)
+            count += len(batch.payloads)
+            if count >= coalesce:
+                yield from self._flush(held, fields)
+                held, count = {}, 0
+        yield from self._flush(held, fields)
+        self.truncated = scan.header.truncated
+        if self._metadata is None:
+            self._metadata = scan.header.metadata.get("rpoemu", {})
+
+    def _flush(self, held: dict[int, list[Batch]], fields: dict) -> Iterator[tuple]:
+        groups = sorted(held.values(), key=lambda g: FIRST.get(g[0].channel.schema, 1))
+        for parts in groups:
+            ch = parts[0].channel
+            batch = parts[0] if len(parts) == 1 else Batch(
+                ch, np.concatenate([b.log_time_ns for b in parts]),
+                np.concatenate([b.sequence for b in parts]),
+                [p for b in parts for p in b.payloads])
+            wanted = fields.get(ch.schema)
+            if wanted is None:
+                yield batch, Columns(len(batch.payloads), {})
+                continue
+            cols = self._decoders.decode(ch, batch.payloads, wanted)
+            if cols.missing:
+                self.missing.setdefault(ch.schema, set()).update(cols.missing)
+            yield batch, cols
+
+    def table(self, schema: str, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Every message of one schema as columns (``log_time_ns`` besides the fields)."""
+        parts: list[tuple[np.ndarray, Columns]] = []
+        for batch, cols in self.batches({schema: fields}):
+            if batch.channel.schema == schema:
+                parts.append((batch.log_time_ns, cols))
+        if not parts:
+            return {}
+        out = {"log_time_ns": np.concatenate([t for t, _ in parts])}
+        for name in parts[0][1].data:
+            out[name] = np.concatenate([c.data[name] for _, c in parts])
+        return out
+
+
+def open_log(path: str | Path) -> Log:
+    """:raises InputError: no such file; RecordingError on reading a corrupt one"""
+    log = Log(path)
+    try:
+        _ = log.metadata
+    except (OSError, ValueError) as err:
+        raise RecordingError(f"{path}: not a readable MCAP log: {err}") from err
+    return log

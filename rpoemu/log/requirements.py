@@ -1,0 +1,106 @@
+"""Requirements on an analysis: a TOML file of thresholds on any of its numbers, by dotted
+path (``docking.closing_rate_m_s``, ``fidelity.orbit.position_m.max``, an index for a list:
+``effort.wheels.current_rms_A[2]``, or ``[*]`` for every element).
+
+::
+
+    [meta]
+    name = "IDSS initial contact"
+
+    [[require]]
+    metric = "docking.closing_rate_m_s"
+    min = 0.05
+    max = 0.10
+    why = "IDSS IDD rev. E, 3.2.1.1: closing rate at initial contact"
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Annotated
+
+import msgspec
+
+from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
+from rpoemu.errors import ConfigError
+
+_PART = re.compile(r"([^.\[\]]+)|\[(\d+|\*)\]")
+_PATH = re.compile(r"[A-Za-z_]\w*(\[(\d+|\*)\])*(\.[A-Za-z_]\w*(\[(\d+|\*)\])*)*")
+
+
+class Meta(Strict):
+    name: str = ""
+    source: str = ""
+
+
+class Requirement(Strict):
+    metric: Annotated[str, msgspec.Meta(min_length=1)]
+    min: float | None = None
+    max: float | None = None
+    why: str = ""
+
+
+class Requirements(Strict):
+    require: Annotated[list[Requirement], msgspec.Meta(min_length=1)]
+    meta: Meta = Meta()
+
+
+def load_requirements(path: str | Path) -> Requirements:
+    """:raises ConfigError: file, line and key of what is wrong"""
+    text = read_config_text(path)
+    reqs = convert_toml(text, str(path), Requirements)
+    for i, r in enumerate(reqs.require):
+        key = f"require[{i}]"
+        if r.min is None and r.max is None:
+            raise ConfigError(str(path), "needs min, max or both", key=key,
+                              line=find_line(text, f"{key}.metric"))
+        if r.min is not None and r.max is not None and r.min > r.max:
+            raise ConfigError(str(path), f"min {r.min:g} above max {r.max:g}", key=key,
+                              line=find_line(text, f"{key}.min"))
+        if not _PATH.fullmatch(r.metric):
+            raise ConfigError(str(path), f"{r.metric!r} is not a dotted metric path",
+                              key=f"{key}.metric", line=find_line(text, f"{key}.metric"))
+    return reqs
+
+
+def lookup(analysis: dict, path: str) -> list[tuple[str, object]]:
+    """(concrete path, value) for a dotted path; ``[*]`` expands; a missing part -> []."""
+    found = [("", analysis)]
+    for m in _PART.finditer(path):
+        name, index = m.group(1), m.group(2)
+        nxt = []
+        for where, v in found:
+            if name is not None and isinstance(v, dict) and name in v:
+                nxt.append((f"{where}.{name}" if where else name, v[name]))
+            elif index == "*" and isinstance(v, list):
+                nxt += [(f"{where}[{i}]", x) for i, x in enumerate(v)]
+            elif index is not None and index != "*" and isinstance(v, list) \
+                    and int(index) < len(v):
+                nxt.append((f"{where}[{index}]", v[int(index)]))
+        found = nxt
+    return found
+
+
+def check(analysis: dict, reqs: Requirements) -> list[dict]:
+    """One row per requirement and value: met or not, and why not (a metric the analysis
+    does not have, or one that is not a finite number, is not met)."""
+    rows = []
+    for r in reqs.require:
+        values = lookup(analysis, r.metric)
+        if not values:
+            rows.append({"metric": r.metric, "value": None, "min": r.min, "max": r.max,
+                         "met": False, "why": r.why,
+                         "problem": "the analysis has no such metric (is it in the log?)"})
+            continue
+        for where, v in values:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            problem = "" if ok else f"not a finite number: {v!r}"
+            if ok and r.min is not None and v < r.min:
+                problem = f"{v:.6g} below the minimum {r.min:g}"
+            elif ok and r.max is not None and v > r.max:
+                problem = f"{v:.6g} above the maximum {r.max:g}"
+            rows.append({"metric": where, "value": v if ok else None, "min": r.min,
+                         "max": r.max, "met": not problem, "why": r.why, "problem": problem})
+    return rows

@@ -1,0 +1,255 @@
+"""``rpoemu analyze`` against values computed independently: the errors from the log read by
+the ``mcap`` package and ``json``, a reference offset by a known amount (and what that is in
+the orbital frame, from the session's mapping by hand), a known gap, a truncated log, a log
+of another version's schema, and the docking verdict on hand-worked cases around every
+threshold of the IDSS envelope."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rpoemu.cli import main
+from rpoemu.log.metrics import analyze
+from tests.conftest import REPO
+from tests.log.rewrite import messages, rewrite
+
+IDSS = REPO / "examples" / "requirements" / "idss.toml"
+
+
+def _pairs(path, state: str, ref: str, width: int):
+    """(stamps, state poses, reference poses) at equal stamps, read without rpoemu."""
+    states, refs = {}, {}
+    for _, name, _, _, _, payload in messages(path):
+        m = json.loads(payload)
+        if name == state:
+            states[m["stamp_ns"]] = m["pose_m_rad"]
+        elif name == ref:
+            for i, p in enumerate(m["pose_m_rad"]):
+                refs[m["stamp_ns"] + i * m["period_ns"]] = p
+    stamps = sorted(set(states) & set(refs))
+    return (np.array(stamps), np.array([states[s] for s in stamps]),
+            np.array([refs[s] for s in stamps]))
+
+
+def test_the_errors_are_the_log_s_own_computed_independently(session_log):
+    r = analyze(session_log)
+    assert r["complete"] and r["end"]["state"] == "done" and r["malformed"] == 0
+    t, s, ref = _pairs(session_log, "rpoemu.PlatformState", "rpoemu.PlatformReference", 6)
+    e = s - ref
+    assert r["fidelity"]["lab"]["samples"] == len(t) == 3001
+    for i, axis in enumerate(("x_m", "y_m", "z_m")):
+        got = r["fidelity"]["lab"][axis]
+        a = np.abs(e[:, i])
+        assert got["rms"] == pytest.approx(np.sqrt(np.mean(a * a)), rel=1e-6, abs=1e-15)
+        assert got["max"] == pytest.approx(a.max(), rel=1e-6, abs=1e-15)
+        assert got["t_max_s"] == t[np.argmax(a)] * 1e-9
+        assert got["p99"] == pytest.approx(np.percentile(a, 99), rel=1e-5, abs=1e-15)
+    norm = np.linalg.norm(e[:, :3], axis=1)
+    assert r["fidelity"]["lab"]["position_m"]["max"] == pytest.approx(norm.max(), rel=1e-6)
+    bt, bs, bref = _pairs(session_log, "rpoemu.BaseState", "rpoemu.BaseReference", 3)
+    assert r["base_tracking"]["position_m"]["rms"] == pytest.approx(
+        np.sqrt(np.mean(np.sum((bs - bref)[:, :2] ** 2, 1))), rel=1e-6)
+
+
+OFFSET_X_M, OFFSET_YAW_RAD = 1e-3, 0.01
+
+
+def _offset(schema, m):
+    """The plate's plan moved by a known amount: x +1 mm, yaw +0.01 rad."""
+    if schema == "rpoemu.PlatformReference":
+        m["pose_m_rad"] = [[p[0] + OFFSET_X_M, *p[1:5], p[5] + OFFSET_YAW_RAD]
+                           for p in m["pose_m_rad"]]
+    return m
+
+
+def test_a_reference_offset_by_a_known_amount_reads_as_that_error_in_both_frames(
+        session_log, tmp_path):
+    shifted = tmp_path / "offset.mcap"
+    rewrite(session_log, shifted, _offset)
+    r = analyze(shifted)
+    lab = r["fidelity"]["lab"]
+    # the emulation tracks its plan to ~1e-8 m, so the error is the offset itself
+    assert lab["x_m"]["rms"] == pytest.approx(OFFSET_X_M, rel=1e-4)
+    assert lab["yaw_rad"]["max"] == pytest.approx(OFFSET_YAW_RAD, rel=1e-4)
+    # by hand, from examples/session.toml: axes ["+T", "+R", "-N"] (lab x is +T),
+    # distance_scale 0.2: a lab x error of 1 mm is 5 mm along T in orbit
+    text = (REPO / "examples" / "session.toml").read_text()
+    assert 'axes = ["+T", "+R", "-N"]' in text and "distance_scale = 0.2" in text
+    orbit = r["fidelity"]["orbit"]
+    assert orbit["T_m"]["rms"] == pytest.approx(OFFSET_X_M / 0.2, rel=1e-4)
+    assert orbit["R_m"]["max"] < 1e-6 and orbit["N_m"]["max"] < 1e-6
+    # a yaw error (about the plate's z) is, in the chaser's body axes, a rotation about
+    # A^T e_z: lab z is -N, so body -z (the same axes mapping, applied to the body)
+    assert orbit["rot_z_rad"]["rms"] == pytest.approx(OFFSET_YAW_RAD, rel=1e-3)
+    assert orbit["attitude_rad"]["max"] == pytest.approx(OFFSET_YAW_RAD, rel=1e-3)
+
+
+def test_a_known_gap_is_counted_and_the_rest_is_analysed(session_log, tmp_path):
+    gap = set(range(1000_000_000, 1100_000_000, 1_000_000))          # 100 states
+
+    def drop(schema, m):
+        return None if schema == "rpoemu.BaseState" and m["stamp_ns"] in gap else m
+
+    edited = tmp_path / "gap.mcap"
+    rewrite(session_log, edited, drop)
+    r = analyze(edited)
+    ch = r["timing"]["channels"]["rpoemu/tamu-asoc/base/state"]
+    assert ch["count"] == 3001 - 100 and ch["seq_gaps"] == 1 and ch["seq_lost"] == 100
+    assert r["base_tracking"]["samples"] == 3001 - 100
+    assert r["timing"]["channels"]["rpoemu/tamu-asoc/platform/state"]["seq_gaps"] == 0
+
+
+def test_a_truncated_log_is_analysed_as_far_as_it_goes(session_log, tmp_path):
+    cut = tmp_path / "cut.mcap"
+    raw = session_log.read_bytes()
+    cut.write_bytes(raw[: int(len(raw) * 0.6)])
+    r = analyze(cut)
+    assert not r["complete"] and "ends early" in r["truncated"]
+    assert 0 < r["fidelity"]["lab"]["samples"] < 3001
+    code = main(["analyze", str(cut), "--json"])
+    assert code == 0                                   # no requirement: it is read, flagged
+
+
+OLD_BASE_STATE = {"title": "rpoemu.BaseState", "type": "object",
+                  "properties": {"stamp_ns": {"type": "integer"}, "seq": {"type": "integer"},
+                                 "pose_m_rad": {"type": "array"},
+                                 "velocity_m_s_rad_s": {"type": "array"},
+                                 "motor_currents_A": {"type": "array"}}}
+
+
+def test_a_log_of_another_version_reads_through_its_own_schema(session_log, tmp_path):
+    """An older BaseState without motor voltages (and so with another stored schema): read
+    field by field, the missing one reported, what needs it not a number but not a crash."""
+    def old(schema, m):
+        if schema == "rpoemu.BaseState":
+            m = {k: m[k] for k in OLD_BASE_STATE["properties"]}
+        return m
+
+    def old_schema(name, data):
+        return json.dumps(OLD_BASE_STATE).encode() if name == "rpoemu.BaseState" else data
+
+    edited = tmp_path / "old.mcap"
+    rewrite(session_log, edited, old, old_schema)
+    r = analyze(edited)
+    assert r["fields_missing"] == {"rpoemu.BaseState": ["motor_voltages_V"]}
+    assert r["base_tracking"]["samples"] == 3001            # the rest is read as today
+    assert r["effort"]["wheels"]["electrical_energy_J"] is None
+    assert "effort.wheels.electrical_energy_J" in r["non_finite_metrics"]
+    json.loads(json.dumps(r, allow_nan=False))              # valid JSON: no NaN
+
+
+def test_a_log_without_states_says_so_and_exits_1(session_log, tmp_path, capsys):
+    edited = tmp_path / "empty.mcap"
+    rewrite(session_log, edited, lambda s, m: None if s.endswith("State") else m)
+    assert main(["analyze", str(edited)]) == 1
+    assert "the log holds no states" in capsys.readouterr().out
+
+
+# -- the docking verdict, hand-worked: the chaser 0.5 m out along -T (V-bar), lab axes
+# ["+T", "+R", "-N"], distance scale 0.2, time scale 1 (examples/session.toml)
+
+def _verdict(v_orbit, r_offset_orbit=(0.0, 0.0, 0.0), rot_body=(0.0, 0.0, 0.0),
+             rate_body=(0.0, 0.0, 0.0)):
+    from rpoemu.log.docking import docking_verdict
+    from rpoemu.log.frames import LabMap
+    from rpoemu.traj.lab_map import axis_matrix
+    from rpoemu.traj.rotations import euler_zyx_to_matrix, matrix_to_euler_zyx
+
+    A = axis_matrix(["+T", "+R", "-N"])
+    lab = LabMap(A, np.array([1.0, 2.0, 0.7]), 0.2, 1.0, 0.3)
+
+    def pose(r_orbit, R_LB):
+        p = lab.origin_m + 0.2 * A @ np.asarray(r_orbit) + np.array([0, 0, 0.3])
+        return np.concatenate([p, matrix_to_euler_zyx((A @ R_LB @ A.T)[None])[0]])
+
+    planned = np.array([0.0, -0.5, 0.0])
+    R0 = np.eye(3)
+    rx, ry, rz = rot_body
+    R = euler_zyx_to_matrix(rx, ry, rz)[0]                  # small: ~ the rotation vector
+    p = pose(planned + np.asarray(r_offset_orbit), R)
+    rate = np.zeros(6)
+    rate[:3] = 0.2 * A @ np.asarray(v_orbit)                # lab m/s (time scale 1)
+    rate[3:] = A @ np.asarray(rate_body)       # at zero attitude, Euler rates = plate rates
+    return docking_verdict((99, p, rate, pose(planned, R0), np.zeros(6)), lab)
+
+
+@pytest.mark.parametrize(("case", "metric", "value", "met"), [
+    ({"v_orbit": (0, 0.049, 0)}, "closing_rate_m_s", 0.049, False),
+    ({"v_orbit": (0, 0.051, 0)}, "closing_rate_m_s", 0.051, True),
+    ({"v_orbit": (0, 0.101, 0)}, "closing_rate_m_s", 0.101, False),
+    ({"v_orbit": (0.039, 0.07, 0)}, "lateral_rate_m_s", 0.039, True),
+    ({"v_orbit": (0.041, 0.07, 0)}, "lateral_rate_m_s", 0.041, False),
+    ({"v_orbit": (0, 0.07, 0), "r_offset_orbit": (0.0, 0, 0.099)}, "lateral_misalignment_m",
+     0.099, True),
+    ({"v_orbit": (0, 0.07, 0), "r_offset_orbit": (0.101, 0, 0.0)}, "lateral_misalignment_m",
+     0.101, False),
+    ({"v_orbit": (0, 0.07, 0), "rot_body": (math.radians(3.9), 0, 0)},
+     "pitch_yaw_misalignment_deg", 3.9, True),
+    ({"v_orbit": (0, 0.07, 0), "rot_body": (0, 0, math.radians(4.1))},
+     "pitch_yaw_misalignment_deg", 4.1, False),
+    ({"v_orbit": (0, 0.07, 0), "rot_body": (0, math.radians(4.1), 0)},
+     "roll_misalignment_deg", 4.1, False),
+    ({"v_orbit": (0, 0.07, 0), "rate_body": (math.radians(0.19), 0, 0)},
+     "pitch_yaw_rate_deg_s", 0.19, True),
+    ({"v_orbit": (0, 0.07, 0), "rate_body": (0, math.radians(0.21), 0)},
+     "roll_rate_deg_s", 0.21, False),
+])
+def test_the_docking_verdict_on_each_side_of_the_idss_envelope(case, metric, value, met):
+    """The chaser closes along +T (toward the target at the origin from -T): closing rate
+    is its T velocity; lateral is across T; body +y is the docking axis (roll)."""
+    from rpoemu.log.requirements import check, load_requirements
+
+    d = _verdict(**case)
+    assert d[metric] == pytest.approx(value, rel=1e-6)
+    rows = {r["metric"]: r for r in check({"docking": d}, load_requirements(IDSS))}
+    assert rows[f"docking.{metric}"]["met"] is met
+
+
+def test_analyze_with_requirements_exits_1_naming_each_missed(session_log, tmp_path, capsys):
+    req = tmp_path / "req.toml"
+    req.write_text('[[require]]\nmetric = "fidelity.lab.position_m.max"\nmax = 1e-12\n\n'
+                   '[[require]]\nmetric = "timing.deadline_misses"\nmax = 0\n')
+    assert main(["analyze", str(session_log), "--require", str(req), "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    rows = {r["metric"]: r for r in out["requirements"]["rows"]}
+    assert not rows["fidelity.lab.position_m.max"]["met"]
+    assert "above the maximum 1e-12" in rows["fidelity.lab.position_m.max"]["problem"]
+    assert rows["timing.deadline_misses"]["met"] and out["exit"] == 1
+
+
+def test_a_bad_requirements_file_is_bad_input_with_its_line(session_log, tmp_path, capsys):
+    req = tmp_path / "bad.toml"
+    req.write_text('[[require]]\nmetric = "docking.closing_rate_m_s"\nmin = 0.2\nmax = 0.1\n')
+    assert main(["analyze", str(session_log), "--require", str(req)]) == 2
+    assert f"{req}:3: `require[0]` min 0.2 above max 0.1" in capsys.readouterr().err
+
+
+def test_log_info_and_recover(session_log, tmp_path, capsys):
+    assert main(["log", "info", str(session_log), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    counted = len(messages(session_log))
+    assert info["complete"] and info["messages"] == counted
+    assert info["channels"]["rpoemu/tamu-asoc/base/state"]["count"] == 3001
+    cut = tmp_path / "cut.mcap"
+    raw = session_log.read_bytes()
+    cut.write_bytes(raw[: len(raw) // 2])
+    fixed = tmp_path / "fixed.mcap"
+    assert main(["log", "recover", str(cut), "-o", str(fixed)]) == 0
+    assert "was cut short" in capsys.readouterr().out
+    assert 0 < len(messages(fixed)) < counted
+    assert main(["log", "info", str(fixed), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["complete"]
+
+
+def test_the_example_script_reads_a_log_through_the_api(session_log):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(REPO / "examples" / "analyze_log.py"),
+                        str(session_log)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "3001 plate states over 3.0 s" in r.stdout and "session done" in r.stdout
