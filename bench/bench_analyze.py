@@ -1,19 +1,20 @@
-"""Benchmark the log analysis: ``rpoemu analyze LOG --json`` as a whole command (process
-start-up included) against iterating the same file's raw records with the ``mcap``
-package, in one run (the ratio is what compares across machines), and the command's peak
-memory (RSS).
+"""Benchmark the log analysis: ``rpoemu analyze LOG --json`` and ``rpoemu export LOG``
+(Parquet) as whole commands (process start-up included) against iterating the same file's
+raw records with the ``mcap`` package, in one run (the ratio is what compares across
+machines), and each command's peak memory (RSS).
 
-Usage: .venv/bin/python bench/bench_analyze.py [LOG ...] [--repeat 3]
+Usage: .venv/bin/python bench/bench_analyze.py [LOG ...] [--repeat 3] [--no-export]
 (default LOG: out/demo/session.mcap, written by ``make demo``)
 """
 
 from __future__ import annotations
 
 import argparse
-import resource
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,20 +35,21 @@ def mcap_records_s(path: Path) -> float:
 
 
 def command_s(*args: str) -> tuple[float, float]:
-    """Wall seconds and the child's peak RSS (MB) of one rpoemu command."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "rpoemu.cli", *args], check=False,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
-    wall = time.perf_counter() - t0
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return wall, max(rss, before) / 1024
+    """Wall seconds and peak RSS (MB) of one rpoemu command (GNU time's, per child)."""
+    with tempfile.NamedTemporaryFile("r", suffix=".rss") as rss:
+        t0 = time.perf_counter()
+        subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, sys.executable, "-m",
+                        "rpoemu.cli", *args], check=False, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, cwd=REPO)
+        wall = time.perf_counter() - t0
+        return wall, int(rss.read().split()[-1]) / 1024
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("logs", nargs="*", type=Path, default=[REPO / "out/demo/session.mcap"])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-export", action="store_true", help="analyze only")
     a = ap.parse_args()
     print(calibration_line(), flush=True)
     for log in a.logs:
@@ -62,6 +64,16 @@ def main() -> None:
               f"peak RSS {max(r for _, r in runs):.0f} MB; ratio "
               f"{statistics.median(raw) / statistics.median(walls):.2f}x; "
               f"rpoemu --version {version:.2f} s", flush=True)
+        if not a.no_export:
+            out = Path(tempfile.mkdtemp(prefix="rpoemu-export-"))
+            try:
+                ex = [command_s("export", str(log), "-o", str(out)) for _ in range(a.repeat)]
+            finally:
+                shutil.rmtree(out, ignore_errors=True)
+            wx = [w for w, _ in ex]
+            print(f"  rpoemu export (parquet) {statistics.median(wx):.2f} s ({min(wx):.2f}-"
+                  f"{max(wx):.2f}), peak RSS {max(r for _, r in ex):.0f} MB; ratio "
+                  f"{statistics.median(raw) / statistics.median(wx):.2f}x", flush=True)
     print(calibration_line())
 
 

@@ -30,6 +30,11 @@ def main(path: str) -> None:
         print(f"  emulation error in orbit: position RMS {orbit['position_m']['rms'] * 1e3:.4g} "
               f"mm, max {orbit['position_m']['max'] * 1e3:.4g} mm at t = "
               f"{orbit['position_m']['t_max_s']:.2f} s")
+    # the tracking table (what `rpoemu export` writes as aligned.platform): a pyarrow Table
+    track, unmatched = rpoemu.log.tracking(path, "platform")
+    err = np.abs(track.column("error_z_m").to_numpy())
+    print(f"  {track.num_rows} aligned plate samples ({unmatched['states_without_reference']} "
+          f"without a reference); |z error| max {err.max() * 1e6:.3g} um")
     d = r.get("docking")
     if d:
         print(f"  at the end of the approach: closing {d['closing_rate_m_s']:.4g} m/s, lateral "

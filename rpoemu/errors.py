@@ -96,6 +96,11 @@ class BusError(RpoemuError):
     """The Zenoh bus could not be brought up (a session could not link to its endpoints)."""
 
 
+class SecurityError(BusError):
+    """A secured link cannot be made: a certificate missing, expired, of another CA, or
+    refused by the router; the message names the file or the endpoint and the cause."""
+
+
 class DeliveryError(RpoemuError):
     """A subscriber in this process raised on a message handed to it inside a publisher's
     ``put``: the publisher's node faults, so a broken reader (the recorder, say) cannot drop

@@ -23,7 +23,9 @@ POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check"
                ("validate", "base"): [], ("validate", "stewart"): [],
                ("analyze",): ["x.mcap"], ("log", "info"): ["x.mcap"],
                ("log", "recover"): ["x.mcap", "-o", "y.mcap"],
-               ("export",): ["x.mcap", "-o", "d"], ("compare",): ["x.mcap", "y.mcap"]}
+               ("export",): ["x.mcap", "-o", "d"], ("compare",): ["x.mcap", "y.mcap"],
+               ("pki", "init"): ["d", "--rig", "lab"], ("pki", "issue"): ["d", "backend"],
+               ("acl",): ["--rig", "lab"], ("estop",): ["--rig", "lab"]}
 """What each command needs besides the option under test (nothing here opens anything)."""
 
 

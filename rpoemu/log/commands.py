@@ -144,6 +144,25 @@ def print_analysis(r: dict) -> None:
               f"misalignment {d['lateral_misalignment_m']:.3g} m, pitch/yaw "
               f"{d['pitch_yaw_misalignment_deg']:.3g} deg, roll "
               f"{d['roll_misalignment_deg']:.3g} deg")
+    for bus, c in r.get("can", {}).items():
+        if "problem" in c:
+            print(f"CAN bus {bus}: {c['problem']}")
+            continue
+        line = f"CAN bus {bus}: {c['frames']} frames, {c['cycles']} cycles"
+        if "load" in c:
+            line += (f"; bus time per cycle mean {c['bits_per_cycle']['mean']:.0f} / max "
+                     f"{c['bits_per_cycle']['max']:.0f} bits (load {c['load']['mean']:.1%} / "
+                     f"{c['load']['max']:.1%})")
+        if "predicted" in c:
+            line += (f", predicted worst case {c['predicted']['bits_per_cycle_worst_case']} "
+                     f"({c['predicted']['load_worst_case']:.1%}), {c['cycles_over_prediction']}"
+                     " cycles above it")
+        if c.get("sync_jitter_s"):
+            line += f"; SYNC jitter max {c['sync_jitter_s']['max'] * 1e6:.0f} us"
+        print(line + f"; {len(c['emcy'])} EMCY")
+        for e in c["emcy"]:
+            print(f"  EMCY node {e['node']} {e['drive']}: code {e['code']} at cycle "
+                  f"{e['cycle']}")
     for row in r.get("requirements", {}).get("rows", []):
         verdict = "met" if row["met"] else f"NOT MET: {row['problem']}"
         print(f"  require {row['metric']}: {verdict}")

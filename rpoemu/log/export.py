@@ -15,16 +15,16 @@ import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pcsv
-import pyarrow.parquet as pq
 
 from rpoemu.errors import EXIT_OK, InputError
 from rpoemu.log.metrics import BASE_AXES, PLATE_LAB_AXES
 from rpoemu.log.model import Log
-from rpoemu.log.tables import tables
+
+if TYPE_CHECKING:        # pyarrow and the tables' numba pass: imported when exporting
+    import pyarrow as pa
 
 FORMATS = {"parquet": ".parquet", "csv": ".csv", "ndjson": ".ndjson"}
 BODIES = {"platform": ("platform/state", "platform/ref", PLATE_LAB_AXES, slice(3, 6)),
@@ -91,6 +91,8 @@ def export(log: Log | str | Path, out: Path, fmt: str = "parquet",
     """Write the tables of ``log`` into ``out``; returns the manifest (also written)."""
     if fmt not in FORMATS:
         raise InputError("--format", f"{fmt!r}: one of {', '.join(FORMATS)}")
+    from rpoemu.log.tables import tables
+
     log = log if isinstance(log, Log) else Log(log)
     if out.exists() and not out.is_dir():
         raise InputError("--out", f"{out} exists and is not a directory")
@@ -112,6 +114,20 @@ def export(log: Log | str | Path, out: Path, fmt: str = "parquet",
     return manifest
 
 
+def tracking(log: Log | str | Path, body: str = "platform",
+             align: tuple[str, int] = ("exact", 0)) -> tuple[pa.Table, dict]:
+    """The aligned table of ``body`` ("platform" or "base"): state, reference and error per
+    stamp (as ``export`` writes it), and its unmatched counts.
+    :raises InputError: a body other than those, or a log without its channels"""
+    from rpoemu.log.tables import tables
+
+    if body not in BODIES:
+        raise InputError("body", f"{body!r}: one of {', '.join(BODIES)}")
+    state, ref, axes, angles = BODIES[body]
+    t = tables(log, [state, ref])
+    return aligned(t[state], t[ref], axes, angles, align)
+
+
 def _align_text(align: tuple[str, int]) -> str:
     return f"grid:{align[1]}ns" if align[0] == "grid" else align[0]
 
@@ -120,6 +136,8 @@ def aligned(state: pa.Table, ref: pa.Table, axes: tuple[str, ...], angles: slice
             align: tuple[str, int]) -> tuple[pa.Table, dict]:
     """State, reference and error (state - reference, angles wrapped to [-pi, pi)) per row:
     at the states' stamps (exact, asof) or on a grid; and what could not be matched."""
+    import pyarrow as pa
+
     n = len(axes)
     by_stamp = np.argsort(state.column("stamp_ns").to_numpy(), kind="stable")
     s_t = state.column("stamp_ns").to_numpy()[by_stamp]
@@ -178,6 +196,9 @@ def _held(stamps: np.ndarray, at: np.ndarray) -> np.ndarray:
 
 
 def _write(t: pa.Table, path: Path, fmt: str, provenance: dict) -> dict:
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
     if fmt == "parquet":
         meta = dict(t.schema.metadata or {})
         meta[b"rpoemu.provenance"] = json.dumps(provenance).encode()

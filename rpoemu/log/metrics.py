@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from rpoemu.log.accumulate import Effort, Errors, Series, Windows, stats
+from rpoemu.log.can_side import analyze_can
 from rpoemu.log.frames import LabMap, attitude_error
 from rpoemu.log.model import Log
 
@@ -346,7 +347,11 @@ def run_analysis(path, window_s: tuple[float, float] | None = None) -> tuple[dic
     a = Analysis(log, window_s)
     for batch, cols in log.batches(FIELDS):
         a.feed(batch, cols)
-    return a.report(log), a
+    result = a.report(log)
+    can = analyze_can(log.path, log.provenance.rig, log.provenance.metadata.get("clock", ""))
+    if can:
+        result["can"] = can
+    return result, a
 
 
 def analyze(path, window_s: tuple[float, float] | None = None) -> dict:

@@ -28,9 +28,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.json as pj
-from numba import jit
 
 from rpoemu.errors import InputError
+from rpoemu.log.json_tokens import KIND as _KIND
+from rpoemu.log.json_tokens import tokens as _tokens
 from rpoemu.log.model import Log
 from rpoemu.log.scan import Channel
 
@@ -41,81 +42,6 @@ IN_FLIGHT = 6
 SHAPES = 4
 """Shapes of message a piece is read as by tokens; the rest go to Arrow's JSON reader."""
 LEADING = ("log_time_ns", "stamp_ns", "seq", "sample", "period_ns")
-_KIND = np.zeros(256, np.uint8)      # 1 starts a JSON number, 2 continues one, 3 a quote
-_KIND[np.frombuffer(b"-0123456789", np.uint8)] = 1
-_KIND[np.frombuffer(b".eE+", np.uint8)] = 2
-_KIND[34] = 3
-
-
-# spelt jit(nopython=True) so that rpoemu.kernel_cache leaves this module out of its
-# digest, which is for kernels that inline other modules' (this one calls none): counted
-# in, every edit here would recompile the plant's kernels
-@jit(nopython=True, nogil=True, cache=True)
-def _tokens(buf, ends, kind):  # pragma: no cover (compiled)
-    """The number tokens of JSON texts laid end to end (text m ends at ``ends[m]``): their
-    bytes packed, their offsets (int32, Arrow's), per text their count and whether its
-    shape (every byte outside the numbers, a number as ``#``) is the first text's."""
-    n = ends.size
-    data = np.empty(buf.size, np.uint8)
-    offs = np.empty(buf.size // 2 + 2, np.int32)
-    count = np.zeros(n, np.int64)
-    same = np.zeros(n, np.bool_)
-    shape = np.empty(ends[0] + 1 if n else 1, np.uint8)
-    shape_len = 0
-    nt, nd, i = 0, 0, 0
-    for m in range(n):
-        e = ends[m]
-        k = 0
-        ok = True
-        first = nt
-        while i < e:
-            c = buf[i]
-            t = kind[c]
-            if t == 1:
-                offs[nt] = nd
-                nt += 1
-                while i < e and (kind[buf[i]] == 1 or kind[buf[i]] == 2):
-                    data[nd] = buf[i]
-                    nd += 1
-                    i += 1
-                c = 35
-            elif t == 3:                            # a string, to its closing quote
-                while True:
-                    if m == 0:
-                        shape[k] = c
-                    elif ok and (k >= shape_len or shape[k] != c):
-                        ok = False
-                    k += 1
-                    i += 1
-                    if i >= e:
-                        break
-                    c = buf[i]
-                    if c == 92 and i + 1 < e:         # an escape: the next byte with it
-                        if m == 0:
-                            shape[k] = c
-                        elif ok and (k >= shape_len or shape[k] != c):
-                            ok = False
-                        k += 1
-                        i += 1
-                        c = buf[i]
-                    elif c == 34:
-                        break
-                i += 1
-            else:
-                i += 1
-            if m == 0:
-                shape[k] = c
-            elif ok and (k >= shape_len or shape[k] != c):
-                ok = False
-            k += 1
-        if m == 0:
-            shape_len = k
-        same[m] = m == 0 or (ok and k == shape_len)
-        count[m] = nt - first
-    offs[nt] = nd
-    return data[:nd], offs[:nt + 1], count, same
-
-
 def suffix_of(topic: str) -> str:
     """``rpoemu/<rig>/base/state`` -> ``base/state`` (any other topic as it is)."""
     parts = topic.split("/")

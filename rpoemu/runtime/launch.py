@@ -34,6 +34,8 @@ class Proc:
 
     popen: subprocess.Popen
     lines: list[str] = field(default_factory=list)
+    endpoint: str = ""
+    """Where it listens (a router), once it said."""
     _queue: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)
 
     def __post_init__(self) -> None:
@@ -91,25 +93,32 @@ def _listening(proc: Proc, marker: str) -> list[str]:
     return where
 
 
-def start_router(extra: Sequence[str] = (), **popen) -> tuple[Proc, str]:
-    """``rpoemu router`` on a free port of 127.0.0.1; the process and its endpoint."""
-    p = Proc(subprocess.Popen(cli("router", "--listen", "tcp/127.0.0.1:0", *extra),
+def start_router(extra: Sequence[str] = (), secure: str | None = None, **popen
+                 ) -> tuple[Proc, str]:
+    """``rpoemu router`` on a free port of 127.0.0.1 (``secure``: a PKI directory, mutual
+    TLS and the ACL); the process and its endpoint."""
+    listen = ["--listen", "tls/127.0.0.1:0", "--secure", secure] if secure else \
+        ["--listen", "tcp/127.0.0.1:0"]
+    p = Proc(subprocess.Popen(cli("router", *listen, *extra),
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               **popen))
-    return p, _listening(p, "rpoemu router listening on ")[0]
+    p.endpoint = _listening(p, "rpoemu router listening on ")[0]
+    return p, p.endpoint
 
 
-def start_nodes(groups: Sequence[str], args_of, peers: bool, popen_of=lambda group: {}
-                ) -> dict[str, Proc]:
+def start_nodes(groups: Sequence[str], args_of, peers: bool, popen_of=lambda group: {},
+                secure: str | None = None) -> dict[str, Proc]:
     """One ``rpoemu node GROUP`` process per group, keyed by group (and "router" through a
     router). ``args_of(group)`` gives its arguments after the group's name;
-    ``popen_of(group)`` extra ``Popen`` arguments (e.g. ``preexec_fn``)."""
+    ``popen_of(group)`` extra ``Popen`` arguments (e.g. ``preexec_fn``); ``secure`` a PKI
+    directory (through a secured router, each node with its certificate)."""
     procs: dict[str, Proc] = {}
     try:
         if not peers:
-            procs["router"], endpoint = start_router()
+            procs["router"], endpoint = start_router(secure=secure)
+            extra = ["--secure", secure] if secure else []
             for g in groups:
-                procs[g] = _node(g, [*args_of(g), "--connect", endpoint], popen_of(g))
+                procs[g] = _node(g, [*args_of(g), "--connect", endpoint, *extra], popen_of(g))
             return procs
         earlier: list[str] = []
         for g in groups:

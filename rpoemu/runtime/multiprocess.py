@@ -19,7 +19,7 @@ import threading
 
 import zenoh
 
-from rpoemu.errors import BusError, InputError, Interrupted
+from rpoemu.errors import BusError, InputError, Interrupted, SecurityError
 from rpoemu.runtime.bus import (
     Bus,
     endpoints_of,
@@ -51,12 +51,24 @@ AFTER_STOP_S = 15.0
 end."""
 
 
-def run_router(listen: str, zenoh_file: str | None = None) -> int:
+def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = None) -> int:
     """Until SIGINT or SIGTERM; prints where it listens (the port the kernel chose, for
-    port 0). :raises BusError: when it cannot listen there"""
+    port 0). ``secure``: a PKI directory (mutual TLS, the ACL of its rig).
+    :raises BusError: when it cannot listen there"""
     from rpoemu.errors import BusError
 
-    cfg = load_zenoh_config(zenoh_file) if zenoh_file else zenoh_config("router", listen=[listen])
+    if secure:
+        from rpoemu.secure.pki import load
+        from rpoemu.secure.tls import router_config
+
+        pki = load(secure)
+        cfg = router_config(pki, [listen])
+        print(f"rpoemu router: mutual TLS with the CA of {pki.dir}, "  # noqa: T201
+              f"default-deny ACL of rig {pki.rig!r}", file=sys.stderr, flush=True)
+    elif zenoh_file:
+        cfg = load_zenoh_config(zenoh_file)
+    else:
+        cfg = zenoh_config("router", listen=[listen])
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -101,9 +113,15 @@ def run_node(args) -> int:
         for attr, option in CAN_ONLY:
             if getattr(args, attr, None):
                 raise InputError(option, "applies to the process of the backend node only")
-    connect = args.connect or ([] if args.listen else [DEFAULT_ROUTER])
-    cfg = node_config(args.zenoh_config, args.listen or [], connect)
+    if args.secure:
+        cfg, connect, pki = _secure_node(args, names)
+    else:
+        connect = args.connect or ([] if args.listen else [DEFAULT_ROUTER])
+        cfg = node_config(args.zenoh_config, args.listen or [], connect)
     setup, report = build_setup(args)
+    if args.secure and pki.rig != setup.rig.rig.name:
+        raise InputError("--secure", f"the certificates of {pki.dir} are for rig "
+                         f"{pki.rig!r}; the rig file names {setup.rig.rig.name!r}")
     if not preflight_verdict(setup, report, print):
         return 1
     if "backend" in names and args.backend == "can":
@@ -118,6 +136,12 @@ def run_node(args) -> int:
         except BusError as err:
             if interrupts.signum is not None:
                 raise Interrupted(interrupts.signum, str(err)) from err
+            if args.secure:
+                raise SecurityError(f"the router at {', '.join(connect)} refused the mutual "
+                                    f"TLS link of {names[0]} (or is not there): its CA is "
+                                    f"not {pki.ca}'s, or it revoked or expired this "
+                                    f"certificate, or it is not a secured router; {err}"
+                                    ) from err
             raise
         if args.listen and any(port_of(e) == "0" for e in args.listen):
             print(f"rpoemu node listening on {json.dumps(root.listening)}", flush=True)  # noqa: T201
@@ -136,6 +160,25 @@ def run_node(args) -> int:
         end = outcome(state, reason, tuple(problems), interrupts)
         _report(nodes, end)
         return end.exit_code
+
+
+def _secure_node(args, names: tuple[str, ...]):
+    """The config of a secured node process: one role (its certificate), a client of the
+    router by mutual TLS. Refused: a group (one certificate per process, one ACL subject
+    per role), a peer mesh (the ACL lives on the router), a Zenoh config file."""
+    from rpoemu.secure.pki import load
+    from rpoemu.secure.tls import DEFAULT_SECURE_ROUTER, client_config
+
+    for option, given in (("--listen", args.listen), ("--zenoh-config", args.zenoh_config)):
+        if given:
+            raise InputError(option, "a secured node is a client of the secured router "
+                             "(its ACL guards every put): no peer mesh, no other config")
+    if len(names) > 1:
+        raise InputError("--secure", f"{','.join(names)}: a secured process runs one node, "
+                         "with that node's certificate")
+    pki = load(args.secure)
+    connect = args.connect or [DEFAULT_SECURE_ROUTER]
+    return client_config(pki, names[0], connect), connect, pki
 
 
 def _until_the_end(nodes: dict, interrupts: Interrupts, start_timeout_s: float,

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.keys import Keys
 from rpoemu.session_config import SessionConfig
-from rpoemu.traj.preflight import Plan
 from rpoemu.traj.rotations import matrix_to_euler_zyx
+
+if TYPE_CHECKING:        # the planner (ruckig, scipy, numba) only where a plan is made
+    from rpoemu.traj.preflight import Plan
 
 NODE_NAMES = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
               "backend")

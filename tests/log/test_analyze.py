@@ -253,3 +253,4 @@ def test_the_example_script_reads_a_log_through_the_api(session_log):
                         str(session_log)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "3001 plate states over 3.0 s" in r.stdout and "session done" in r.stdout
+    assert "3001 aligned plate samples (0 without a reference)" in r.stdout

@@ -193,3 +193,17 @@ def test_an_unknown_topic_is_bad_input_naming_what_the_log_has(session_log, tmp_
     err = capsys.readouterr().err
     assert "'plate/state'" in err and "platform/state" in err
     assert not out.exists()                  # nothing written before the input was checked
+
+
+def test_the_api_gives_the_same_tracking_table_as_the_export(session_log, parquet_dir):
+    import rpoemu.log
+
+    track, unmatched = rpoemu.log.tracking(session_log, "base")
+    written = pq.read_table(parquet_dir / "aligned.base.parquet")
+    assert track.to_pydict() == written.to_pydict()
+    assert unmatched == json.loads((parquet_dir / "manifest.json").read_text())[
+        "unmatched"]["aligned.base"]
+    every = rpoemu.log.channel_tables(session_log, ["base/state"])
+    assert list(every) == ["base/state"]
+    assert every["base/state"].to_pydict() == pq.read_table(
+        parquet_dir / "base.state.parquet").to_pydict()

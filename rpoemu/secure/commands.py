@@ -1,0 +1,176 @@
+"""``rpoemu pki init|issue``, ``rpoemu acl`` and ``rpoemu estop``: thin over
+:mod:`rpoemu.secure`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import threading
+import time
+from pathlib import Path
+
+from rpoemu.cli_args import CONNECT_ENDPOINT, LISTEN_ENDPOINT, Number
+from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, InputError
+
+ESTOP_WAIT_S = 5.0
+ENDED = ("stopping", "stopped", "faulted")
+
+
+def _rig_name(text: str) -> str:
+    if not text or "/" in text or "*" in text or "$" in text or "#" in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: a rig name, as [rig] name gives it "
+                                         "(no / * $ #)")
+    return text
+
+
+_rig_name.bad_examples = lambda: ["", "a/b", "lab*"]  # type: ignore[attr-defined]
+
+
+def _host(text: str) -> str:
+    if not text or any(c in text for c in "/ *\t"):
+        raise argparse.ArgumentTypeError(f"{text!r}: a host name or an IP address")
+    return text
+
+
+_host.bad_examples = lambda: ["", "a/b", "x y"]  # type: ignore[attr-defined]
+
+
+def add_commands(sub) -> None:
+    from rpoemu.secure.pki import DEFAULT_DAYS, ROLES
+
+    pki = sub.add_parser("pki", help="a lab's certificates for the secured bus (mutual TLS)")
+    pki_sub = pki.add_subparsers(dest="pki_command", required=True)
+    init = pki_sub.add_parser("init", help="a CA and one certificate per role: "
+                              + ", ".join(ROLES) + " (private keys 0600)")
+    init.add_argument("dir", help="a new directory (refused if it holds a CA already)")
+    init.add_argument("--rig", required=True, type=_rig_name, help="the rig's name ([rig] "
+                      "name of its rig file): the ACL's key prefix")
+    init.add_argument("--host", action="append", default=[], type=_host, metavar="HOST",
+                      help="a name or address the router is reached by, besides 127.0.0.1 "
+                      "and localhost (repeatable)")
+    init.add_argument("--days", type=Number(float, gt=0, unit="days"), default=DEFAULT_DAYS,
+                      help=f"validity of the role certificates (default {DEFAULT_DAYS})")
+    init.set_defaults(func=cmd_pki_init)
+    iss = pki_sub.add_parser("issue", help="a new certificate for one role (e.g. one that "
+                             "expired), from the directory's CA")
+    iss.add_argument("dir")
+    iss.add_argument("role", choices=ROLES)
+    iss.add_argument("--host", action="append", default=[], type=_host, metavar="HOST")
+    iss.add_argument("--days", type=Number(float, gt=0, unit="days"), default=DEFAULT_DAYS)
+    iss.set_defaults(func=cmd_pki_issue)
+
+    acl = sub.add_parser("acl", help="print the router's access control for a rig (default "
+                         "deny, one put grant per role and key), generated from the key table")
+    acl.add_argument("--rig", required=True, type=_rig_name)
+    acl.add_argument("--router-config", metavar="PKI_DIR", help="print the whole secured "
+                     "router configuration instead, its certificates in PKI_DIR on the "
+                     "router's host (deploy/zenoh/secure/router.json5)")
+    acl.add_argument("--listen", action="append", type=LISTEN_ENDPOINT, metavar="EP",
+                     help="with --router-config: where it listens (default tls/0.0.0.0:7448, "
+                     "every interface of the router's host)")
+    acl.set_defaults(func=cmd_acl)
+
+    es = sub.add_parser("estop", help="the operator's e-stop: stop a running session from "
+                        "any terminal, and say whether the session confirmed it")
+    es.add_argument("--rig", required=True, type=_rig_name)
+    es.add_argument("--connect", type=CONNECT_ENDPOINT, metavar="EP", help="the router "
+                    "(default tcp/127.0.0.1:7447, or tls/127.0.0.1:7448 with --secure)")
+    es.add_argument("--secure", metavar="DIR", help="the lab's PKI directory: link by "
+                    "mutual TLS with its operator certificate")
+    es.add_argument("--reason", default="operator e-stop", help="said in the session's log")
+    es.add_argument("--timeout", type=Number(float, gt=0, unit="s"), default=ESTOP_WAIT_S,
+                    help=f"how long to wait for the session to confirm (default "
+                    f"{ESTOP_WAIT_S:g} s)")
+    es.set_defaults(func=cmd_estop)
+
+
+def cmd_pki_init(args) -> int:
+    from rpoemu.secure.pki import ROLES, init
+
+    pki = init(Path(args.dir), args.rig, tuple(args.host), args.days)
+    print(f"{pki.dir}: CA ca.pem and {len(ROLES)} certificates ({', '.join(ROLES)}) for rig "
+          f"{pki.rig!r}; keep ca.key offline, copy each host only its role's .pem and .key "
+          "and ca.pem")
+    return EXIT_OK
+
+
+def cmd_pki_issue(args) -> int:
+    from rpoemu.secure.pki import issue, load
+
+    print(f"wrote {issue(load(args.dir), args.role, tuple(args.host), args.days)}")
+    return EXIT_OK
+
+
+def cmd_acl(args) -> int:
+    from rpoemu.secure.acl import access_control
+    from rpoemu.secure.tls import router_settings
+
+    if args.listen and not args.router_config:
+        raise InputError("--listen", "applies with --router-config only")
+    if not args.router_config:
+        print(json.dumps({"access_control": access_control(args.rig)}, indent=2))
+        return EXIT_OK
+    settings = router_settings(args.rig, args.router_config,
+                               args.listen or ["tls/0.0.0.0:7448"])
+    print(f"// the secured router of rig {args.rig!r}: generated by rpoemu acl --rig "
+          f"{args.rig} --router-config {args.router_config}\n// (run it: zenohd -c this "
+          "file, or rpoemu router --secure DIR, which builds the same)")
+    print(json.dumps(settings, indent=2))
+    return EXIT_OK
+
+
+def cmd_estop(args) -> int:
+    """Put an EStop, then wait for the session's status to say it is stopping or ended: a
+    denied or lost put is silent in Zenoh, so only the session's answer confirms it."""
+    import zenoh
+
+    from rpoemu.runtime.bus import Bus, zenoh_config
+    from rpoemu.runtime.keys import Keys
+    from rpoemu.runtime.messages import EStop, SessionStatus
+    from rpoemu.runtime.setup import DEFAULT_ROUTER
+
+    keys = Keys(args.rig)
+    if args.secure:
+        from rpoemu.secure.pki import load
+        from rpoemu.secure.tls import DEFAULT_SECURE_ROUTER, client_config
+
+        pki = load(args.secure)
+        if pki.rig != args.rig:
+            raise InputError("--rig", f"{args.rig!r}: the certificates of {args.secure} are "
+                             f"for rig {pki.rig!r}")
+        cfg = client_config(pki, "operator", [args.connect or DEFAULT_SECURE_ROUTER])
+    else:
+        cfg = zenoh_config("client", connect=[args.connect or DEFAULT_ROUTER])
+    seen: list[SessionStatus] = []
+    answered = threading.Event()
+
+    def on_status(msg: SessionStatus) -> None:
+        seen.append(msg)
+        if msg.state in ENDED:
+            answered.set()
+
+    try:
+        bus = Bus.open(cfg, link_timeout_s=args.timeout)
+    except BusError as err:
+        raise BusError(f"the e-stop could not reach the router: {err}") from err
+    try:
+        bus.subscribe(keys.status, SessionStatus, on_status, lambda *_: None)
+        source = f"operator@{socket.gethostname()}"
+        bus.publisher(keys.estop).put(lambda seq: EStop(stamp_ns=0, seq=seq, source=source,
+                                                        reason=args.reason))
+        t0 = time.monotonic()
+        answered.wait(args.timeout)
+    except zenoh.ZError as err:
+        raise BusError(f"the e-stop could not be sent: {err}") from err
+    finally:
+        bus.close()
+    if answered.is_set():
+        last = next(m for m in reversed(seen) if m.state in ENDED)
+        print(f"e-stop confirmed after {time.monotonic() - t0:.2f} s: session "
+              f"{last.state}: {last.reason}")
+        return EXIT_OK
+    print(f"e-stop sent to rig {args.rig!r}, but no session answered within "
+          f"{args.timeout:g} s: none is running there, or the router did not let the "
+          "e-stop through (a denied put is silent). Stop the motors another way.")
+    return EXIT_CHECK_FAILED

@@ -1,0 +1,68 @@
+"""Zenoh configs of the secured bus: mutual TLS through one router that carries the ACL.
+
+A peer mesh is refused in secure mode: Zenoh's ACL acts where a link is received, so a mesh
+would need the ACL on every peer and a peer's refused link does not raise (the session
+opens with no link: zenoh 1.10, tried); through one router, a refused link fails the
+client's ``open`` at once and one ACL guards every put."""
+
+from __future__ import annotations
+
+import json
+
+import zenoh
+
+from rpoemu.errors import InputError
+from rpoemu.runtime.bus import port_of, zenoh_config
+from rpoemu.secure.acl import access_control
+from rpoemu.secure.pki import Pki, check_identity
+
+DEFAULT_SECURE_ROUTER = "tls/127.0.0.1:7448"
+
+
+def _tls_only(endpoints: list[str], option: str) -> None:
+    for e in endpoints:
+        if not e.startswith("tls/"):
+            raise InputError(option, f"{e!r}: a secured bus links by tls/HOST:PORT only")
+
+
+def _tls(cfg: zenoh.Config, pki: Pki, role: str, side: str) -> None:
+    put = {"root_ca_certificate": str(pki.ca), "enable_mtls": True,
+           f"{side}_certificate": str(pki.cert(role)),
+           f"{side}_private_key": str(pki.key(role))}
+    for k, v in put.items():
+        cfg.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+
+
+def router_settings(rig: str, pki_dir: str, listen: list[str]) -> dict:
+    """The secured router's Zenoh configuration (what ``rpoemu acl --router-config`` writes
+    to deploy/zenoh/secure/): listens by TLS with its certificate, asks each client for one
+    signed by the lab's CA, applies the ACL of ``rig``; scouting off."""
+    _tls_only(listen, "--listen")
+    d = pki_dir.rstrip("/")
+    return {"mode": "router", "listen": {"endpoints": listen},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+            "adminspace": {"enabled": any(port_of(e) == "0" for e in listen)},
+            "transport": {"link": {"tls": {
+                "root_ca_certificate": f"{d}/ca.pem", "enable_mtls": True,
+                "listen_certificate": f"{d}/router.pem",
+                "listen_private_key": f"{d}/router.key"}}},
+            "access_control": access_control(rig)}
+
+
+def router_config(pki: Pki, listen: list[str]) -> zenoh.Config:
+    """The router of ``pki``'s rig (``router_settings``), its certificate checked first."""
+    settings = router_settings(pki.rig, str(pki.dir.resolve()), listen)
+    check_identity(pki, "router")
+    return zenoh.Config.from_json5(json.dumps(settings))
+
+
+def client_config(pki: Pki, role: str, connect: list[str]) -> zenoh.Config:
+    """A node (or the operator) of ``role``: a client of the router, by mutual TLS."""
+    _tls_only(connect, "--connect")
+    if any(port_of(e) == "0" for e in connect):
+        raise InputError("--connect", "port 0 is where a listener picks a port, not one "
+                         "to connect to")
+    check_identity(pki, role)
+    cfg = zenoh_config("client", connect=connect)
+    _tls(cfg, pki, role, "connect")
+    return cfg
