@@ -38,6 +38,8 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_coupled_step.py
 	$(BIN)/python bench/bench_preflight.py
 	$(BIN)/python bench/bench_session.py
+	$(BIN)/python bench/bench_analyze.py
+	$(BIN)/python bench/bench_secure.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -51,9 +51,11 @@ RIG_AND_CONTROL_HOSTS = ("supervisor,reference", "recorder,backend", "base_contr
 
 
 def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False,
-                 groups: tuple[str, ...] = NODE_NAMES, realtime: bool = False) -> dict:
-    """One process per group of nodes (default: six, one node each): clients of a router,
-    or a router-less mesh of peers. Returns the log's summary."""
+                 groups: tuple[str, ...] = NODE_NAMES, realtime: bool = False,
+                 secure: str | None = None) -> dict:
+    """One process per group of nodes (default: six, one node each): clients of a router
+    (``secure``: the secured one, a PKI directory), or a router-less mesh of peers. Returns
+    the log's summary."""
     out = tmp / "mp.mcap"
 
     def args_of(group: str) -> list[str]:
@@ -61,7 +63,7 @@ def multiprocess(tmp: Path, duration: float = 20.0, peers: bool = False,
                 *(["--realtime"] if realtime else []),
                 *(["--out", str(out)] if "recorder" in group.split(",") else [])]
 
-    procs = start_nodes(groups, args_of, peers)
+    procs = start_nodes(groups, args_of, peers, secure=secure)
     try:
         for g in groups:
             procs[g].wait(600)
@@ -94,26 +96,35 @@ def realtime(tmp: Path, seconds: float, bus: str) -> dict:
     return _lateness(summarize(run_embedded(setup, bus=bus, progress=False).mcap))
 
 
-def round_trip(n: int = 5000) -> tuple[float, float]:
-    a = zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"]))
-    b = zenoh.open(zenoh_config("peer", connect=listening_on(a)))
-    time.sleep(0.5)
-    pong = b.declare_publisher("bench/pong")
-    b.declare_subscriber("bench/ping", lambda s: pong.put(s.payload.to_bytes()))
-    ch = a.declare_subscriber("bench/pong", zenoh.handlers.FifoChannel(16))
-    ping = a.declare_publisher("bench/ping")
+def ping_pong(a, b, n: int, ping_key: str = "bench/ping", pong_key: str = "bench/pong",
+              warm_up: int = 0) -> tuple[float, float]:
+    """Median and p99 (us) of a 400-byte put from session ``a`` that ``b`` answers, after
+    ``warm_up`` untimed ones."""
+    pong = b.declare_publisher(pong_key)
+    b.declare_subscriber(ping_key, lambda s: pong.put(s.payload.to_bytes()))
+    ch = a.declare_subscriber(pong_key, zenoh.handlers.FifoChannel(16))
+    ping = a.declare_publisher(ping_key)
     time.sleep(0.5)
     payload = b"x" * 400                                  # about a BaseState
     ts = []
-    for _ in range(n):
+    for _ in range(warm_up + n):
         t0 = time.perf_counter()
         ping.put(payload)
         ch.recv()
         ts.append(time.perf_counter() - t0)
-    a.close()
-    b.close()
-    ts.sort()
+    ts = sorted(ts[warm_up:])
     return ts[len(ts) // 2] * 1e6, ts[int(0.99 * len(ts))] * 1e6
+
+
+def round_trip(n: int = 5000) -> tuple[float, float]:
+    a = zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"]))
+    b = zenoh.open(zenoh_config("peer", connect=listening_on(a)))
+    try:
+        time.sleep(0.5)
+        return ping_pong(a, b, n)
+    finally:
+        a.close()
+        b.close()
 
 
 def recorder_rate(tmp: Path, n: int = 100_000) -> float:

@@ -32,9 +32,10 @@ braking, losses) are this run's. `RPOEMU_WRITE_FAULTS=1 make test` rewrites it.
 
 """
 FOOT = """
-Not in the table: an unauthorised publisher on a secured bus (the mutual-TLS bus with an ACL is
-its own issue); today any process that reaches the bus can publish, and what such a publisher
-can do is bounded by the rows above (a malformed or second command faults the session).
+The unauthorised publisher runs on the secured bus (`--secure`: mutual TLS, the router's
+default-deny ACL): its puts never reach a subscriber, so the session completes. Without
+`--secure` any process that reaches the bus can publish, and what it can do is bounded by
+the rows above (a malformed or second command faults the session).
 """
 
 

@@ -87,6 +87,8 @@ EXPECTED = {
     "SIGINT (rpoemu node backend)": ("stopped", 1, "braked at 0 V",
                                      r"e-stop from backend: interrupted: SIGINT \(process of "
                                      r"backend\)"),
+    "an unauthorised publisher on base/cmd (secured bus)": ("done", 0, "none",
+                                                            r"trajectory complete"),
 }
 UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost"),
              "stale state (backend stalls 3 s)": (r"(base|stewart)_controller", "<a controller>")}
@@ -204,6 +206,54 @@ def _interrupt_node(tmp, make_setup):
                         code, procs[others].output, out)
 
 
+UNAUTHORISED = "an unauthorised publisher on base/cmd (secured bus)"
+
+
+def _unauthorised(tmp, make_setup):
+    """Six node processes on the secured bus; mid-session a process with the operator's
+    certificate (the e-stop is all it may put) puts well-formed WheelCommands for every
+    period of the session on base/cmd and on wildcards: one that reached the backend would
+    be a second command for its period (a fault), so "done" says the router dropped all."""
+    import shutil
+
+    import zenoh
+
+    from rpoemu.runtime.keys import Keys
+    from rpoemu.runtime.launch import start_nodes, stop_all
+    from rpoemu.secure import pki
+    from rpoemu.secure.tls import client_config
+
+    shutil.rmtree(tmp / "pki", ignore_errors=True)
+    lab = pki.init(tmp / "pki", "tamu-asoc")
+    out = c.fresh(tmp / "unauthorised.mcap")
+    keys = Keys("tamu-asoc")
+    procs = start_nodes(c.SIX, lambda g: node_cli_args(
+        3.0, "sim", *(["--out", out] if g in ("recorder", "backend") else [])), peers=False,
+        secure=str(lab.dir))
+    try:
+        c._until_size(out, 300_000, procs["backend"].popen)
+        rogue = zenoh.open(client_config(lab, "operator", [procs["router"].endpoint]))
+        try:
+            for k in range(0, 3000, 10):
+                data = encode(WheelCommand(stamp_ns=k * 1_000_000, seq=k, mode="voltage",
+                                           values=[7.75] * 6))
+                for key in (keys.base_cmd, "rpoemu/**", f"{keys.prefix}/base/*"):
+                    rogue.put(key, data)
+        finally:
+            rogue.close()
+        code = procs["supervisor"].wait(240)
+        for g, p in procs.items():
+            if g not in ("supervisor", "router"):
+                p.wait(60)
+    finally:
+        stop_all(procs)
+    log, _ = readable(out)
+    assert not [m for _, s, _, _, m in log if s == "rpoemu.WheelCommand"
+                and list(m.values) == [7.75] * 6], "a rogue command reached the bus"
+    return c.row_of_cli(UNAUTHORISED, "operator's certificate: 900 WheelCommands on "
+                        "base/cmd, rpoemu/** and base/*", code, procs["supervisor"].output, out)
+
+
 RUNS = {
     "stale command (lockstep)": _embedded(
         "stale command (lockstep)", "stale-cmd", "controller stops at 0.3 s",
@@ -238,6 +288,7 @@ RUNS = {
     **{f"SIGKILL {role}": _kill(role) for role in c.SIX},
     "SIGKILL router": _kill("router", router=True),
     "SIGINT (rpoemu node backend)": _interrupt_node,
+    UNAUTHORISED: _unauthorised,
 }
 
 
