@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from rpoemu.rig import default_rig_path, load_rig
-from rpoemu.session_config import default_session_path, load_session
+from rpoemu.session_config import default_session_path, load_session, with_control_rate
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import check_plan, make_plan
 
@@ -25,7 +25,9 @@ def main() -> None:
         oem = Path(d) / "hour.oem"
         subprocess.run([sys.executable, "-m", "rpoemu.cli", "gen", "vbar", "--start-m", "20",
                         "--holds", "15:1200,11:1200,3:900", "--out", str(oem)], check=True)
-        rig, session = load_rig(default_rig_path()), load_session(default_session_path())
+        rig = load_rig(default_rig_path())
+        session = with_control_rate(load_session(default_session_path()),
+                                    rig.base_controller.rate_Hz)
         t0 = time.perf_counter()
         traj = load_trajectory(oem, attitude=oem.with_suffix(".aem"))
         t1 = time.perf_counter()

@@ -5,10 +5,7 @@ Data flows one way: trajectory file -> ``traj`` (plan) -> ``runtime`` (controlle
 equations of the rig live in ``model``; see ``docs/architecture.md``.
 """
 
-from rpoemu import kernel_cache
 from rpoemu.errors import ConfigError, RpoemuError, TrajectoryError
-
-kernel_cache.install()        # before any kernel is declared (rpoemu/kernel_cache.py)
 
 __version__ = "0.3.0"
 __all__ = ["ConfigError", "RpoemuError", "TrajectoryError", "__version__"]

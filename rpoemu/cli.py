@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 from pathlib import Path
@@ -31,28 +32,42 @@ from rpoemu.rig import default_rig_path, load_rig
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from rpoemu.session_config import load_session
+    from rpoemu.session_config import load_session, with_control_rate
     from rpoemu.traj.load import load_trajectory
     from rpoemu.traj.preflight import preflight
 
     rig = load_rig(args.rig)
-    session = load_session(args.session)
+    session = with_control_rate(load_session(args.session), rig.base_controller.rate_Hz,
+                                args.session, "the rig's base_controller.rate_Hz")
     traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
                            fmt=args.format)
     report, _ = preflight(traj, rig, session)
     out = report.to_dict()
+    out["impulses"] = [{"t_s": t, "delta_v_m_s": dv} for t, dv in traj.states.impulses]
+    if args.fit and not report.feasible:
+        from rpoemu.traj.fit import lab_table, propose_lab
+
+        lab, why = propose_lab(traj, rig, session)
+        out["fit"] = {"lab": msgspec.to_builtins(lab) if lab else None, "why": why,
+                      "table": lab_table(lab) if lab else None}
     if args.json:
         print(json.dumps(out, indent=2))
     else:
         verdict = "feasible" if report.feasible else "INFEASIBLE"
         print(f"{args.trajectory}: {verdict}; {report.duration_s:.3f} s, {report.samples} "
               f"samples at {session.split.control_rate_Hz:g} Hz")
+        for t, dv in traj.states.impulses:
+            print(f"impulsive manoeuvre (two segments share the epoch) at t = {t:.3f} s: "
+                  f"velocity jump {dv:.6g} m/s")
         print("smallest margin per constraint (negative: violated):")
         for k, v in report.margins.items():
             print(f"  {k:36s} {v: .6g}")
         if report.first_violation:
             fv = report.first_violation
             print(f"first violation: t = {fv['t_s']:.3f} s, {fv['constraint']} by {fv['by']:.6g}")
+        if "fit" in out:
+            fit = out["fit"]
+            print(f"--fit: {fit['why']}" + (":\n" + fit["table"] if fit["table"] else ""))
     return EXIT_OK if report.feasible else EXIT_CHECK_FAILED
 
 
@@ -207,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the target's absolute OEM, when TRAJ is the chaser's absolute OEM")
     chk.add_argument("--format", choices=["csv", "oem"], help="override the file suffix")
     chk.add_argument("--json", action="store_true", help="print one JSON object")
+    chk.add_argument("--fit", action="store_true", help="if the session's lab mapping does not "
+                     "fit, propose lab axes and an origin that do (a [lab] table to paste); "
+                     "the exit code stays the given session's verdict")
     chk.set_defaults(func=_cmd_check)
 
     run = sub.add_parser("run", help="the main job: preflight, then a full emulation session "
@@ -295,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     """Exit 0 ok, 1 a check failed or the session did not complete, 2 bad input, 130/143 a
     session stopped by SIGINT/SIGTERM, 141 stdout closed early (``| head``)."""
     _ARGV[:] = sys.argv[1:] if argv is None else argv
+    # the application's choice, not the library's: canopen's own warnings repeat what our
+    # errors say (a library import changes no other library's logging)
+    logging.getLogger("canopen").setLevel(logging.ERROR)
     try:
         args = build_parser().parse_args(argv)
         if getattr(args, "session", "") is None:

@@ -6,6 +6,10 @@ calls or inlines from other files, and the plant's step inlines the model's kern
 cached code stale, silently. With the cache keyed by a hash of every module that defines a
 kernel, an edit is a recompile instead (about 12 s). A ``NUMBA_CACHE_DIR`` set by the user
 wins; ``make clean-numba`` still empties the cache.
+
+Set up when the first kernel is declared, not when ``rpoemu`` is imported: every kernel
+module takes ``njit`` (or ``jit``) from here, which installs the cache directory first. So
+``import rpoemu`` (or ``rpoemu.log``) changes no environment variable and deletes nothing.
 """
 
 from __future__ import annotations
@@ -36,9 +40,32 @@ STALE_S = 24 * 3600
 version may still be running (a session, a test run) and compiling into its own."""
 
 
+_installed = False
+
+
+def njit(*args, **kwargs):
+    """``numba.njit``, with this version's cache directory installed first."""
+    install()
+    import numba
+
+    return numba.njit(*args, **kwargs)
+
+
+def jit(*args, **kwargs):
+    """``numba.jit`` (spelt so by kernels kept out of the digest: no inlining), likewise."""
+    install()
+    import numba
+
+    return numba.jit(*args, **kwargs)
+
+
 def install() -> None:
     """Point numba at this version's cache (before any kernel is declared); drop the caches
-    of other versions of this tree that nothing wrote to for STALE_S."""
+    of other versions of this tree that nothing wrote to for STALE_S. Once per process."""
+    global _installed
+    if _installed:
+        return
+    _installed = True
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     pycache = PACKAGE / "__pycache__"

@@ -35,7 +35,6 @@ class Lab(Strict):
 
 
 class Split(Strict):
-    control_rate_Hz: Positive
     replan_rate_Hz: Positive
     """ruckig replans the base path at this rate and is sampled at the control rate."""
     lookahead_s: Positive
@@ -50,6 +49,10 @@ class Split(Strict):
     base_max_yaw_jerk_rad_s3: Positive
     singularity_check_every: Annotated[int, msgspec.Meta(ge=1)] = 10
     """The leg Jacobian's smallest singular value is checked on every n-th sample."""
+    control_rate_Hz: Positive | None = None
+    """Omitted: the rig's, what its hardware runs (``with_control_rate``: the CAN backend's
+    [can] rate_Hz, the simulated plant's [base_controller] rate_Hz), so that the same files
+    run on either backend; given, it must suit the backend (the CAN check says so)."""
 
 
 class Sim(Strict):
@@ -85,11 +88,30 @@ def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
         if not lo < hi:
             raise ConfigError(path, "needs [min, max] with min < max", key=f"lab.{key}",
                               line=find_line(text, f"lab.{key}"))
+    if cfg.split.control_rate_Hz is not None:
+        _check_replan(cfg, path, text, "control_rate_Hz")
+    return cfg
+
+
+def _check_replan(cfg: SessionConfig, path: str, text: str, whose: str) -> None:
     ratio = cfg.split.control_rate_Hz / cfg.split.replan_rate_Hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigError(path, "control_rate_Hz must be an integer multiple of it",
-                          key="split.replan_rate_Hz", line=find_line(text, "split.replan_rate_Hz"))
-    return cfg
+        raise ConfigError(path, f"{whose} ({cfg.split.control_rate_Hz:g} Hz) must be an integer "
+                          "multiple of it", key="split.replan_rate_Hz",
+                          line=find_line(text, "split.replan_rate_Hz"))
+
+
+def with_control_rate(cfg: SessionConfig, rate_Hz: float, path: str | Path = "<string>",
+                      whose: str = "the rig's control rate") -> SessionConfig:
+    """The session at ``rate_Hz`` when it gives none itself (else as it is).
+    :raises ConfigError: the replan rate does not divide that rate"""
+    if cfg.split.control_rate_Hz is not None:
+        return cfg
+    out = msgspec.structs.replace(cfg, split=msgspec.structs.replace(cfg.split,
+                                                                     control_rate_Hz=rate_Hz))
+    text = Path(path).read_text() if Path(path).is_file() else ""
+    _check_replan(out, str(path), text, whose)
+    return out
 
 
 def load_session(path: str | Path) -> SessionConfig:

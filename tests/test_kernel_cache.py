@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numba
 
-import rpoemu  # noqa: F401  (installs the cache directory)
+import rpoemu.model.friction  # noqa: F401  (declares kernels: installs the cache directory)
 from rpoemu.kernel_cache import PREFIX, STALE_S, prune, sources_digest
+from tests.conftest import REPO
 
 
 def test_the_digest_follows_kernel_modules_only(tmp_path):
@@ -55,3 +56,33 @@ def test_other_versions_caches_go_once_stale_and_not_before(tmp_path):
     os.utime(keep / "sub" / "f.nbi", (old, old))        # ours: kept however old
     prune(tmp_path, keep)
     assert keep.exists() and fresh.exists() and not stale.exists()
+
+
+def _in_a_fresh_interpreter(code: str) -> str:
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120, cwd=REPO, env=env)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip()
+
+
+def test_importing_rpoemu_has_no_side_effects():
+    """No environment variable set, no other library's logger changed, numba not even
+    imported, by the package, its CLI module, the log API or the CAN master."""
+    out = _in_a_fresh_interpreter(
+        "import logging, os, sys\n"
+        "import rpoemu, rpoemu.cli, rpoemu.log, rpoemu.drivers.canopen_master\n"
+        "print(os.environ.get('NUMBA_CACHE_DIR'), logging.getLogger('canopen').level,\n"
+        "      'numba' in sys.modules)")
+    assert out == "None 0 False"
+
+
+def test_the_first_kernel_declared_installs_the_cache():
+    out = _in_a_fresh_interpreter("import os, rpoemu.model.friction, numba\n"
+                                  "print(os.environ['NUMBA_CACHE_DIR'], numba.config.CACHE_DIR)")
+    env_dir, numba_dir = out.split()
+    assert env_dir == numba_dir
+    assert Path(env_dir).name == PREFIX + sources_digest()

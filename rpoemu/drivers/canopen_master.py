@@ -10,7 +10,6 @@ precompiled structs on python-can directly, because canopen's per-variable PDO p
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
 from dataclasses import dataclass
@@ -23,8 +22,6 @@ from rpoemu.drivers.cia402 import CONTROLWORD, state_of
 from rpoemu.drivers.master_heartbeat import MasterHeartbeat
 from rpoemu.drivers.pdo_layout import Entry, Layout
 from rpoemu.errors import BackendInitError, BackendOperationError
-
-logging.getLogger("canopen").setLevel(logging.ERROR)   # our errors say it, once
 
 DEVICE_TYPE_402 = 0x00020192 & 0xFFFF      # low word: profile 402
 PDO_INVALID = 0x80000000

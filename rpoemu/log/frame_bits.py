@@ -4,7 +4,8 @@ CAN side is analysed (numba costs ~0.4 s to import)."""
 from __future__ import annotations
 
 import numpy as np
-from numba import jit
+
+from rpoemu.kernel_cache import jit
 
 TAIL_BITS = 13
 """After the CRC, never stuffed: CRC delimiter, ACK slot and delimiter, 7 EOF, 3 IFS."""

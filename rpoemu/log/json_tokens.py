@@ -4,7 +4,8 @@ them into columns with Arrow's exact parser), and whether each text has the firs
 from __future__ import annotations
 
 import numpy as np
-from numba import jit
+
+from rpoemu.kernel_cache import jit
 
 KIND = np.zeros(256, np.uint8)      # 1 starts a JSON number, 2 continues one, 3 a quote
 KIND[np.frombuffer(b"-0123456789", np.uint8)] = 1

@@ -33,7 +33,12 @@ class Provenance:
 
     @property
     def control_rate_Hz(self) -> float | None:
-        return self.session.split.control_rate_Hz if self.session is not None else None
+        """As the run resolved it (recorded since the session may leave it to the rig),
+        else the session file's."""
+        try:
+            return float(self.metadata["control_rate_Hz"])
+        except (KeyError, ValueError):
+            return self.session.split.control_rate_Hz if self.session is not None else None
 
     @property
     def options(self) -> dict:

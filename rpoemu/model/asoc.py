@@ -21,7 +21,8 @@ them; the arrays are built once from the typed rig configuration.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from rpoemu.kernel_cache import njit
 
 # Packed geometry: GEO = [R, rho, d, R_w, phi_1..3, cos phi_1..3, sin phi_1..3]
 G_R, G_RHO, G_D, G_RW, G_PHI, G_CPHI, G_SPHI = 0, 1, 2, 3, 4, 7, 10

@@ -7,8 +7,8 @@ holds the 12-coordinate forms (M, C, N) they are tested against.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.asoc import (
     G_R,
     I_IB,

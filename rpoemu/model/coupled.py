@@ -18,8 +18,8 @@ coordinates. Two solvers:
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.asoc import constraint_bias, constraint_matrix, coriolis, mass_matrix
 from rpoemu.model.asoc_reduced import reduced_dynamics
 from rpoemu.model.small_linalg import solve_spd_inplace

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.asoc import NQ, castor_trig, pivot_velocity
 
 # Packed friction: [enabled, c_wheel, c_pivot, k, b, r_cut, eps]

@@ -9,7 +9,8 @@ limited by the drive to +-i_peak; the motor torque is Kt i and the wheel sees N 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from rpoemu.kernel_cache import njit
 
 # Packed motor: [Kt, Ke, R, i_peak, V_bus, N, counts]
 M_KT, M_KE, M_R, M_IMAX, M_VBUS, M_N, M_COUNTS = 0, 1, 2, 3, 4, 5, 6

@@ -24,8 +24,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.stewart_kinematics import rotation
 from rpoemu.rig import PlatformParams
 

@@ -13,9 +13,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from rpoemu.errors import ModelError
+from rpoemu.kernel_cache import njit
 from rpoemu.rig import PlatformParams
 
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.asoc import NQ, NU, castor_trig, full_accel, null_space
 from rpoemu.model.asoc_reduced import reduced_dynamics_T
 from rpoemu.model.friction import friction_forces, friction_forces_T_into

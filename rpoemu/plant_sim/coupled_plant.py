@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.asoc import NU, castor_trig_into, kinetic_energy, null_space
 from rpoemu.model.asoc_reduced import reduced_dynamics_T_into
 from rpoemu.model.coupled import coupled_solve_reduced_into

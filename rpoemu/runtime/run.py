@@ -20,6 +20,7 @@ from rpoemu.runtime.run_checks import (
     check_drills,
     check_duration,
     check_plant_rate,
+    control_rate,
 )
 from rpoemu.session_config import load_session
 from rpoemu.traj.load import load_trajectory
@@ -35,7 +36,8 @@ def git_commit() -> str:
         return "unknown"
 
 
-def session_metadata(args, out: Path, plant_rate_Hz: float | None = None) -> dict[str, str]:
+def session_metadata(args, out: Path, plant_rate_Hz: float | None = None,
+                     control_rate_Hz: float | None = None) -> dict[str, str]:
     """What the log records to repeat and judge the run: the files (their text and hash),
     the version, the options as given, and when it started (UTC, ISO 8601)."""
     from datetime import UTC, datetime
@@ -57,6 +59,7 @@ def session_metadata(args, out: Path, plant_rate_Hz: float | None = None) -> dic
             "git_commit": git_commit(), "backend": args.backend,
             "clock": "realtime" if args.realtime else "lockstep",
             "plant_rate_Hz": "" if plant_rate_Hz is None else f"{plant_rate_Hz:g}",
+            "control_rate_Hz": "" if control_rate_Hz is None else f"{control_rate_Hz:g}",
             "can_interface": getattr(args, "can_interface", None) or "",
             "can_faults": " ".join(str(f) for f in getattr(args, "can_fault", None) or ()),
             "metrology": getattr(args, "metrology", None) or "",
@@ -79,8 +82,8 @@ def build_setup(args):
     options), 1 on an infeasible plan (the report says)."""
     from rpoemu.runtime.setup import SessionSetup
 
-    session = load_session(args.session)
     full_rig = load_rig(args.rig)
+    session = control_rate(args, full_rig, load_session(args.session))
     check_backend_options(args, full_rig)
     plant_rate = check_plant_rate(args, session)
     rig = at_control_rate(full_rig, session.split.control_rate_Hz)
@@ -94,7 +97,8 @@ def build_setup(args):
     out = writable_output(args.out)
     setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
                          plant_rate_Hz=plant_rate,
-                         metadata=session_metadata(args, out, plant_rate))
+                         metadata=session_metadata(args, out, plant_rate,
+                                                   session.split.control_rate_Hz))
     setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9)
     return setup, report
 

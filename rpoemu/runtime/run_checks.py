@@ -53,6 +53,19 @@ def check_backend_options(args, rig: RigConfig) -> None:
                          f"on {real} use encoders")
 
 
+def control_rate(args, rig: RigConfig, session: SessionConfig) -> SessionConfig:
+    """The session at its own control rate, else at the rig's for this backend: the CAN
+    backend's [can] rate_Hz (one SYNC per period), the sim plant's [base_controller]
+    rate_Hz. :raises ConfigError: a CAN run whose rig has no [can]"""
+    from rpoemu.session_config import with_control_rate
+
+    if args.backend == "can" and rig.can is not None:
+        return with_control_rate(session, rig.can.rate_Hz, args.session,
+                                 f"the rig's can.rate_Hz ({args.rig})")
+    return with_control_rate(session, rig.base_controller.rate_Hz, args.session,
+                             f"the rig's base_controller.rate_Hz ({args.rig})")
+
+
 def check_plant_rate(args, session: SessionConfig) -> float | None:
     """The sim plant's rate (``--plant-rate``, else the session's [sim]): an integer multiple
     (>= 1) of the control rate, or the plant would not step a whole number of times per

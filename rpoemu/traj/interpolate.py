@@ -54,7 +54,9 @@ def slerp(t: np.ndarray, q: np.ndarray, tq: np.ndarray) -> np.ndarray:
     if t.size == 1:
         return np.repeat(q, tq.size, axis=0)
     i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
-    s = np.clip((tq - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0)[:, None]
+    dt = t[i + 1] - t[i]               # 0 at an epoch two segments share: the later's sample
+    s = np.clip(np.divide(tq - t[i], dt, out=np.ones_like(tq, dtype=float), where=dt > 0),
+                0.0, 1.0)[:, None]
     q0, q1 = q[i], q[i + 1].copy()
     dot = np.sum(q0 * q1, axis=1)
     q1[dot < 0] *= -1

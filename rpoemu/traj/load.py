@@ -11,15 +11,17 @@ from rpoemu.traj.formats import read_file
 from rpoemu.traj.frames import relative_state
 from rpoemu.traj.interpolate import hermite, lagrange, linear, slerp
 from rpoemu.traj.rotations import matrix_to_quat, quat_to_matrix
+from rpoemu.traj.segments import impulses_of
 from rpoemu.traj.types import AttitudeSeries, RelativeTrajectory, StateSeries
 
 
 def sample_positions(s: StateSeries, tq: np.ndarray) -> np.ndarray:
     """Positions at tq (inside [t0, tN]) by each segment's declared interpolation; between
-    segments (a bridgeable gap, see :mod:`rpoemu.traj.segments`) linearly."""
+    segments (a bridgeable gap, see :mod:`rpoemu.traj.segments`) linearly. At an epoch two
+    segments share, the later one's (segments taken last to first)."""
     out = np.empty((tq.size, 3))
     done = np.zeros(tq.size, dtype=bool)
-    for a, b, interp in s.segments:
+    for a, b, interp in reversed(s.segments):
         t, r = s.t_s[a:b], s.r_CT_L_m[a:b]
         m = (tq >= t[0]) & (tq <= t[-1]) & ~done
         if not m.any():
@@ -81,7 +83,8 @@ def load_trajectory(path: str | Path, attitude: str | Path | None = None,
         vs = StateSeries(tt.t_s, tt.v_I_m_s, None, tt.segments)
         v_t = sample_positions(vs, tc)
         rho, rho_dot, C = relative_state(r_t, v_t, c.r_I_m, c.v_I_m_s)
-        states = StateSeries(c.t_s, rho, rho_dot, c.segments, source=p, epoch0_ns=c.epoch0_ns)
+        states = StateSeries(c.t_s, rho, rho_dot, c.segments, source=p, epoch0_ns=c.epoch0_ns,
+                             impulses=impulses_of(path, c.t_s, rho, rho_dot))
         lof = (c.t_s, C)
     else:
         states = f.states

@@ -25,13 +25,16 @@ class Interpolation:
 class StateSeries:
     """Chaser position (and velocity, when given) relative to the target, in L."""
 
-    t_s: np.ndarray              # (N,) strictly increasing, seconds from the first epoch
+    t_s: np.ndarray              # (N,) seconds from the first epoch, increasing; an epoch
+    #                              two segments share (an impulsive manoeuvre) appears twice
     r_CT_L_m: np.ndarray         # (N, 3)
     v_CT_L_m_s: np.ndarray | None = None
     segments: list[tuple[int, int, Interpolation]] = field(default_factory=list)
     """(first index, end index exclusive, interpolation) per segment."""
     source: str = ""
     epoch0_ns: int = 0           # absolute epoch of t = 0 (ns since 1970, file time scale)
+    impulses: list[tuple[float, float]] = field(default_factory=list)
+    """(t_s, |delta v| m/s) at each epoch two segments share: the velocity jumps there."""
 
 
 @dataclass

@@ -201,12 +201,38 @@ def test_a_session_refuses_wheel_drives_in_a_mode_its_controller_does_not_comman
     assert "commands winding voltages" in r.stderr and not (tmp_path / "pv.mcap").exists()
 
 
-def test_session_and_can_rates_must_agree(tmp_path):
+def test_a_session_s_own_rate_must_agree_with_the_can_rate(tmp_path):
+    fixed = tmp_path / "fixed.toml"
+    fixed.write_text((REPO / "examples" / "session.toml").read_text().replace(
+        "[split]\n", "[split]\ncontrol_rate_Hz = 1000.0\n"))
     r = _cli("run", REPO / "examples" / "flyaround.csv", "--backend", "can", "--duration", 0.1,
-             "--out", tmp_path / "r.mcap")
+             "--session", fixed, "--out", tmp_path / "r.mcap")
     assert r.returncode == 2
-    assert "session.toml" in r.stderr and "`split.control_rate_Hz`" in r.stderr
+    assert "fixed.toml" in r.stderr and "`split.control_rate_Hz`" in r.stderr
     assert "can.rate_Hz is 500 Hz" in r.stderr
+
+
+def test_the_default_session_runs_on_either_backend_at_the_rig_s_rate(tmp_path):
+    """examples/session.toml leaves the control rate to the rig: the CAN backend runs at
+    [can] rate_Hz (500 Hz in examples/rig.toml), the sim at [base_controller] rate_Hz
+    (1000 Hz); the log records the rate it ran at, and the two logs compare."""
+    from rpoemu.log.compare import compare
+    from tests.log.rewrite import metadata
+
+    logs = {}
+    for backend, rate in (("can", 500), ("sim", 1000)):
+        out = tmp_path / f"{backend}.mcap"
+        r = _cli("run", REPO / "examples" / "flyaround.csv", "--backend", backend,
+                 "--duration", 0.5, "--out", out, "--no-progress")
+        assert r.returncode == 0, r.stderr
+        published = next(line for line in r.stdout.splitlines() if "states published" in line)
+        assert published.split()[-1] == str(round(0.5 * rate) + 1)
+        assert metadata(out)["control_rate_Hz"] == str(rate)
+        logs[backend] = out
+    c = compare([logs["sim"], logs["can"]])
+    st = c["pairs"][0]["state_difference"]
+    assert st["samples"]["base"] == 251                 # the 500 Hz stamps, in both logs
+    assert st["base"]["position_m"]["max"] < 1e-5
 
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -181,3 +182,74 @@ def test_oem_segments_accelerations_covariance_and_comments(tmp_path):
     p.write_text(broken)
     with pytest.raises(TrajectoryError, match="21 values"):
         read_file(p)
+
+
+def _impulsive_oem(tmp_path, y7_later_km: float = -0.0193):
+    """Two segments meeting at 00:00:07: 0.1 m/s along T before, 0.2 m/s after (the file's
+    numbers: a 0.1 m/s burn at t = 7 s)."""
+    from tests.traj.make_fixtures import OEM_HEAD, meta, rows
+
+    later = "".join(f"2026-01-01T00:00:{k:02d} 0.000000 "
+                    f"{(y7_later_km if k == 7 else -0.0193 + 0.0002 * (k - 7)):.6f} "
+                    "0.000000 0.0 0.0002 0.0\n" for k in range(7, 15))
+    p = tmp_path / "burn.oem"
+    p.write_text(OEM_HEAD + meta(stop="2026-01-01T00:00:07") + rows(0, 8)
+                 + meta(start="2026-01-01T00:00:07", stop="2026-01-01T00:00:14") + later)
+    return p
+
+
+def test_oem_segments_sharing_an_epoch_are_an_impulsive_manoeuvre(tmp_path, capsys):
+    p = _impulsive_oem(tmp_path)
+    s = read_file(p).states
+    assert s.t_s.size == 16 and list(s.t_s[7:9]) == [7.0, 7.0]
+    assert s.impulses == [(7.0, pytest.approx(0.1, abs=1e-12))]
+    # each segment its own (linear data: exact); at the shared epoch the later segment
+    tq = np.array([6.5, 7.0, 7.5, 14.0])
+    y = sample_positions(s, tq)[:, 1]
+    assert y == pytest.approx([-20.0 + 0.1 * 6.5, -19.3, -19.3 + 0.2 * 0.5, -19.3 + 1.4],
+                              abs=1e-9)
+    from rpoemu.cli import main
+
+    assert main(["check", str(p), "--json"]) in (0, 1)
+    out = json.loads(capsys.readouterr().out)
+    assert out["impulses"] == [{"t_s": 7.0, "delta_v_m_s": pytest.approx(0.1, abs=1e-12)}]
+
+
+def test_segments_meeting_at_an_epoch_must_agree_on_the_position(tmp_path):
+    p = _impulsive_oem(tmp_path, y7_later_km=-0.0190)            # 0.3 m apart
+    with pytest.raises(TrajectoryError, match="disagree on the position by 0.3 m"):
+        read_file(p)
+
+
+def test_an_aem_segment_of_one_line_holds_its_attitude(tmp_path):
+    from tests.traj.make_fixtures import AEM_HEAD
+
+    h = math.sqrt(0.5)
+    one = AEM_HEAD.format(extra="") + f"2026-01-01T00:00:03 0.0 0.0 {h} {h}\nDATA_STOP\n"
+    p = tmp_path / "one.aem"
+    p.write_text(one)
+    a = read_file(p).attitude
+    q = sample_attitude(a, np.array([0.0, 3.5, 7.0]))
+    assert np.allclose(q, [[h, 0.0, 0.0, h]] * 3)                 # scalar first, held 0..7 s
+    p.write_text(one.replace("STOP_TIME = 2026-01-01T00:00:07", "STOP_TIME = 2026-01-01T00:00:00")
+                 .replace("00:00:03 0.0", "00:00:00 0.0"))
+    with pytest.raises(TrajectoryError, match="needs 2"):        # a span of zero: one sample
+        read_file(p)
+
+
+def test_aem_segments_meeting_at_an_epoch_switch_attitude_there(tmp_path):
+    from tests.traj.make_fixtures import AEM_HEAD
+
+    first = AEM_HEAD.format(extra="").replace("00:00:07", "00:00:04") + "".join(
+        f"2026-01-01T00:00:0{k} 0.0 0.0 0.0 1.0\n" for k in range(5)) + "DATA_STOP\n"
+    h = math.sqrt(0.5)
+    second = ("META_START" + AEM_HEAD.format(extra="").split("META_START", 1)[1]
+              .replace("START_TIME = 2026-01-01T00:00:00", "START_TIME = 2026-01-01T00:00:04")
+              + "".join(f"2026-01-01T00:00:0{k} 0.0 0.0 {h} {h}\n" for k in range(4, 8))
+              + "DATA_STOP\n")
+    p = tmp_path / "switch.aem"
+    p.write_text(first + second)
+    a = read_file(p).attitude
+    q = sample_attitude(a, np.array([3.9, 4.0, 6.0]))
+    assert np.allclose(q[0], [1, 0, 0, 0], atol=1e-12)
+    assert np.allclose(q[1:], [[h, 0, 0, h]] * 2)                # the later segment's, at 4 s

@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 
 from rpoemu.errors import ConfigError
-from rpoemu.session_config import default_session_path, load_session, parse_session
+from rpoemu.session_config import (
+    default_session_path,
+    load_session,
+    parse_session,
+    with_control_rate,
+)
 from rpoemu.traj.lab_map import axis_matrix, map_to_lab
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import make_plan, preflight
@@ -25,7 +30,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 @pytest.fixture(scope="module")
 def session():
-    return load_session(default_session_path())
+    return with_control_rate(load_session(default_session_path()), 1000.0)   # the rig's
 
 
 def test_lab_map_scales_turns_and_places(session):
@@ -60,8 +65,12 @@ def test_left_handed_axes_and_bad_keys_are_config_errors():
     with pytest.raises(ConfigError) as info:
         parse_session(text.replace("lookahead_s = 0.5", "lookahead_s = 0.5\nlook_ahead = 1"))
     assert info.value.key == "split.look_ahead" and info.value.reason == "unknown key"
-    with pytest.raises(ConfigError, match="integer multiple"):
-        parse_session(text.replace("replan_rate_Hz = 100.0", "replan_rate_Hz = 300.0"))
+    odd = text.replace("replan_rate_Hz = 100.0", "replan_rate_Hz = 300.0")
+    with pytest.raises(ConfigError, match=r"the rig's rate \(1000 Hz\) must be an integer "
+                       "multiple"):                     # the rate left to the rig: when known
+        with_control_rate(parse_session(odd), 1000.0, whose="the rig's rate")
+    with pytest.raises(ConfigError, match="integer multiple"):   # its own: at once
+        parse_session(odd.replace("[split]\n", "[split]\ncontrol_rate_Hz = 1000.0\n"))
 
 
 def _limits_of(split):

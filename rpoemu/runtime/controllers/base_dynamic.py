@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.asoc_reduced import min_norm_wheel_torques
 from rpoemu.model.params import pack_base
 from rpoemu.model.smartmotor import voltage_for_torque

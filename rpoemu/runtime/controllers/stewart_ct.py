@@ -15,8 +15,8 @@ The output is one current per leg drive (what a current-mode CiA 402 drive takes
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from rpoemu.kernel_cache import njit
 from rpoemu.model.small_linalg import solve_inplace
 from rpoemu.model.stewart_dynamics import pack_platform, platform_terms
 from rpoemu.rig import PlatformController, PlatformParams

@@ -96,8 +96,10 @@ class AemReader(TrajectoryReader):
             if b2a:
                 qs = quat_conj(qs)
             rows = [(e, list(q), ln) for (e, _, ln), q in zip(rows, qs, strict=True)]
-            segments.append((meta_line, frame_a, Interpolation("SLERP", 1),
-                             parse_time_keys(path, meta), rows))
+            times = parse_time_keys(path, meta)
+            if len(rows) == 1:           # one attitude: held over the segment's span
+                rows = _held(rows[0], times)
+            segments.append((meta_line, frame_a, Interpolation("SLERP", 1), times, rows))
         epochs, q, _ = join_segments(path, segments)
         frame = frames_a.pop()
         if frame in LOCAL_ORBITAL:                      # express relative to RTN
@@ -106,6 +108,17 @@ class AemReader(TrajectoryReader):
         att = AttitudeSeries((epochs - epochs[0]) * 1e-9, q, source=str(path),
                              epoch0_ns=int(epochs[0]))
         return TrajectoryFile(path, systems.pop(), attitude=att, attitude_frame=frame)
+
+
+def _held(row: tuple, times: dict[str, int]) -> list[tuple]:
+    """A segment of one attitude line: that attitude from its (useable) start to its stop,
+    as two samples (constant under SLERP). A segment whose start is its stop stays one
+    sample (and is refused for SLERP, which needs two)."""
+    epoch, q, ln = row
+    lo = times.get("USEABLE_START_TIME", times["START_TIME"])
+    hi = times.get("USEABLE_STOP_TIME", times["STOP_TIME"])
+    inside = times["START_TIME"] <= epoch <= times["STOP_TIME"]   # else join_segments says so
+    return [(lo, q, ln), (hi, q, ln)] if hi > lo and inside else [row]
 
 
 def _conventions(path: Path, version: str, meta) -> tuple[bool, bool]:

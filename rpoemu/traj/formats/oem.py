@@ -29,7 +29,7 @@ from rpoemu.traj.formats.kvn import (
     require,
 )
 from rpoemu.traj.frames import INERTIAL, LOCAL_ORBITAL, TIME_SYSTEMS
-from rpoemu.traj.segments import join_segments
+from rpoemu.traj.segments import impulses_of, join_segments
 from rpoemu.traj.types import Interpolation, StateSeries
 
 HEADER = ("CREATION_DATE", "ORIGINATOR", "MESSAGE_ID", "CLASSIFICATION")
@@ -87,12 +87,14 @@ class OemReader(TrajectoryReader):
         epochs, states, parts = join_segments(path, segments)
         t = (epochs - epochs[0]) * 1e-9
         r, v = states[:, :3] * 1e3, states[:, 3:6] * 1e3          # km -> m
+        kicks = impulses_of(path, t, r, v)          # checks the two sides' positions agree
         system = systems.pop()
         first_frame = segments[0][1]
         if first_frame in LOCAL_ORBITAL:
             M = LOCAL_ORBITAL[first_frame]
             return TrajectoryFile(path, system, states=StateSeries(
-                t, r @ M.T, v @ M.T, parts, source=str(path), epoch0_ns=int(epochs[0])))
+                t, r @ M.T, v @ M.T, parts, source=str(path), epoch0_ns=int(epochs[0]),
+                impulses=kicks))
         if len(centers) > 1:
             raise TrajectoryError(str(path), "segments have different CENTER_NAME values",
                                   line=segments[-1][0], key="CENTER_NAME")
