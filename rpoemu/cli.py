@@ -154,11 +154,16 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("trajectory", help="CSV or CCSDS OEM file")
     p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
     p.add_argument("--session", default=None, help="session TOML (default "
-                   "examples/session.toml)")
+                   "rpoemu/data/session.toml = examples/session.toml)")
     p.add_argument("--attitude", metavar="FILE.aem")
     p.add_argument("--target", metavar="FILE.oem")
     p.add_argument("--format", choices=["csv", "oem"])
     from rpoemu.runtime.backend import BACKENDS
+    from rpoemu.runtime.controllers import BASE_CONTROLLERS
+
+    p.add_argument("--base-controller", choices=list(BASE_CONTROLLERS), default=None,
+                   help="the base's controller (default: the session's [control] base, "
+                   "dynamic): dynamic commands winding voltages, kinematic wheel speeds")
 
     p.add_argument("--backend", default="sim", choices=sorted(BACKENDS),
                    help="backend name (default sim)")
@@ -216,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("trajectory", help="CSV or CCSDS OEM file")
     chk.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
     chk.add_argument("--session", default=None, help="session TOML (lab mapping, split); "
-                     "default examples/session.toml")
+                     "default rpoemu/data/session.toml = examples/session.toml")
     chk.add_argument("--attitude", metavar="FILE.aem", help="attitude for an OEM trajectory")
     chk.add_argument("--target", metavar="FILE.oem",
                      help="the target's absolute OEM, when TRAJ is the chaser's absolute OEM")

@@ -342,9 +342,9 @@ def load_rig(path: str | Path) -> RigConfig:
 
 
 def default_rig_path() -> Path:
-    """The example rig shipped with the repository (``examples/rig.toml``)."""
-    here = Path(__file__).resolve().parent.parent / "examples" / "rig.toml"
-    return here
+    """The example rig, package data (``rpoemu/data/rig.toml``; ``examples/rig.toml`` in a
+    clone links to it), so a wheel's ``rpoemu`` has a default too."""
+    return Path(__file__).resolve().parent / "data" / "rig.toml"
 
 
 def at_control_rate(rig: RigConfig, rate_Hz: float) -> RigConfig:

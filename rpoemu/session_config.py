@@ -62,10 +62,19 @@ class Sim(Strict):
     Eq. 39-40 run gives the same errors to 9 digits at 1 kHz and 8 kHz (docs/benchmarks.md)."""
 
 
+class Control(Strict):
+    """Which controllers run the session, by name (rpoemu/runtime/controllers: the registry);
+    ``rpoemu run --base-controller NAME`` overrides ``base``."""
+
+    base: str = "dynamic"
+    platform: str = "computed_torque"
+
+
 class SessionConfig(Strict):
     lab: Lab
     split: Split
     sim: Sim | None = None
+    control: Control = msgspec.field(default_factory=Control)
 
 
 def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
@@ -90,6 +99,13 @@ def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
                               line=find_line(text, f"lab.{key}"))
     if cfg.split.control_rate_Hz is not None:
         _check_replan(cfg, path, text, "control_rate_Hz")
+    from rpoemu.runtime.controllers import BASE_CONTROLLERS, PLATFORM_CONTROLLERS
+
+    for key, known in (("base", BASE_CONTROLLERS), ("platform", PLATFORM_CONTROLLERS)):
+        if getattr(cfg.control, key) not in known:
+            raise ConfigError(path, f"{getattr(cfg.control, key)!r}: no such controller; "
+                              f"known: {', '.join(known)}", key=f"control.{key}",
+                              line=find_line(text, f"control.{key}"))
     return cfg
 
 
@@ -119,4 +135,4 @@ def load_session(path: str | Path) -> SessionConfig:
 
 
 def default_session_path() -> Path:
-    return Path(__file__).resolve().parent.parent / "examples" / "session.toml"
+    return Path(__file__).resolve().parent / "data" / "session.toml"   # package data

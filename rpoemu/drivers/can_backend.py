@@ -28,7 +28,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from rpoemu.drivers.can_config import eds_path, is_virtual, with_interface
+from rpoemu.drivers.can_config import WHEEL_MODE_OF, eds_path, is_virtual, with_interface
 from rpoemu.drivers.canopen_master import CanopenMaster, DriveSpec, HeartbeatLostError
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec, smartmotor_units
 from rpoemu.drivers.metrology import METROLOGY, EncoderMetrology, Metrology, PlantMetrology
@@ -48,10 +48,7 @@ from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 # Timing: the virtual drives answer SYNC k with the state at the end of period k (the sim
 # backend's contract). Real synchronous TPDOs sample at the SYNC, so on hardware the state
 # reported is one period older than in the simulation.
-# the session's wheel command mode each SmartMotor mode carries; interpolated position streams
-# the commanded wheel speeds as set points (integrated here once per period)
-MODE_OF = {"profile_torque": WheelMode.VOLTAGE, "profile_velocity": WheelMode.VELOCITY,
-           "interpolated_position": WheelMode.VELOCITY}
+MODE_OF = WHEEL_MODE_OF       # (drivers/can_config.py)
 
 
 class CanBackend(Backend):

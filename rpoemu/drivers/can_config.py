@@ -14,6 +14,7 @@ import msgspec
 from rpoemu.config_io import Strict
 from rpoemu.drivers.bus_budget import BusBudget, DriveTraffic, budget
 from rpoemu.drivers.pdo_layout import LAYOUTS
+from rpoemu.runtime.signals import WheelMode
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"
 VIRTUAL = "virtual"
@@ -64,6 +65,12 @@ def with_interface(cfg: CanConfig, interface: str) -> CanConfig:
     """Every bus on ``interface`` (``--can-interface``); channels stay."""
     return msgspec.structs.replace(cfg, bus=[msgspec.structs.replace(b, interface=interface)
                                              for b in cfg.bus])
+
+
+WHEEL_MODE_OF = {"profile_torque": WheelMode.VOLTAGE, "profile_velocity": WheelMode.VELOCITY,
+                 "interpolated_position": WheelMode.VELOCITY}
+"""The session's wheel command mode each SmartMotor mode carries; interpolated position
+streams the commanded wheel speeds as set points (integrated once per period)."""
 
 
 def budgets(cfg: CanConfig, rate_Hz: float | None = None) -> list[BusBudget]:

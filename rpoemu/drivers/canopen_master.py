@@ -72,6 +72,11 @@ class CanopenMaster:
     """One bus; drives by node id. ``close`` is idempotent."""
 
     SDO_TIMEOUT_S = 0.3
+    SDO_ATTEMPTS = 3
+    """An unanswered SDO request is sent up to this many times in all (canopen's MAX_RETRIES
+    counts attempts; every SDO the master sends is idempotent): a drive that missed a frame,
+    or a simulated drive whose thread a loaded host held up past 0.3 s (seen once in a local
+    CI run), is not a failed boot; a silent drive still fails, after 0.9 s."""
 
     def __init__(self, interface: str, channel: str, drives: list[DriveSpec],
                  heartbeat_ms: int = 50, bitrate_bps: int | None = None, name: str = "") -> None:
@@ -100,6 +105,7 @@ class CanopenMaster:
             for nid in self.node_ids:
                 node = self.network.add_node(nid, self.specs[nid].eds)
                 node.sdo.RESPONSE_TIMEOUT = self.SDO_TIMEOUT_S
+                node.sdo.MAX_RETRIES = self.SDO_ATTEMPTS
                 node.emcy.add_callback(lambda err, nid=nid: self._on_emcy(nid, err))
                 self.network.subscribe(0x700 + nid, lambda cid, data, ts, nid=nid:
                                        self._on_heartbeat(nid))

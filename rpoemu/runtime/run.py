@@ -10,11 +10,14 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import msgspec
+
 from rpoemu import __version__
 from rpoemu.config_io import find_line
-from rpoemu.drivers.can_config import budgets, is_virtual, with_interface
+from rpoemu.drivers.can_config import WHEEL_MODE_OF, budgets, is_virtual, with_interface
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, ConfigError, InputError, NotArmedError
 from rpoemu.rig import RigConfig, at_control_rate, load_rig
+from rpoemu.runtime.controllers import base_controller_class
 from rpoemu.runtime.run_checks import (
     check_backend_options,
     check_drills,
@@ -22,7 +25,7 @@ from rpoemu.runtime.run_checks import (
     check_plant_rate,
     control_rate,
 )
-from rpoemu.session_config import load_session
+from rpoemu.session_config import SessionConfig, load_session
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
 
@@ -84,6 +87,9 @@ def build_setup(args):
 
     full_rig = load_rig(args.rig)
     session = control_rate(args, full_rig, load_session(args.session))
+    if getattr(args, "base_controller", None):
+        session = msgspec.structs.replace(session, control=msgspec.structs.replace(
+            session.control, base=args.base_controller))
     check_backend_options(args, full_rig)
     plant_rate = check_plant_rate(args, session)
     rig = at_control_rate(full_rig, session.split.control_rate_Hz)
@@ -99,7 +105,8 @@ def build_setup(args):
                          plant_rate_Hz=plant_rate,
                          metadata=session_metadata(args, out, plant_rate,
                                                    session.split.control_rate_Hz))
-    setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9)
+    setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9,
+                                        session)
     return setup, report
 
 
@@ -117,9 +124,11 @@ def writable_output(path: str) -> Path:
     return out
 
 
-def can_options(args, rig: RigConfig, out: Path, session_s: float) -> dict:
+def can_options(args, rig: RigConfig, out: Path, session_s: float,
+                session: SessionConfig) -> dict:
     """``--can-interface``, ``--metrology`` and ``--can-fault`` for the CAN backend (else
-    empty); ``armed`` is set by ``confirm_arming``, last."""
+    empty), the wheel drives' mode checked against what the base controller commands;
+    ``armed`` is set by ``confirm_arming``, last."""
     if args.backend != "can":
         return {}
     rate = rig.base_controller.rate_Hz                  # = the session's, see at_control_rate
@@ -129,11 +138,13 @@ def can_options(args, rig: RigConfig, out: Path, session_s: float) -> dict:
                           "period; make them equal", key="split.control_rate_Hz",
                           line=find_line(Path(args.session).read_text(), "split.control_rate_Hz"))
     modes = sorted({d.mode for d in rig.can.drive if d.kind == "smartmotor"})
-    if modes != ["profile_torque"]:
-        raise ConfigError(args.rig, f"the session's base controller commands winding voltages "
-                          f"(profile_torque); the wheel drives are in {', '.join(modes)} "
-                          "(those modes serve velocity commands through the backend API)",
-                          key="can.drive.mode")
+    law = session.control.base
+    wants = base_controller_class(law).commands
+    if [WHEEL_MODE_OF[m] for m in modes] != [wants]:
+        fits = [m for m, w in WHEEL_MODE_OF.items() if w == wants]
+        raise ConfigError(args.rig, f"the {law} base controller commands {wants.name.lower()} "
+                          f"(drive mode {' or '.join(fits)}); the wheel drives are in "
+                          f"{', '.join(modes)}", key="can.drive.mode")
     drills = tuple(getattr(args, "can_fault", None) or ())
     check_drills(drills, rig, session_s)
     return {"can_interface": getattr(args, "can_interface", None), "armed": False,

@@ -21,11 +21,8 @@ import numpy as np
 from rpoemu.model.asoc import constraint_matrix, kinetic_energy, null_space
 from rpoemu.plant_sim.base_plant import BasePlant, advance, advance_full_free
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
-from rpoemu.runtime.controllers.base_kinematic import KinematicBaseController
+from rpoemu.runtime.controllers import base_controller_class
 from rpoemu.runtime.signals import BaseMeasurement, BaseReference, WheelMode, wrap_angle
-
-CONTROLLERS = {"dynamic": DynamicBaseController, "kinematic": KinematicBaseController}
 
 
 def without_friction(rig: RigConfig) -> RigConfig:
@@ -163,7 +160,7 @@ def reference_at(case: TrackingCase, t_s: float) -> BaseReference:
 def track(rig: RigConfig, controller: str, case: TrackingCase | None = None) -> TrackingResult:
     """Scenario b) with one controller; the controller uses ``rig.controller_base_model``."""
     case = case or TrackingCase()
-    ctrl = CONTROLLERS[controller](rig.controller_base_model, rig.base_controller)
+    ctrl = base_controller_class(controller)(rig.controller_base_model, rig.base_controller)
     plant = BasePlant(rig)
     period_ns = plant.period_ns
     n = round(case.duration_s * 1e9 / period_ns)

@@ -198,7 +198,8 @@ def test_a_session_refuses_wheel_drives_in_a_mode_its_controller_does_not_comman
     r = _cli("run", REPO / "examples" / "flyaround.csv", "--rig", rig, "--backend", "can",
              "--session", SESSION_CAN, "--duration", 0.1, "--out", tmp_path / "pv.mcap")
     assert r.returncode == 2 and "`can.drive.mode`" in r.stderr
-    assert "commands winding voltages" in r.stderr and not (tmp_path / "pv.mcap").exists()
+    assert "the dynamic base controller commands voltage (drive mode profile_torque)" in \
+        r.stderr and not (tmp_path / "pv.mcap").exists()
 
 
 def test_a_session_s_own_rate_must_agree_with_the_can_rate(tmp_path):

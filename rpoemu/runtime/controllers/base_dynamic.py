@@ -42,6 +42,8 @@ def dynamic_law(Y_r, Yd_r, Ydd_r, q, qd, eps, dt, K1, K2, K3, geo, pts, inert, m
 class DynamicBaseController:
     """Eq. 25 at a fixed rate; its model parameters are its own (``model``)."""
 
+    commands = WheelMode.VOLTAGE
+
     def __init__(self, model: BaseParams, cfg: BaseController) -> None:
         self.p = pack_base(model)
         self.K1 = np.array(cfg.dynamic.K1_per_s2)

@@ -24,6 +24,8 @@ from rpoemu.runtime.signals import (
 class KinematicBaseController:
     """The paper's kinematic controller, a pure step at a fixed rate."""
 
+    commands = WheelMode.VELOCITY
+
     def __init__(self, model: BaseParams, cfg: BaseController) -> None:
         self.geo = pack_base(model).geo
         self.K = np.array(cfg.kinematic.K_per_s)

@@ -56,6 +56,8 @@ def computed_torque_law(q_des, qd_des, qdd_des, q_m, qd_m, q_b, qd_b, integ, dt,
 class StewartController:
     """Computed-torque + integral tracking of the plate pose at a fixed rate."""
 
+    commands = LegMode.CURRENT
+
     def __init__(self, model: PlatformParams, cfg: PlatformController, gravity_m_s2: float) -> None:
         self.p = pack_platform(model)
         self.g = gravity_m_s2

@@ -14,8 +14,7 @@ import numpy as np
 
 from rpoemu.runtime import convert
 from rpoemu.runtime.clock import monotonic_ns
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
-from rpoemu.runtime.controllers.stewart_ct import StewartController
+from rpoemu.runtime.controllers import base_controller_class, platform_controller_class
 from rpoemu.runtime.messages import (
     BaseReference,
     BaseState,
@@ -126,7 +125,8 @@ class BaseControllerNode(_ControllerNode):
 
     def reset(self) -> None:
         rig = self.setup.rig
-        self.ctrl = DynamicBaseController(rig.controller_base_model, rig.base_controller)
+        law = base_controller_class(self.setup.session.control.base)
+        self.ctrl = law(rig.controller_base_model, rig.base_controller)
         # load the compiled kernels now, not in the first control period
         q_b, v_b, _, _ = self.setup.initial_state()
         b = self.setup.plan.base
@@ -155,8 +155,9 @@ class StewartControllerNode(_ControllerNode):
 
     def reset(self) -> None:
         rig = self.setup.rig
-        self.ctrl = StewartController(rig.controller_platform_model, rig.platform_controller,
-                                      rig.simulation.gravity_m_s2)
+        law = platform_controller_class(self.setup.session.control.platform)
+        self.ctrl = law(rig.controller_platform_model, rig.platform_controller,
+                        rig.simulation.gravity_m_s2)
         q_b, v_b, q_m, qd_m = self.setup.initial_state()
         q, qd, qdd = self.setup.plate_reference()
         self.ctrl.step(0, PlateRef(q[0], qd[0], qdd[0]),

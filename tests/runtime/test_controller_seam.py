@@ -1,0 +1,113 @@
+"""The controller seam: every registered controller honours the contract; a session runs
+the one its session file or ``--base-controller`` names, on the sim and over CAN."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from rpoemu.cli import main
+from rpoemu.rig import load_rig
+from rpoemu.runtime.controllers import (
+    BASE_CONTROLLERS,
+    PLATFORM_CONTROLLERS,
+    base_controller_class,
+    platform_controller_class,
+)
+from rpoemu.runtime.signals import (
+    BaseMeasurement,
+    BaseReference,
+    PlatformMeasurement,
+    PlatformReference,
+)
+from tests.conftest import REPO
+from tests.log.rewrite import messages, metadata
+
+RIG = load_rig(REPO / "examples" / "rig.toml")
+FLY = REPO / "examples" / "flyaround.csv"
+
+
+@pytest.mark.parametrize("name", list(BASE_CONTROLLERS))
+def test_every_base_controller_keeps_the_contract(name):
+    law = base_controller_class(name)
+    ctrl = law(RIG.controller_base_model, RIG.base_controller)
+    ctrl.reset(0)
+    q = np.zeros(12)
+    q[3:6] = 0.1
+    cmd = ctrl.step(1_000_000, BaseReference(np.array([0.01, 0.0, 0.0]),
+                                             np.array([0.05, 0.0, 0.0]), np.zeros(3)),
+                    BaseMeasurement(q, np.zeros(12)))
+    assert cmd.mode == law.commands and cmd.values.shape == (6,)
+    assert np.isfinite(cmd.values).all() and np.abs(cmd.values).max() > 0   # it acts
+
+
+@pytest.mark.parametrize("name", list(PLATFORM_CONTROLLERS))
+def test_every_platform_controller_keeps_the_contract(name):
+    law = platform_controller_class(name)
+    ctrl = law(RIG.controller_platform_model, RIG.platform_controller,
+               RIG.simulation.gravity_m_s2)
+    ctrl.reset(0)
+    home = np.array([0.0, 0.0, RIG.platform.geometry.mount_height_m, 0.0, 0.0, 0.0])
+    cmd = ctrl.step(1_000_000, PlatformReference(home + [0.001, 0, 0, 0, 0, 0], np.zeros(6),
+                                                 np.zeros(6)),
+                    PlatformMeasurement(home, np.zeros(6), np.zeros(3), np.zeros(3)))
+    assert cmd.mode == law.commands and cmd.values.shape == (6,)
+    assert np.isfinite(cmd.values).all()
+
+
+def test_an_unknown_controller_is_refused_by_name():
+    with pytest.raises(KeyError, match="known: dynamic, kinematic"):
+        base_controller_class("pid")
+
+
+def _modes(log) -> Counter:
+    return Counter(json.loads(p)["mode"] for _, s, _, _, _, p in messages(log)
+                   if s == "rpoemu.WheelCommand")
+
+
+def test_the_session_file_and_the_option_choose_the_base_controller(tmp_path, capsys):
+    session = tmp_path / "kinematic.toml"
+    session.write_text((REPO / "examples" / "session.toml").read_text()
+                       + '\n[control]\nbase = "kinematic"\n')
+    runs = {"file": ["--session", str(session)],
+            "option": ["--session", str(session), "--base-controller", "dynamic"]}
+    for what, extra in runs.items():
+        out = tmp_path / f"{what}.mcap"
+        assert main(["run", str(FLY), "--duration", "0.5", "--out", str(out),
+                     "--no-progress", *extra]) == 0
+        modes = _modes(out)
+        assert modes == Counter({"velocity" if what == "file" else "voltage": 501}), modes
+    assert json.loads(metadata(tmp_path / "option.mcap")["options_json"])[
+        "base_controller"] == "dynamic"
+    capsys.readouterr()
+    assert main(["analyze", str(tmp_path / "file.mcap"), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["base_tracking"]["position_m"]["max"] < 1e-3        # the kinematic law tracks
+
+
+def test_a_controller_the_session_file_does_not_know_names_its_line(tmp_path, capsys):
+    session = tmp_path / "pid.toml"
+    text = (REPO / "examples" / "session.toml").read_text() + '\n[control]\nbase = "pid"\n'
+    session.write_text(text)
+    assert main(["check", str(FLY), "--session", str(session)]) == 2
+    err = capsys.readouterr().err
+    line = text.splitlines().index('base = "pid"') + 1
+    assert f"pid.toml:{line}" in err and "`control.base`" in err and "known: dynamic" in err
+
+
+def test_the_kinematic_controller_runs_over_can_in_profile_velocity(tmp_path):
+    """SmartMotors in profile velocity: the velocity layout needs 1435 bit times a cycle
+    (rpoemu can-budget), 72 % at 500 Hz, so this rig cycles at 400 Hz (57 %)."""
+    rig = tmp_path / "pv.toml"
+    rig.write_text((REPO / "examples" / "rig.toml").read_text()
+                   .replace('mode = "profile_torque"', 'mode = "profile_velocity"')
+                   .replace("[can]\nrate_Hz = 500.0", "[can]\nrate_Hz = 400.0"))
+    out = tmp_path / "pv.mcap"
+    assert main(["run", str(FLY), "--rig", str(rig), "--backend", "can", "--can-interface",
+                 "virtual", "--plant-rate", "400", "--duration", "0.5",
+                 "--base-controller", "kinematic", "--out", str(out), "--no-progress"]) == 0
+    assert _modes(out) == Counter({"velocity": 201})
+    assert metadata(out)["control_rate_Hz"] == "400"
