@@ -19,7 +19,8 @@ $(STAMP): pyproject.toml | $(BIN)/python
 SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 test: $(STAMP)
-	@command -v chromium >/dev/null || $(SUDO) apt-get install -y --no-install-recommends chromium
+	@command -v chromium >/dev/null || { $(SUDO) apt-get update && \
+		$(SUDO) apt-get install -y --no-install-recommends chromium; }
 	$(BIN)/ruff check rpoemu tests bench examples
 	$(BIN)/pytest
 

@@ -154,7 +154,7 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("trajectory", help="CSV or CCSDS OEM file")
     p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
     p.add_argument("--session", default=None, help="session TOML (default "
-                   "rpoemu/data/session.toml = examples/session.toml)")
+                   "the packaged session: examples/session.toml in a clone)")
     p.add_argument("--attitude", metavar="FILE.aem")
     p.add_argument("--target", metavar="FILE.oem")
     p.add_argument("--format", choices=["csv", "oem"])
