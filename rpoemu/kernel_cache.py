@@ -43,20 +43,20 @@ version may still be running (a session, a test run) and compiling into its own.
 _installed = False
 
 
-def njit(*args, **kwargs):
-    """``numba.njit``, with this version's cache directory installed first."""
-    install()
-    import numba
+def _installing(name: str):
+    def decorator(*args, **kwargs):
+        install()
+        import numba
 
-    return numba.njit(*args, **kwargs)
+        return getattr(numba, name)(*args, **kwargs)
+    decorator.__name__ = name
+    decorator.__doc__ = f"``numba.{name}``, with this version's cache directory installed first."
+    return decorator
 
 
-def jit(*args, **kwargs):
-    """``numba.jit`` (spelt so by kernels kept out of the digest: no inlining), likewise."""
-    install()
-    import numba
-
-    return numba.jit(*args, **kwargs)
+njit = _installing("njit")
+jit = _installing("jit")
+"""(``jit(nopython=True)`` is how kernels kept out of the digest spell it: no inlining.)"""
 
 
 def install() -> None:

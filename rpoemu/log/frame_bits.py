@@ -11,6 +11,15 @@ TAIL_BITS = 13
 """After the CRC, never stuffed: CRC delimiter, ACK slot and delimiter, 7 EOF, 3 IFS."""
 
 
+@jit(nopython=True, nogil=True, cache=True)
+def _put(bits, m, value, width):  # pragma: no cover (compiled)
+    """``value``'s ``width`` low bits into ``bits`` from ``m``, most significant first."""
+    for b in range(width - 1, -1, -1):
+        bits[m] = (value >> b) & 1
+        m += 1
+    return m
+
+
 # spelt jit(nopython=True): see rpoemu/log/tables.py (kept out of the plant kernels' digest)
 @jit(nopython=True, nogil=True, cache=True)
 def stuffed_bits(cob_id, extended, rtr, dlc, data):  # pragma: no cover (compiled)
@@ -21,49 +30,27 @@ def stuffed_bits(cob_id, extended, rtr, dlc, data):  # pragma: no cover (compile
     out = np.empty(n, np.int64)
     bits = np.empty(160, np.uint8)
     for k in range(n):
-        m = 0
-        bits[m] = 0                                   # SOF
-        m += 1
-        ident = cob_id[k]
+        ident, r = cob_id[k], 1 if rtr[k] else 0
+        m = _put(bits, 0, 0, 1)                                     # SOF
         if extended[k]:
-            for b in range(28, 17, -1):
-                bits[m] = (ident >> b) & 1
-                m += 1
-            bits[m] = 1                               # SRR
-            bits[m + 1] = 1                           # IDE
-            m += 2
-            for b in range(17, -1, -1):
-                bits[m] = (ident >> b) & 1
-                m += 1
-            bits[m] = 1 if rtr[k] else 0
-            bits[m + 1] = 0                           # r1
-            bits[m + 2] = 0                           # r0
-            m += 3
+            m = _put(bits, m, ident >> 18, 11)                      # base identifier
+            m = _put(bits, m, 0b11, 2)                              # SRR, IDE
+            m = _put(bits, m, ident & 0x3FFFF, 18)                  # extension
+            m = _put(bits, m, r << 2, 3)                            # RTR, r1, r0
         else:
-            for b in range(10, -1, -1):
-                bits[m] = (ident >> b) & 1
-                m += 1
-            bits[m] = 1 if rtr[k] else 0
-            bits[m + 1] = 0                           # IDE
-            bits[m + 2] = 0                           # r0
-            m += 3
-        for b in range(3, -1, -1):
-            bits[m] = (dlc[k] >> b) & 1
-            m += 1
+            m = _put(bits, m, ident, 11)
+            m = _put(bits, m, r << 2, 3)                            # RTR, IDE, r0
+        m = _put(bits, m, dlc[k], 4)
         if not rtr[k]:
             for i in range(min(dlc[k], 8)):
-                for b in range(7, -1, -1):
-                    bits[m] = (data[k, i] >> b) & 1
-                    m += 1
+                m = _put(bits, m, data[k, i], 8)
         crc = 0                                       # CRC-15, x^15+x^14+x^10+x^8+x^7+x^4+x^3+1
         for i in range(m):
             nxt = bits[i] ^ ((crc >> 14) & 1)
             crc = (crc << 1) & 0x7FFF
             if nxt:
                 crc ^= 0x4599
-        for b in range(14, -1, -1):
-            bits[m] = (crc >> b) & 1
-            m += 1
+        m = _put(bits, m, crc, 15)
         stuff, run, last = 0, 0, 2
         for i in range(m):
             if bits[i] == last:

@@ -13,6 +13,16 @@ KIND[np.frombuffer(b".eE+", np.uint8)] = 2
 KIND[34] = 3
 
 
+@jit(nopython=True, nogil=True, cache=True)
+def _shape(shape, k, c, first, ok, shape_len):  # pragma: no cover (compiled)
+    """Byte ``k`` of a text's shape: recorded for the first text, else compared with the
+    first's; whether the text still has the first's shape."""
+    if first:
+        shape[k] = c
+        return ok
+    return ok and k < shape_len and shape[k] == c
+
+
 # spelt jit(nopython=True) so that rpoemu.kernel_cache leaves this module out of its
 # digest, which is for kernels that inline other modules' (this one calls none): counted
 # in, every edit here would recompile the plant's kernels
@@ -47,20 +57,14 @@ def tokens(buf, ends, kind):  # pragma: no cover (compiled)
                 c = 35
             elif t == 3:                            # a string, to its closing quote
                 while True:
-                    if m == 0:
-                        shape[k] = c
-                    elif ok and (k >= shape_len or shape[k] != c):
-                        ok = False
+                    ok = _shape(shape, k, c, m == 0, ok, shape_len)
                     k += 1
                     i += 1
                     if i >= e:
                         break
                     c = buf[i]
                     if c == 92 and i + 1 < e:         # an escape: the next byte with it
-                        if m == 0:
-                            shape[k] = c
-                        elif ok and (k >= shape_len or shape[k] != c):
-                            ok = False
+                        ok = _shape(shape, k, c, m == 0, ok, shape_len)
                         k += 1
                         i += 1
                         c = buf[i]
@@ -69,10 +73,7 @@ def tokens(buf, ends, kind):  # pragma: no cover (compiled)
                 i += 1
             else:
                 i += 1
-            if m == 0:
-                shape[k] = c
-            elif ok and (k >= shape_len or shape[k] != c):
-                ok = False
+            ok = _shape(shape, k, c, m == 0, ok, shape_len)
             k += 1
         if m == 0:
             shape_len = k

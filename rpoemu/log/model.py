@@ -4,6 +4,7 @@ columns in one pass, and whole tables for what fits in memory."""
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -103,8 +104,9 @@ class Log:
             self._metadata = scan.header.metadata.get("rpoemu", {})
         return self._metadata
 
-    @property
+    @functools.cached_property
     def provenance(self) -> Provenance:
+        """Parsed once (the rig and session files' text): the analysis asks for it often."""
         return provenance_of(self.metadata)
 
     def batches(self, fields: dict[str, tuple[str, ...]], coalesce: int = COALESCE

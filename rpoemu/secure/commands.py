@@ -14,7 +14,8 @@ from rpoemu.cli_args import CONNECT_ENDPOINT, LISTEN_ENDPOINT, Number
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, InputError
 
 ESTOP_WAIT_S = 5.0
-ENDED = ("stopping", "stopped", "faulted")
+STOP_SEEN = ("stopping", "stopped", "faulted")
+"""Session states that confirm an e-stop was heard."""
 
 
 def _rig_name(text: str) -> str:
@@ -147,7 +148,7 @@ def cmd_estop(args) -> int:
 
     def on_status(msg: SessionStatus) -> None:
         seen.append(msg)
-        if msg.state in ENDED:
+        if msg.state in STOP_SEEN:
             answered.set()
 
     try:
@@ -166,7 +167,7 @@ def cmd_estop(args) -> int:
     finally:
         bus.close()
     if answered.is_set():
-        last = next(m for m in reversed(seen) if m.state in ENDED)
+        last = next(m for m in reversed(seen) if m.state in STOP_SEEN)
         print(f"e-stop confirmed after {time.monotonic() - t0:.2f} s: session "
               f"{last.state}: {last.reason}")
         return EXIT_OK
