@@ -10,9 +10,15 @@ OUT     ?= out/demo
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
-$(STAMP): pyproject.toml | $(BIN)/python
+PLUGIN  := tests/plugin_example
+
+# the example plugin (tests/test_plugins.py) is a distribution of its own, installed as a
+# lab's would be; built offline by the test extra's setuptools
+$(STAMP): pyproject.toml $(PLUGIN)/pyproject.toml $(wildcard $(PLUGIN)/rpoemu_example_plugin/*) \
+		| $(BIN)/python
 	$(BIN)/pip install --upgrade pip >/dev/null
 	$(BIN)/pip install -e '.[test]'
+	$(BIN)/pip install --no-build-isolation --no-deps --force-reinstall $(PLUGIN)
 	touch $(STAMP)
 
 # the report test drives Debian's Chromium (Playwright with that executable: no download)

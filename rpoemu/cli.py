@@ -14,7 +14,6 @@ import msgspec
 from rpoemu import __version__
 from rpoemu.cli_args import (
     CONNECT_ENDPOINT,
-    DRILL,
     LISTEN_ENDPOINT,
     POSITIVE_HZ,
     POSITIVE_S,
@@ -151,21 +150,24 @@ def _cmd_rig_check(args: argparse.Namespace) -> int:
 
 def _add_session_arguments(p: argparse.ArgumentParser) -> None:
     """What ``run`` and ``node`` share: the files, the backend and the clock."""
+    from rpoemu.traj.formats import reader_names
+
     p.add_argument("trajectory", help="CSV or CCSDS OEM file")
     p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
     p.add_argument("--session", default=None, help="session TOML (default "
                    "the packaged session: examples/session.toml in a clone)")
     p.add_argument("--attitude", metavar="FILE.aem")
     p.add_argument("--target", metavar="FILE.oem")
-    p.add_argument("--format", choices=["csv", "oem"])
-    from rpoemu.runtime.backend import BACKENDS
-    from rpoemu.runtime.controllers import BASE_CONTROLLERS
+    p.add_argument("--format", choices=reader_names(), help="the trajectory's format "
+                   "(default: by its suffix)")
+    from rpoemu.runtime.backend import backend_names, backend_options
+    from rpoemu.runtime.controllers import base_controllers
 
-    p.add_argument("--base-controller", choices=list(BASE_CONTROLLERS), default=None,
+    p.add_argument("--base-controller", choices=list(base_controllers()), default=None,
                    help="the base's controller (default: the session's [control] base, "
                    "dynamic): dynamic commands winding voltages, kinematic wheel speeds")
 
-    p.add_argument("--backend", default="sim", choices=sorted(BACKENDS),
+    p.add_argument("--backend", default="sim", choices=backend_names(),
                    help="backend name (default sim)")
     p.add_argument("--realtime", action="store_true",
                    help="pace by the wall clock at the control rate (default: lockstep)")
@@ -176,18 +178,14 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                    help="run only the first S seconds of the plan (at most its length)")
     p.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
                    "out/session.mcap)")
-    can = p.add_argument_group("CAN backend (--backend can)")
-    can.add_argument("--can-interface", metavar="NAME", help="put every bus of the rig's [can] "
-                     "on this python-can interface (e.g. virtual)")
-    can.add_argument("--arm", action="store_true", help="allow enabling drives on a real "
-                     "interface (asks for the rig name)")
-    can.add_argument("--metrology", choices=["plant", "encoders"], help="where the base and "
-                     "plate pose come from: the plant behind virtual drives (default on a "
-                     "virtual bus) or wheel odometry + leg forward kinematics (default on "
-                     "real interfaces)")
-    can.add_argument("--can-fault", action="append", metavar="KIND:TARGET[@S]", type=DRILL,
-                     help="fault drill on the virtual bus: emcy|heartbeat|sdo:DRIVE, "
-                     "buserror:BUS, noboot|stalefault:DRIVE; at S seconds of session time")
+    from rpoemu.errors import BackendError
+    from rpoemu.registry import PluginError
+
+    for name in backend_names():                    # each backend's own options
+        try:
+            backend_options(name).add_to(p, name)
+        except (PluginError, BackendError) as err:  # said in --help; an error when chosen
+            p.add_argument_group(f"backend {name}", f"cannot be loaded: {err}")
 
 
 class Parser(argparse.ArgumentParser):
@@ -205,6 +203,8 @@ _ARGV: list[str] = []
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from rpoemu.traj.formats import reader_names
+
     parser = Parser(prog="rpoemu", description=__doc__)
     parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -225,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--attitude", metavar="FILE.aem", help="attitude for an OEM trajectory")
     chk.add_argument("--target", metavar="FILE.oem",
                      help="the target's absolute OEM, when TRAJ is the chaser's absolute OEM")
-    chk.add_argument("--format", choices=["csv", "oem"], help="override the file suffix")
+    chk.add_argument("--format", choices=reader_names(), help="override the file suffix")
     chk.add_argument("--json", action="store_true", help="print one JSON object")
     chk.add_argument("--fit", action="store_true", help="if the session's lab mapping does not "
                      "fit, propose lab axes and an origin that do (a [lab] table to paste); "

@@ -99,9 +99,9 @@ def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
                               line=find_line(text, f"lab.{key}"))
     if cfg.split.control_rate_Hz is not None:
         _check_replan(cfg, path, text, "control_rate_Hz")
-    from rpoemu.runtime.controllers import BASE_CONTROLLERS, PLATFORM_CONTROLLERS
+    from rpoemu.runtime.controllers import base_controllers, platform_controllers
 
-    for key, known in (("base", BASE_CONTROLLERS), ("platform", PLATFORM_CONTROLLERS)):
+    for key, known in (("base", base_controllers()), ("platform", platform_controllers())):
         if getattr(cfg.control, key) not in known:
             raise ConfigError(path, f"{getattr(cfg.control, key)!r}: no such controller; "
                               f"known: {', '.join(known)}", key=f"control.{key}",

@@ -75,3 +75,20 @@ def test_the_installed_rpoemu_runs_its_defaults_outside_the_repository(installed
     r = _run([rpoemu, "analyze", "sim.mcap"], cwd=work)
     assert "session done" in r.stdout
     assert not any(work.rglob("*.nbi"))                     # numba's cache is the package's
+
+
+@pytest.mark.timeout(900)
+def test_a_labs_project_runs_its_own_tests_with_the_installed_plugin(installed):
+    """examples/lab_project as a lab would run it: copied outside the repository, ``pytest``
+    of the wheel's venv finds rpoemu's fixtures by the pytest11 entry point and takes the
+    project's rig from its pyproject.toml."""
+    import shutil
+
+    _, venv, site, work = installed
+    project = work / "lab_project"
+    shutil.copytree(REPO / "examples" / "lab_project", project)
+    r = _run([venv / "bin" / "python", "-m", "pytest", "-q", "-p", "no:cacheprovider",
+              "--trace-config"], cwd=project)
+    assert f"rpoemu.testing {site}" in " ".join(r.stdout.split()) or \
+        str(site / "rpoemu" / "testing.py") in r.stdout, r.stdout[-3000:]
+    assert "7 passed" in r.stdout, r.stdout[-2000:]

@@ -31,6 +31,10 @@ class _LockedWriter(can.Listener):
         with self._lock:
             self._writer.on_message_received(msg)
 
+    def flush(self) -> None:
+        with self._lock:
+            self._writer.file.flush()
+
     def stop(self) -> None:
         with self._lock:
             self._writer.stop()
@@ -59,6 +63,11 @@ class RawFrameLog:
             writer.on_message_received(msg)
 
         bus.send = logged_send
+
+    def flush(self) -> None:
+        """Every frame so far on disk (a reader may open the files meanwhile)."""
+        for w in self._writers:
+            w.flush()
 
     def close(self) -> None:
         for w in self._writers:

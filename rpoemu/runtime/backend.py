@@ -1,20 +1,25 @@
 """The backend seam: what turns commands into motion and reports state.
 
 A backend knows nothing of the bus; the backend node (:mod:`rpoemu.runtime.nodes.backend`)
-handles keys, timing and watchdogs. Backends are chosen by name from ``BACKENDS`` (lazy
-imports, like python-can's interfaces); adding one is one module, a row here and a row in
-``tests/runtime/test_backend_contract.py``.
+handles keys, timing and watchdogs. Backends are chosen by name (lazy imports, like
+python-can's interfaces): the built-in ``BACKENDS`` and any installed distribution's
+``rpoemu.backends`` entry point (:mod:`rpoemu.registry`). A backend's own command-line
+options and their checks are its :class:`~rpoemu.runtime.backend_options.BackendOptions`
+(``Backend.Options``; the built-ins' live in light modules, ``BACKEND_OPTIONS``, so that
+``--help`` imports no drivers). Adding one is one module and its row; the contract test
+(``tests/runtime/test_backend_contract.py``) runs every registered backend.
 """
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 
 from rpoemu.errors import BackendNotAvailableError
+from rpoemu.registry import PluginError, load_row, merged
+from rpoemu.runtime.backend_options import BackendOptions
 from rpoemu.runtime.signals import LegCommand, WheelCommand
 
 
@@ -48,6 +53,8 @@ class Backend(ABC):
     ``step`` per control period; ``emergency_stop`` on a fault, ``close`` at the end."""
 
     name = ""
+    Options: type[BackendOptions] = BackendOptions
+    """Its own options (none by default); a plugin backend sets its subclass here."""
     notices: list[str] | tuple[str, ...] = ()
     """Things ``prepare`` did that belong in the log (e.g. a fault reset at boot)."""
 
@@ -95,15 +102,40 @@ BACKENDS: dict[str, tuple[str, str]] = {
     "sim": ("rpoemu.plant_sim.backend", "SimBackend"),
     "can": ("rpoemu.drivers.can_backend", "CanBackend"),
 }
+"""The built-in backends; :func:`backend_names` adds the plugins'."""
+BACKEND_OPTIONS: dict[str, tuple[str, str]] = {
+    "can": ("rpoemu.drivers.can_options", "CanOptions"),
+}
+"""The built-ins' options, apart from their (heavy) modules."""
+GROUP = "rpoemu.backends"
+
+
+def backend_names() -> list[str]:
+    """Every registered backend, built-in or plugin, sorted."""
+    return sorted(merged(BACKENDS, GROUP))
 
 
 def backend_class(name: str) -> type[Backend]:
-    """:raises BackendNotAvailableError: for an unknown name (lists the known ones)"""
-    if name not in BACKENDS:
+    """:raises BackendNotAvailableError: for an unknown name (lists the known ones), or one
+    whose module does not import"""
+    rows = merged(BACKENDS, GROUP)
+    if name not in rows:
         raise BackendNotAvailableError(f"unknown backend {name!r}; known: "
-                                       f"{', '.join(sorted(BACKENDS))}")
-    module, cls = BACKENDS[name]
+                                       f"{', '.join(sorted(rows))}")
     try:
-        return getattr(importlib.import_module(module), cls)
-    except ImportError as err:
-        raise BackendNotAvailableError(f"backend {name!r} cannot be imported: {err}") from err
+        cls = load_row(rows[name], f"backend {name!r}")
+    except PluginError as err:
+        raise BackendNotAvailableError(str(err)) from err
+    if not (isinstance(cls, type) and issubclass(cls, Backend)):
+        raise BackendNotAvailableError(f"backend {name!r} ({rows[name][0]}:{rows[name][1]}) is "
+                                       "not a rpoemu.runtime.backend.Backend subclass")
+    return cls
+
+
+def backend_options(name: str) -> BackendOptions:
+    """The options of backend ``name`` (a plugin's: its class's ``Options``)."""
+    if name in BACKEND_OPTIONS:
+        return load_row(BACKEND_OPTIONS[name], f"the options of backend {name!r}")()
+    if name in BACKENDS:
+        return BackendOptions()
+    return backend_class(name).Options()

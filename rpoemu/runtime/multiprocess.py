@@ -42,7 +42,6 @@ from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.run import print_summary
-from rpoemu.runtime.run_checks import CAN_ONLY
 from rpoemu.runtime.setup import DEFAULT_ROUTER, NODE_NAMES
 
 RECORDER_QUIET_S = 0.5
@@ -103,29 +102,29 @@ def run_node(args) -> int:
     supervisor, reference and both controllers): messages between them stay in the
     process, the rest crosses the link. The exit code is the session's outcome as this
     process saw it: 0 only for a completed session, 128 + N after signal N, else 1."""
-    from rpoemu.runtime.run import build_setup, confirm_arming, preflight_verdict
+    from rpoemu.runtime.backend import backend_options
+    from rpoemu.runtime.request import RunRequest
+    from rpoemu.runtime.run import build_setup, preflight_verdict
 
     names = args.name                    # checked and ordered by the parser (node_names)
     if args.zenoh_config and (args.connect or args.listen):
         raise InputError("--connect" if args.connect else "--listen", "--zenoh-config gives "
                          "the endpoints; give one or the other")
-    if "backend" not in names:
-        for attr, option in CAN_ONLY:
-            if getattr(args, attr, None):
-                raise InputError(option, "applies to the process of the backend node only")
+    request = RunRequest.from_namespace(args, "" if "backend" in names else
+                                        "applies to the process of the backend node only")
     if args.secure:
         cfg, connect, pki = _secure_node(args, names)
     else:
         connect = args.connect or ([] if args.listen else [DEFAULT_ROUTER])
         cfg = node_config(args.zenoh_config, args.listen or [], connect)
-    setup, report = build_setup(args)
+    setup, report = build_setup(request)
     if args.secure and pki.rig != setup.rig.rig.name:
         raise InputError("--secure", f"the certificates of {pki.dir} are for rig "
                          f"{pki.rig!r}; the rig file names {setup.rig.rig.name!r}")
     if not preflight_verdict(setup, report, print):
         return 1
-    if "backend" in names and args.backend == "can":
-        setup.backend_options["armed"] = confirm_arming(args, setup.rig)
+    if "backend" in names:
+        setup.backend_options["armed"] = backend_options(args.backend).arm(request, setup.rig)
     with Interrupts() as interrupts:
         routes = LocalRoutes()           # the group's messages to each other skip Zenoh
         if connect:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import os
@@ -13,19 +14,12 @@ from pathlib import Path
 import msgspec
 
 from rpoemu import __version__
-from rpoemu.config_io import find_line
-from rpoemu.drivers.can_config import WHEEL_MODE_OF, budgets, is_virtual, with_interface
-from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, ConfigError, InputError, NotArmedError
-from rpoemu.rig import RigConfig, at_control_rate, load_rig
-from rpoemu.runtime.controllers import base_controller_class
-from rpoemu.runtime.run_checks import (
-    check_backend_options,
-    check_drills,
-    check_duration,
-    check_plant_rate,
-    control_rate,
-)
-from rpoemu.session_config import SessionConfig, load_session
+from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
+from rpoemu.rig import at_control_rate, load_rig
+from rpoemu.runtime.backend import backend_options
+from rpoemu.runtime.request import RunRequest
+from rpoemu.runtime.run_checks import check_duration, check_plant_rate
+from rpoemu.session_config import load_session, with_control_rate
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
 
@@ -39,7 +33,7 @@ def git_commit() -> str:
         return "unknown"
 
 
-def session_metadata(args, out: Path, plant_rate_Hz: float | None = None,
+def session_metadata(request, out: Path, plant_rate_Hz: float | None = None,
                      control_rate_Hz: float | None = None) -> dict[str, str]:
     """What the log records to repeat and judge the run: the files (their text and hash),
     the version, the options as given, and when it started (UTC, ISO 8601)."""
@@ -47,26 +41,22 @@ def session_metadata(args, out: Path, plant_rate_Hz: float | None = None,
 
     from rpoemu.runtime.clock import wall_ns
 
-    files = [args.trajectory] + [f for f in (args.attitude, args.target) if f]
+    files = [request.trajectory] + [f for f in (request.attitude, request.target) if f]
     digest = hashlib.sha256()
     for f in files:
         digest.update(Path(f).read_bytes())
-    options = {k: v if isinstance(v, (str, int, float, bool, type(None))) else
-               [str(x) for x in v] if isinstance(v, (list, tuple)) else str(v)
-               for k, v in sorted(vars(args).items()) if k != "func"}
+    options = request.logged_options()
     started = datetime.fromtimestamp(wall_ns() * 1e-9, UTC)
-    return {"out": str(out), "rig_toml": Path(args.rig).read_text(),
-            "session_toml": Path(args.session).read_text(),
+    return {"out": str(out), "rig_toml": Path(request.rig).read_text(),
+            "session_toml": Path(request.session).read_text(),
             "trajectory_files": " ".join(str(f) for f in files),
             "trajectory_sha256": digest.hexdigest(), "rpoemu_version": __version__,
-            "git_commit": git_commit(), "backend": args.backend,
-            "clock": "realtime" if args.realtime else "lockstep",
+            "git_commit": git_commit(), "backend": request.backend,
+            "clock": "realtime" if request.realtime else "lockstep",
             "plant_rate_Hz": "" if plant_rate_Hz is None else f"{plant_rate_Hz:g}",
             "control_rate_Hz": "" if control_rate_Hz is None else f"{control_rate_Hz:g}",
-            "can_interface": getattr(args, "can_interface", None) or "",
-            "can_faults": " ".join(str(f) for f in getattr(args, "can_fault", None) or ()),
-            "metrology": getattr(args, "metrology", None) or "",
-            "bus_layout": getattr(args, "bus", None) or ",".join(getattr(args, "name", ())),
+            **backend_options(request.backend).metadata(request),
+            "bus_layout": options.get("bus") or ",".join(options.get("name") or ()),
             "options_json": json.dumps(options, sort_keys=True),
             "started_utc": started.isoformat(timespec="microseconds")}
 
@@ -80,33 +70,40 @@ def truncate(plan: Plan, seconds: float) -> Plan:
                 plan.platform_pose[:n])
 
 
-def build_setup(args):
+def build_setup(request: RunRequest):
     """Everything up to the session, nothing opened: exits 2 on bad input (files and
-    options), 1 on an infeasible plan (the report says)."""
+    options), 1 on an infeasible plan (the report says). The backend's own checks run here
+    (:class:`~rpoemu.runtime.backend_options.BackendOptions`), its arming comes later. (A
+    parsed command line is taken too, as ``rpoemu run`` would.)"""
     from rpoemu.runtime.setup import SessionSetup
 
-    full_rig = load_rig(args.rig)
-    session = control_rate(args, full_rig, load_session(args.session))
-    if getattr(args, "base_controller", None):
+    if isinstance(request, argparse.Namespace):
+        request = RunRequest.from_namespace(request)
+
+    opts = backend_options(request.backend)
+    full_rig = load_rig(request.rig)
+    opts.check(request, full_rig)
+    rate, key = opts.control_rate(full_rig)
+    session = with_control_rate(load_session(request.session), rate, request.session,
+                                f"the rig's {key} ({request.rig})")
+    if request.base_controller:
         session = msgspec.structs.replace(session, control=msgspec.structs.replace(
-            session.control, base=args.base_controller))
-    check_backend_options(args, full_rig)
-    plant_rate = check_plant_rate(args, session)
+            session.control, base=request.base_controller))
+    plant_rate = check_plant_rate(request, session)
     rig = at_control_rate(full_rig, session.split.control_rate_Hz)
-    traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
-                           fmt=args.format)
+    traj = load_trajectory(request.trajectory, attitude=request.attitude,
+                           target=request.target, fmt=request.format)
     plan = make_plan(traj, session)
     report = check_plan(plan, rig, session)
-    check_duration(args, float(plan.base.t_s[-1] - plan.base.t_s[0]))
-    if args.duration is not None:
-        plan = truncate(plan, args.duration)
-    out = writable_output(args.out)
-    setup = SessionSetup(rig, session, plan, lockstep=not args.realtime, backend=args.backend,
-                         plant_rate_Hz=plant_rate,
-                         metadata=session_metadata(args, out, plant_rate,
+    check_duration(request, float(plan.base.t_s[-1] - plan.base.t_s[0]))
+    if request.duration is not None:
+        plan = truncate(plan, request.duration)
+    out = writable_output(request.out)
+    setup = SessionSetup(rig, session, plan, lockstep=not request.realtime,
+                         backend=request.backend, plant_rate_Hz=plant_rate,
+                         metadata=session_metadata(request, out, plant_rate,
                                                    session.split.control_rate_Hz))
-    setup.backend_options = can_options(args, rig, out, setup.steps * setup.period_ns * 1e-9,
-                                        session)
+    setup.backend_options = opts.setup_options(request, setup)
     return setup, report
 
 
@@ -124,72 +121,10 @@ def writable_output(path: str) -> Path:
     return out
 
 
-def can_options(args, rig: RigConfig, out: Path, session_s: float,
-                session: SessionConfig) -> dict:
-    """``--can-interface``, ``--metrology`` and ``--can-fault`` for the CAN backend (else
-    empty), the wheel drives' mode checked against what the base controller commands;
-    ``armed`` is set by ``confirm_arming``, last."""
-    if args.backend != "can":
-        return {}
-    rate = rig.base_controller.rate_Hz                  # = the session's, see at_control_rate
-    if abs(rate - rig.can.rate_Hz) > 1e-6:
-        raise ConfigError(args.session, f"control rate {rate:g} Hz, but the rig's can.rate_Hz "
-                          f"is {rig.can.rate_Hz:g} Hz: the CAN backend runs one SYNC per control "
-                          "period; make them equal", key="split.control_rate_Hz",
-                          line=find_line(Path(args.session).read_text(), "split.control_rate_Hz"))
-    modes = sorted({d.mode for d in rig.can.drive if d.kind == "smartmotor"})
-    law = session.control.base
-    wants = base_controller_class(law).commands
-    if [WHEEL_MODE_OF[m] for m in modes] != [wants]:
-        fits = [m for m, w in WHEEL_MODE_OF.items() if w == wants]
-        raise ConfigError(args.rig, f"the {law} base controller commands {wants.name.lower()} "
-                          f"(drive mode {' or '.join(fits)}); the wheel drives are in "
-                          f"{', '.join(modes)}", key="can.drive.mode")
-    drills = tuple(getattr(args, "can_fault", None) or ())
-    check_drills(drills, rig, session_s)
-    return {"can_interface": getattr(args, "can_interface", None), "armed": False,
-            "raw_log_prefix": str(out.with_suffix("")),
-            "metrology": getattr(args, "metrology", None), "drills": drills}
-
-
-def confirm_arming(args, rig: RigConfig, ask=input) -> bool:
-    """Hardware moves only after ``--arm`` and the rig name typed back; virtual buses need
-    neither. :raises NotArmedError: otherwise (before anything is opened)"""
-    if args.backend != "can" or rig.can is None:
-        return False
-    iface = getattr(args, "can_interface", None)
-    cfg = with_interface(rig.can, iface) if iface else rig.can
-    if is_virtual(cfg):
-        return False
-    real = ", ".join(sorted({f"{b.interface}:{b.channel}" for b in cfg.bus}))
-    if not getattr(args, "arm", False):
-        raise NotArmedError(f"backend can on real interfaces ({real}) needs --arm; nothing "
-                            "was touched")
-    try:
-        typed = ask(f"ARMING rig {rig.rig.name!r} on {real}: motors will move. Type the rig "
-                    "name to continue: ")
-    except EOFError:
-        typed = ""
-    if typed.strip() != rig.rig.name:
-        raise NotArmedError(f"the rig name typed back ({typed.strip()!r}) is not "
-                            f"{rig.rig.name!r}; nothing was touched")
-    return True
-
-
-def can_budget_ok(setup, say=print) -> bool:
-    """The bus budget at the session's control rate (= the SYNC rate); says each bus."""
-    cfg = setup.rig.can
-    ok = True
-    for b in budgets(cfg, setup.session.split.control_rate_Hz):
-        say(f"preflight: {b.explain()}")
-        ok &= b.fits
-    return ok
-
-
 def preflight_verdict(setup, report, say) -> bool:
-    """The CAN bus budget and the plan's feasibility, said; whether the session may run."""
-    if setup.backend == "can" and not can_budget_ok(setup, say):
-        say("preflight: the CAN bus budget does not fit; nothing moved")
+    """The backend's own preflight (the CAN bus budget) and the plan's feasibility, said;
+    whether the session may run."""
+    if not backend_options(setup.backend).preflight(setup, say):
         return False
     if not report.feasible:
         fv = report.first_violation
@@ -203,7 +138,8 @@ def run_main(args) -> int:
     from rpoemu.runtime.interrupts import Interrupts
     from rpoemu.runtime.session import run_embedded
 
-    setup, report = build_setup(args)
+    request = RunRequest.from_namespace(args)
+    setup, report = build_setup(request)
     # with --json, stdout carries the one JSON object only
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
     if not preflight_verdict(setup, report, say):
@@ -211,8 +147,7 @@ def run_main(args) -> int:
             print(json.dumps({"state": "infeasible", "exit": EXIT_CHECK_FAILED,
                               "preflight": report.to_dict()}, indent=2))
         return EXIT_CHECK_FAILED
-    if args.backend == "can":
-        setup.backend_options["armed"] = confirm_arming(args, setup.rig)
+    setup.backend_options["armed"] = backend_options(args.backend).arm(request, setup.rig)
     say(f"preflight: feasible ({report.samples} samples); running "
         f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
         f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rpoemu.errors import BackendNotAvailableError
-from rpoemu.runtime.backend import BACKENDS, Backend, backend_class
+from rpoemu.runtime.backend import Backend, backend_class, backend_names
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelMode
 from tests.runtime.conftest import REPO
 
@@ -22,7 +22,7 @@ def _backend(name, make_setup):
     return setup, backend_class(name).from_setup(setup)
 
 
-@pytest.mark.parametrize("name", sorted(BACKENDS))
+@pytest.mark.parametrize("name", backend_names())
 def test_backend_contract(name, make_setup):
     """Start, the state's shapes, and the safe command: wheels unpowered, legs on their brakes,
     which hold the plate for 0.5 s within the sag brakes of that stiffness allow."""
@@ -63,7 +63,7 @@ def _brake_sag_bound_m(rig) -> float:
     return 2.0 * weight / k_z
 
 
-@pytest.mark.parametrize("name", sorted(BACKENDS))
+@pytest.mark.parametrize("name", backend_names())
 def test_locking_holds_the_legs_where_they_are_when_locked(name, make_setup):
     """Brakes engaged mid-run grip at the current lengths, not at the start pose's."""
     setup, be = _backend(name, make_setup)
@@ -84,7 +84,7 @@ def test_locking_holds_the_legs_where_they_are_when_locked(name, make_setup):
 
 
 def test_unknown_backend_lists_the_known_ones():
-    with pytest.raises(BackendNotAvailableError, match="known: can, sim"):
+    with pytest.raises(BackendNotAvailableError, match="known: can, .*sim"):
         backend_class("ethercat")
 
 

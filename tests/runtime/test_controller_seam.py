@@ -12,10 +12,10 @@ import pytest
 from rpoemu.cli import main
 from rpoemu.rig import load_rig
 from rpoemu.runtime.controllers import (
-    BASE_CONTROLLERS,
-    PLATFORM_CONTROLLERS,
     base_controller_class,
+    base_controllers,
     platform_controller_class,
+    platform_controllers,
 )
 from rpoemu.runtime.signals import (
     BaseMeasurement,
@@ -30,7 +30,7 @@ RIG = load_rig(REPO / "examples" / "rig.toml")
 FLY = REPO / "examples" / "flyaround.csv"
 
 
-@pytest.mark.parametrize("name", list(BASE_CONTROLLERS))
+@pytest.mark.parametrize("name", list(base_controllers()))
 def test_every_base_controller_keeps_the_contract(name):
     law = base_controller_class(name)
     ctrl = law(RIG.controller_base_model, RIG.base_controller)
@@ -44,7 +44,7 @@ def test_every_base_controller_keeps_the_contract(name):
     assert np.isfinite(cmd.values).all() and np.abs(cmd.values).max() > 0   # it acts
 
 
-@pytest.mark.parametrize("name", list(PLATFORM_CONTROLLERS))
+@pytest.mark.parametrize("name", list(platform_controllers()))
 def test_every_platform_controller_keeps_the_contract(name):
     law = platform_controller_class(name)
     ctrl = law(RIG.controller_platform_model, RIG.platform_controller,

@@ -6,6 +6,7 @@ import json
 import threading
 
 import numpy as np
+import pytest
 
 from rpoemu.runtime.analysis import summarize
 from rpoemu.runtime.mcap_log import metadata_of, read_log
@@ -65,6 +66,8 @@ def test_lockstep_is_deterministic_and_transport_independent(make_setup):
     assert a.exit_code == b.exit_code == c.exit_code == 0
     for r in (a, b, c):                      # nothing substituted for a command
         assert summarize(r.mcap)["missed_command_periods"] == 0
+        # the end's time is the plan's (1.5 s), not the last 10 Hz heartbeat before it
+        assert r.ended_s == pytest.approx(1.5, abs=1e-9)
     pa, pb, pc = physics_messages(a.mcap), physics_messages(b.mcap), physics_messages(c.mcap)
     assert len(pa) > 6 * 1000
     assert pa == pb == pc

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rpoemu.errors import TrajectoryError
-from rpoemu.traj.formats import READERS, SUFFIXES, read_file, reader_for
+from rpoemu.traj.formats import READERS, SUFFIXES, read_file, reader_for, reader_names
 from rpoemu.traj.load import load_trajectory, sample_attitude, sample_positions
 from rpoemu.traj.rotations import euler_zyx_to_quat, quat_conj, quat_to_matrix
 from rpoemu.traj.writers import write_aem, write_csv, write_oem
@@ -19,15 +19,24 @@ FIX = Path(__file__).parent / "fixtures"
 CONTRACT = {"csv": FIX / "good.csv", "oem": FIX / "good.oem", "aem": FIX / "good.aem"}
 
 
-@pytest.mark.parametrize("name", sorted(READERS))
+@pytest.mark.parametrize("name", reader_names())
 def test_reader_contract(name, tmp_path):
-    """Every registered reader: reads its good fixture, and names file and line for a
-    malformed number."""
-    assert name in CONTRACT, f"add a contract fixture for {name}"
-    good = CONTRACT[name]
-    f = reader_for(good, name).read(good)
+    """Every registered reader, built-in or plugin: reads its good file (a plugin's names it
+    as ``example``), names the file for one that is not a trajectory, and file and line for
+    a malformed number (the built-ins)."""
+    reader = reader_for(Path("x"), name)
+    good = CONTRACT.get(name) or getattr(reader, "example", None)
+    assert good is not None, f"add a contract fixture for {name}"
+    f = reader.read(good)
     series = f.states if f.states is not None else f.attitude
     assert series.t_s[0] == 0.0 and np.all(np.diff(series.t_s) > 0)
+    junk = tmp_path / f"junk{good.suffix}"
+    junk.write_text("this is not a trajectory\n")
+    with pytest.raises(TrajectoryError) as info:
+        reader.read(junk)
+    assert info.value.path == str(junk)
+    if name not in CONTRACT:
+        return
     lines = good.read_text().splitlines()
     k = next(i for i, s in enumerate(lines) if s[:1].isdigit() and i > 1)
     fields = lines[k].split(",") if name == "csv" else lines[k].split()
@@ -41,7 +50,7 @@ def test_reader_contract(name, tmp_path):
 
 
 def test_unknown_format_lists_the_known_ones(tmp_path):
-    with pytest.raises(TrajectoryError, match="known formats: aem, csv, oem"):
+    with pytest.raises(TrajectoryError, match="known formats: aem, csv, .*oem"):
         reader_for(tmp_path / "x.stk")
     assert set(SUFFIXES.values()) == set(READERS)
 

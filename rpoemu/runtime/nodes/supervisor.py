@@ -150,6 +150,8 @@ class Supervisor(Node):
 
     def _on_event(self, msg: SessionEvent) -> None:
         self.events.append(msg)
+        if msg.node == "backend":     # its events carry its clock: the end's exact time
+            self.sim_progress_ns = max(self.sim_progress_ns, msg.stamp_ns)
         if msg.kind in ("finished", "stopped"):
             self.stats = msg.text
         if msg.kind == "finished":

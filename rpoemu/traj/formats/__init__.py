@@ -1,16 +1,18 @@
 """Trajectory readers by name, chosen by ``--format`` or by file suffix.
 
 Adding a format: one module with a :class:`~rpoemu.traj.formats.base.TrajectoryReader`
-subclass, a row in ``READERS`` (and in ``SUFFIXES``), and its row in the reader contract test
-(``tests/traj/test_reader_contract.py``).
+subclass, a row in ``READERS`` (and in ``SUFFIXES``), and its good file in the reader contract
+test (``tests/traj/test_readers.py``); or, from a package of one's own, an ``rpoemu.readers``
+entry point named as the format, which reads files of suffix ``.NAME`` (:mod:`rpoemu.registry`)
+and whose class gives a good file as ``example`` for the contract test.
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 from rpoemu.errors import TrajectoryError
+from rpoemu.registry import load_row, merged
 from rpoemu.traj.formats.base import TrajectoryFile, TrajectoryReader
 
 READERS: dict[str, tuple[str, str]] = {
@@ -19,6 +21,21 @@ READERS: dict[str, tuple[str, str]] = {
     "aem": ("rpoemu.traj.formats.aem", "AemReader"),
 }
 SUFFIXES: dict[str, str] = {".csv": "csv", ".oem": "oem", ".aem": "aem"}
+GROUP = "rpoemu.readers"
+
+
+def readers() -> dict[str, tuple[str, str]]:
+    """Every format, built-in and plugins'."""
+    return merged(READERS, GROUP)
+
+
+def reader_names() -> list[str]:
+    return sorted(readers())
+
+
+def suffixes() -> dict[str, str]:
+    """Suffix -> format: the built-ins', then ``.NAME`` for each plugin format."""
+    return {**{f".{n}": n for n in readers() if n not in READERS}, **SUFFIXES}
 
 
 def reader_for(path: Path, fmt: str | None = None) -> TrajectoryReader:
@@ -26,13 +43,13 @@ def reader_for(path: Path, fmt: str | None = None) -> TrajectoryReader:
 
     :raises ~rpoemu.errors.TrajectoryError: for an unknown name or suffix (lists the valid ones)
     """
-    name = fmt or SUFFIXES.get(Path(path).suffix.lower())
-    if name not in READERS:
+    rows, by_suffix = readers(), suffixes()
+    name = fmt or by_suffix.get(Path(path).suffix.lower())
+    if name not in rows:
         raise TrajectoryError(str(path), f"unknown trajectory format {fmt or Path(path).suffix!r}"
-                              f"; known formats: {', '.join(sorted(READERS))} (suffixes "
-                              f"{', '.join(sorted(SUFFIXES))})")
-    module, cls = READERS[name]
-    return getattr(importlib.import_module(module), cls)()
+                              f"; known formats: {', '.join(sorted(rows))} (suffixes "
+                              f"{', '.join(sorted(by_suffix))})")
+    return load_row(rows[name], f"the trajectory reader {name!r}")()
 
 
 def read_file(path: str | Path, fmt: str | None = None) -> TrajectoryFile:

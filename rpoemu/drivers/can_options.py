@@ -1,0 +1,141 @@
+"""The CAN backend's own options and checks (``--can-interface``, ``--arm``, ``--metrology``,
+``--can-fault``): a real interface runs in realtime only, with no plant and no drills, and
+moves only after ``--arm`` and the rig's name typed back; one SYNC per control period; the
+wheel drives' mode must be what the base controller commands; the bus budget must fit.
+Light: the drivers are imported only by the checks that need them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rpoemu.cli_args import DRILL
+from rpoemu.config_io import find_line
+from rpoemu.errors import ConfigError, InputError, NotArmedError
+from rpoemu.runtime.backend_options import BackendOptions, Option
+
+
+class CanOptions(BackendOptions):
+    title = "CAN backend (--backend can)"
+    arguments = (
+        Option("--can-interface", dict(metavar="NAME", help="put every bus of the rig's [can] "
+                                       "on this python-can interface (e.g. virtual)")),
+        Option("--arm", dict(action="store_true", help="allow enabling drives on a real "
+                             "interface (asks for the rig name)")),
+        Option("--metrology", dict(choices=["plant", "encoders"], help="where the base and "
+                                   "plate pose come from: the plant behind virtual drives "
+                                   "(default on a virtual bus) or wheel odometry + leg forward "
+                                   "kinematics (default on real interfaces)")),
+        Option("--can-fault", dict(action="append", metavar="KIND:TARGET[@S]", type=DRILL,
+                                   help="fault drill on the virtual bus: emcy|heartbeat|"
+                                   "sdo:DRIVE, buserror:BUS, noboot|stalefault:DRIVE; at S "
+                                   "seconds of session time")),
+    )
+
+    @staticmethod
+    def _buses(request, rig):
+        """The rig's [can] with ``--can-interface`` applied; None for a virtual one, else
+        the real interfaces named."""
+        from rpoemu.drivers.can_config import is_virtual, with_interface
+
+        iface = request.backend_args.get("can_interface")
+        cfg = with_interface(rig.can, iface) if iface else rig.can
+        return None if is_virtual(cfg) else \
+            ", ".join(sorted({f"{b.interface}:{b.channel}" for b in cfg.bus}))
+
+    def check(self, request, rig) -> None:
+        if rig.can is None:
+            raise ConfigError(request.rig, "the CAN backend needs a [can] section", key="can")
+        args = request.backend_args
+        real = self._buses(request, rig)
+        if real is None:
+            if args.get("arm"):
+                raise InputError("--arm", "virtual CAN buses need no arming; it applies to "
+                                 "real interfaces only")
+            return
+        if not request.realtime:
+            raise InputError("--realtime", f"lockstep on real CAN interfaces ({real}): real "
+                             "drives cannot wait for a slow host, so realtime is the only "
+                             "clock there; add --realtime")
+        if args.get("can_fault"):
+            raise InputError("--can-fault", f"fault drills run on the virtual bus only "
+                             f"(interfaces {real})")
+        if request.plant_rate is not None:
+            raise InputError("--plant-rate", f"there is no simulated plant behind real drives "
+                             f"(interfaces {real})")
+        if args.get("metrology") == "plant":
+            raise InputError("--metrology", "'plant' needs the simulated plant of virtual "
+                             f"buses; on {real} use encoders")
+
+    def control_rate(self, rig) -> tuple[float, str]:
+        return rig.can.rate_Hz, "can.rate_Hz"           # one SYNC per control period
+
+    def setup_options(self, request, setup) -> dict:
+        """The wheel drives' mode checked against what the base controller commands, and the
+        drills against the rig and the plan; ``armed`` is set by :meth:`arm`, last."""
+        from rpoemu.drivers.can_config import WHEEL_MODE_OF
+        from rpoemu.runtime.controllers import base_controller_class
+
+        rig, session = setup.rig, setup.session
+        rate = session.split.control_rate_Hz
+        if abs(rate - rig.can.rate_Hz) > 1e-6:
+            raise ConfigError(request.session, f"control rate {rate:g} Hz, but the rig's "
+                              f"can.rate_Hz is {rig.can.rate_Hz:g} Hz: the CAN backend runs one "
+                              "SYNC per control period; make them equal",
+                              key="split.control_rate_Hz",
+                              line=find_line(Path(request.session).read_text(),
+                                             "split.control_rate_Hz"))
+        modes = sorted({d.mode for d in rig.can.drive if d.kind == "smartmotor"})
+        law = session.control.base
+        wants = base_controller_class(law).commands
+        if [WHEEL_MODE_OF[m] for m in modes] != [wants]:
+            fits = [m for m, w in WHEEL_MODE_OF.items() if w == wants]
+            raise ConfigError(request.rig, f"the {law} base controller commands "
+                              f"{wants.name.lower()} (drive mode {' or '.join(fits)}); the wheel "
+                              f"drives are in {', '.join(modes)}", key="can.drive.mode")
+        args = request.backend_args
+        drills = tuple(args.get("can_fault") or ())
+        session_s = setup.steps * setup.period_ns * 1e-9
+        drives = [d.name for d in rig.can.drive]
+        buses = [b.name for b in rig.can.bus]
+        for drill in drills:
+            drill.check(drives, buses, session_s)
+        return {"can_interface": args.get("can_interface"), "armed": False,
+                "raw_log_prefix": str(Path(request.out).with_suffix("")),
+                "metrology": args.get("metrology"), "drills": drills}
+
+    def metadata(self, request) -> dict[str, str]:
+        args = request.backend_args
+        return {"can_interface": args.get("can_interface") or "",
+                "can_faults": " ".join(str(f) for f in args.get("can_fault") or ()),
+                "metrology": args.get("metrology") or ""}
+
+    def preflight(self, setup, say) -> bool:
+        """The bus budget at the session's control rate (= the SYNC rate), each bus said."""
+        from rpoemu.drivers.can_config import budgets
+
+        ok = True
+        for b in budgets(setup.rig.can, setup.session.split.control_rate_Hz):
+            say(f"preflight: {b.explain()}")
+            ok &= b.fits
+        if not ok:
+            say("preflight: the CAN bus budget does not fit; nothing moved")
+        return ok
+
+    def arm(self, request, rig, ask=input) -> bool:
+        """Hardware moves only after ``--arm`` and the rig name typed back; virtual buses need
+        neither. :raises NotArmedError: otherwise (before anything is opened)"""
+        real = self._buses(request, rig)
+        if real is None:
+            return False
+        if not request.backend_args.get("arm"):
+            raise NotArmedError(f"backend can on real interfaces ({real}) needs --arm; nothing "
+                                "was touched")
+        try:
+            typed = ask(f"ARMING rig {rig.rig.name!r} on {real}: motors will move. Type the rig "
+                        "name to continue: ")
+        except EOFError:
+            typed = ""
+        if typed.strip() != rig.rig.name:
+            raise NotArmedError(f"the rig name typed back ({typed.strip()!r}) is not "
+                                f"{rig.rig.name!r}; nothing was touched")
+        return True

@@ -1,0 +1,89 @@
+"""What a session is made from: ``rpoemu run``'s options as fields, so a lab's scripts and
+tests build a session without a command line (``rpoemu.testing`` does). Numbers and a
+backend's options are checked here as the command line checks them."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from rpoemu.errors import InputError
+
+GENERIC = ("trajectory", "rig", "session", "attitude", "target", "format", "backend",
+           "base_controller", "realtime", "plant_rate", "duration", "out")
+
+
+@dataclass
+class RunRequest:
+    trajectory: str | Path
+    rig: str | Path | None = None
+    """Default: the packaged rig (examples/rig.toml in a clone)."""
+    session: str | Path | None = None
+    """Default: the packaged session (examples/session.toml in a clone)."""
+    attitude: str | Path | None = None
+    target: str | Path | None = None
+    format: str | None = None
+    backend: str = "sim"
+    backend_args: dict = field(default_factory=dict)
+    """The chosen backend's own options by their dest (``{"can_interface": "virtual"}``),
+    typed and checked by its :class:`~rpoemu.runtime.backend_options.BackendOptions`."""
+    base_controller: str | None = None
+    realtime: bool = False
+    plant_rate: float | None = None
+    duration: float | None = None
+    out: str | Path = "out/session.mcap"
+    options: dict | None = None
+    """The command line as given, for the log (default: these fields)."""
+
+    def __post_init__(self) -> None:
+        from rpoemu.rig import default_rig_path
+        from rpoemu.runtime.backend import backend_names, backend_options
+        from rpoemu.session_config import default_session_path
+
+        self.trajectory = str(self.trajectory)
+        self.rig = str(self.rig or default_rig_path())
+        self.session = str(self.session or default_session_path())
+        self.out = str(self.out)
+        for name in ("attitude", "target"):
+            if getattr(self, name) is not None:
+                setattr(self, name, str(getattr(self, name)))
+        for name, flag in (("plant_rate", "--plant-rate"), ("duration", "--duration")):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(flag, f"{v!r}: expected a finite number > 0")
+        if self.backend not in backend_names():
+            raise InputError("--backend", f"unknown backend {self.backend!r}; known: "
+                             f"{', '.join(backend_names())}")
+        self.backend_args = backend_options(self.backend).coerce(self.backend_args, self.backend)
+
+    @classmethod
+    def from_namespace(cls, args: argparse.Namespace, where: str = "") -> RunRequest:
+        """From ``rpoemu run``/``node``'s parsed options. :raises InputError: an option of a
+        backend that was not chosen (``where`` says why it cannot apply)"""
+        from rpoemu.runtime.backend import backend_names, backend_options
+
+        own = {}
+        for name in backend_names():
+            given = backend_options(name).given(args)
+            if name == args.backend and not where:
+                own = given
+            elif given:
+                flag = "--" + next(iter(given)).replace("_", "-")
+                raise InputError(flag, where or f"applies to --backend {name} only (this run's "
+                                 f"backend is {args.backend!r}): nothing ran")
+        options = {k: v if isinstance(v, (str, int, float, bool, type(None))) else
+                   [str(x) for x in v] if isinstance(v, (list, tuple)) else str(v)
+                   for k, v in sorted(vars(args).items()) if k != "func"}
+        return cls(**{k: getattr(args, k) for k in GENERIC if hasattr(args, k)},
+                   backend_args=own, options=options)
+
+    def logged_options(self) -> dict:
+        if self.options is not None:
+            return self.options
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "options"}
+        out["backend_args"] = {k: [str(x) for x in v] if isinstance(v, (list, tuple)) else
+                               v if isinstance(v, (str, int, float, bool, type(None))) else str(v)
+                               for k, v in out["backend_args"].items()}
+        return out
