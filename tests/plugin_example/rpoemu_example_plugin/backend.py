@@ -3,27 +3,21 @@
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
+from rpoemu.cli_args import Number
 from rpoemu.plant_sim.backend import SimBackend
 from rpoemu.runtime.backend_options import BackendOptions, Option
-
-
-def _positive(text: str) -> float:
-    x = float(text)
-    if not x > 0 or x == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a finite number > 0")
-    return x
 
 
 class NoisyOptions(BackendOptions):
     title = "noisy sim (--backend noisy_sim, from rpoemu-example-plugin)"
     arguments = (
-        Option("--noise-std-m", dict(type=_positive, metavar="M", help="standard deviation "
-                                     "of the base x, y measurement noise (default 1e-4)")),
-        Option("--noise-seed", dict(type=int, metavar="N", help="the noise's seed (default 0)")),
+        Option("--noise-std-m", dict(type=Number(float, gt=0, unit="m"), metavar="M",
+                                     help="standard deviation of the base x, y measurement "
+                                     "noise (default 1e-4)")),
+        Option("--noise-seed", dict(type=Number(int, ge=0), metavar="N",
+                                    help="the noise's seed (default 0)")),
     )
 
     def metadata(self, request) -> dict[str, str]:
