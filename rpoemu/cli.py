@@ -15,8 +15,10 @@ from rpoemu import __version__
 from rpoemu.cli_args import (
     CONNECT_ENDPOINT,
     LISTEN_ENDPOINT,
+    PORT,
     POSITIVE_HZ,
     POSITIVE_S,
+    add_plan_arguments,
 )
 from rpoemu.errors import (
     EXIT_BAD_INPUT,
@@ -150,16 +152,7 @@ def _cmd_rig_check(args: argparse.Namespace) -> int:
 
 def _add_session_arguments(p: argparse.ArgumentParser) -> None:
     """What ``run`` and ``node`` share: the files, the backend and the clock."""
-    from rpoemu.traj.formats import reader_names
-
-    p.add_argument("trajectory", help="CSV or CCSDS OEM file")
-    p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
-    p.add_argument("--session", default=None, help="session TOML (default "
-                   "the packaged session: examples/session.toml in a clone)")
-    p.add_argument("--attitude", metavar="FILE.aem")
-    p.add_argument("--target", metavar="FILE.oem")
-    p.add_argument("--format", choices=reader_names(), help="the trajectory's format "
-                   "(default: by its suffix)")
+    add_plan_arguments(p)
     from rpoemu.runtime.backend import backend_names, backend_options
     from rpoemu.runtime.controllers import base_controllers
 
@@ -178,6 +171,8 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                    help="run only the first S seconds of the plan (at most its length)")
     p.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
                    "out/session.mcap)")
+    p.add_argument("--no-scene", action="store_true", help="leave the rig's frames and 3D "
+                   "scene (for Foxglove, 50 Hz) out of the log")
     from rpoemu.errors import BackendError
     from rpoemu.registry import PluginError
 
@@ -203,8 +198,6 @@ _ARGV: list[str] = []
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from rpoemu.traj.formats import reader_names
-
     parser = Parser(prog="rpoemu", description=__doc__)
     parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -218,14 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="preflight a trajectory: parse, map into the lab, split "
                          "base/platform, check every sample (exit 0 feasible, 1 infeasible, "
                          "2 bad input)")
-    chk.add_argument("trajectory", help="CSV or CCSDS OEM file")
-    chk.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
-    chk.add_argument("--session", default=None, help="session TOML (lab mapping, split); "
-                     "default rpoemu/data/session.toml = examples/session.toml")
-    chk.add_argument("--attitude", metavar="FILE.aem", help="attitude for an OEM trajectory")
-    chk.add_argument("--target", metavar="FILE.oem",
-                     help="the target's absolute OEM, when TRAJ is the chaser's absolute OEM")
-    chk.add_argument("--format", choices=reader_names(), help="override the file suffix")
+    add_plan_arguments(chk)
     chk.add_argument("--json", action="store_true", help="print one JSON object")
     chk.add_argument("--fit", action="store_true", help="if the session's lab mapping does not "
                      "fit, propose lab axes and an origin that do (a [lab] table to paste); "
@@ -240,6 +226,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--bus", choices=BUS_LAYOUTS, default="shared",
                      help="shared: all nodes on one Zenoh session (default, fastest); mesh: "
                      "each node its own session, peers over loopback TCP (same keys and bytes)")
+    run.add_argument("--live", action="store_true", help="serve the rig's scene, frames and "
+                     "plots (50 Hz) to Foxglove over its WebSocket protocol on 127.0.0.1 "
+                     "while the session runs")
+    run.add_argument("--live-port", type=PORT, default=None, metavar="N", help="the live "
+                     "view's port (default 8765; 0: any free port, printed)")
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
@@ -301,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_log_commands(sub)
     add_secure_commands(sub)
+    from rpoemu.viz.commands import add_command as add_view_command
+
+    add_view_command(sub)
 
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
     from rpoemu.traj.generate import add_arguments

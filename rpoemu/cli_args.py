@@ -51,6 +51,7 @@ class Number:
 
 POSITIVE_S = Number(float, gt=0, unit="s")
 POSITIVE_HZ = Number(float, gt=0, unit="Hz")
+PORT = Number(int, ge=0, le=65535)
 
 _ENDPOINT = re.compile(r"^(?P<proto>tcp|udp|tls|quic|ws)/(?P<host>\[[0-9a-fA-F:]+\]|[^/:\[\]]+)"
                        r":(?P<port>\d{1,5})(?P<rest>[?#].*)?$")
@@ -107,3 +108,21 @@ class Drill:
 
 
 DRILL = Drill()
+
+
+def add_plan_arguments(p: argparse.ArgumentParser, what: str = "CSV or CCSDS OEM file"
+                       ) -> None:
+    """The files a plan is made of (``run``, ``node``, ``check``, ``view``): the trajectory,
+    the rig, the session, an attitude, a target, the format."""
+    from rpoemu.rig import default_rig_path
+    from rpoemu.traj.formats import reader_names
+
+    p.add_argument("trajectory", help=what)
+    p.add_argument("--rig", default=str(default_rig_path()), help="rig TOML file")
+    p.add_argument("--session", default=None, help="session TOML (lab mapping, split; "
+                   "default the packaged session: examples/session.toml in a clone)")
+    p.add_argument("--attitude", metavar="FILE.aem", help="attitude for an OEM trajectory")
+    p.add_argument("--target", metavar="FILE.oem",
+                   help="the target's absolute OEM, when TRAJ is the chaser's absolute OEM")
+    p.add_argument("--format", choices=reader_names(), help="the trajectory's format "
+                   "(default: by its suffix)")

@@ -25,7 +25,8 @@ POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check"
                ("log", "recover"): ["x.mcap", "-o", "y.mcap"],
                ("export",): ["x.mcap", "-o", "d"], ("compare",): ["x.mcap", "y.mcap"],
                ("pki", "init"): ["d", "--rig", "lab"], ("pki", "issue"): ["d", "backend"],
-               ("acl",): ["--rig", "lab"], ("estop",): ["--rig", "lab"]}
+               ("acl",): ["--rig", "lab"], ("estop",): ["--rig", "lab"],
+               ("view",): [TRAJ], ("log", "foxglove"): ["x.mcap", "-o", "y.mcap"]}
 """What each command needs besides the option under test (nothing here opens anything)."""
 
 

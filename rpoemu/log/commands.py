@@ -41,7 +41,7 @@ def add_commands(sub) -> None:
                     "its figures (PNG) into DIR")
     an.set_defaults(func=cmd_analyze)
 
-    log = sub.add_parser("log", help="log files: info, recover")
+    log = sub.add_parser("log", help="log files: info, recover, foxglove")
     log_sub = log.add_subparsers(dest="log_command", required=True)
     info = log_sub.add_parser("info", help="channels, counts, rates, duration, provenance, "
                               "whether the file is complete")
@@ -53,6 +53,14 @@ def add_commands(sub) -> None:
     rec.add_argument("log")
     rec.add_argument("-o", "--out", required=True, metavar="OUT.mcap")
     rec.set_defaults(func=cmd_recover)
+    fox = log_sub.add_parser("foxglove", help="a copy for viewers: the rig's 3D scene, "
+                             "frames and plots added (deploy/foxglove/rpoemu.json lays them "
+                             "out), log times at the session's real date")
+    fox.add_argument("log")
+    fox.add_argument("-o", "--out", required=True, metavar="VIEW.mcap")
+    fox.add_argument("--session-clock", action="store_true", help="keep the log times on the "
+                     "session clock (from 0) instead of the real date")
+    fox.set_defaults(func=cmd_foxglove)
 
     from rpoemu.log import compare, export
 
@@ -219,3 +227,17 @@ def cmd_recover(args) -> int:
     state = "was complete already" if not log.truncated else "was cut short"
     print(f"{src} {state}: {n} messages of its complete chunks written to {out}")
     return EXIT_OK if n or not log.truncated else EXIT_CHECK_FAILED
+
+
+def cmd_foxglove(args) -> int:
+    from rpoemu.viz.view_log import write_view
+
+    src = _existing(args.log)
+    out = Path(args.out)
+    if out.resolve() == src.resolve():
+        raise InputError("--out", "must not be the log itself")
+    n = write_view(src, out, real_date=not args.session_clock)
+    when = f"+ {n['offset_ns']} ns (the real date)" if n["offset_ns"] else "on the session clock"
+    print(f"wrote {out}: {n['copied']} messages of {src} and {n['written'] - n['copied']} of "
+          f"the scene; log times {when}")
+    return EXIT_OK

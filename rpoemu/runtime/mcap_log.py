@@ -49,10 +49,11 @@ class LogWriter:
     def _channel(self, key: str, t: type[Message] | None) -> int:
         if t is None:
             return self._w.add_channel(key, "application/octet-stream", 0)
-        name = schema_name(t)
+        return self._json_channel(key, schema_name(t), lambda: json.dumps(json_schema(t)).encode())
+
+    def _json_channel(self, key: str, name: str, schema) -> int:
         if name not in self._schemas:
-            self._schemas[name] = self._w.add_schema(name, "jsonschema",
-                                                     json.dumps(json_schema(t)).encode())
+            self._schemas[name] = self._w.add_schema(name, "jsonschema", schema())
         return self._w.add_channel(key, "json", self._schemas[name])
 
     def write(self, key: str, t: type[Message] | None, data: bytes, log_ns: int,
@@ -64,6 +65,18 @@ class LogWriter:
             if cid is None:
                 cid = self._channels[key] = self._channel(key, t)
             self._w.add_message(cid, seq & 0xFFFFFFFF, log_ns, publish_ns, data)
+            self.count += 1
+
+    def write_json(self, topic: str, name: str, schema: bytes, data: bytes, log_ns: int
+                   ) -> None:
+        """A log-only JSON channel under a foreign schema (Foxglove's, for viewers)."""
+        with self._lock:
+            if self._closed:
+                raise RecordingError(f"{self.path}: a message on {topic} after the log closed")
+            cid = self._channels.get(topic)
+            if cid is None:
+                cid = self._channels[topic] = self._json_channel(topic, name, lambda: schema)
+            self._w.add_message(cid, 0, log_ns, log_ns, data)
             self.count += 1
 
     def flush(self) -> None:

@@ -34,6 +34,8 @@ class RunRequest:
     plant_rate: float | None = None
     duration: float | None = None
     out: str | Path = "out/session.mcap"
+    scene: bool = True
+    """The rig's frames and scene in the log, for viewers (Foxglove)."""
     options: dict | None = None
     """The command line as given, for the log (default: these fields)."""
 
@@ -77,7 +79,8 @@ class RunRequest:
                    [str(x) for x in v] if isinstance(v, (list, tuple)) else str(v)
                    for k, v in sorted(vars(args).items()) if k != "func"}
         return cls(**{k: getattr(args, k) for k in GENERIC if hasattr(args, k)},
-                   backend_args=own, options=options)
+                   scene=not getattr(args, "no_scene", False), backend_args=own,
+                   options=options)
 
     def logged_options(self) -> dict:
         if self.options is not None:

@@ -101,6 +101,7 @@ def build_setup(request: RunRequest):
     out = writable_output(request.out)
     setup = SessionSetup(rig, session, plan, lockstep=not request.realtime,
                          backend=request.backend, plant_rate_Hz=plant_rate,
+                         scene=request.scene,
                          metadata=session_metadata(request, out, plant_rate,
                                                    session.split.control_rate_Hz))
     setup.backend_options = opts.setup_options(request, setup)
@@ -139,6 +140,8 @@ def run_main(args) -> int:
     from rpoemu.runtime.session import run_embedded
 
     request = RunRequest.from_namespace(args)
+    if getattr(args, "live_port", None) is not None and not args.live:
+        raise InputError("--live-port", "applies with --live only")
     setup, report = build_setup(request)
     # with --json, stdout carries the one JSON object only
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
@@ -148,17 +151,28 @@ def run_main(args) -> int:
                               "preflight": report.to_dict()}, indent=2))
         return EXIT_CHECK_FAILED
     setup.backend_options["armed"] = backend_options(args.backend).arm(request, setup.rig)
+    if getattr(args, "live", False):
+        from rpoemu.viz.live import LiveServer
+
+        setup.live = LiveServer(args.live_port if args.live_port is not None else 8765)
+        say(f"live: the scene on {setup.live.url} (Foxglove: open connection, "
+            "deploy/foxglove/rpoemu.json)")
     say(f"preflight: feasible ({report.samples} samples); running "
         f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
         f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
-    with Interrupts() as interrupts:   # a signal during the summary changes nothing either
-        result = run_embedded(setup, bus=args.bus, progress=not (args.no_progress or args.json),
-                              interrupts=interrupts)
-        summary = session_summary(result)
-        if args.json:
-            print(json.dumps(summary, indent=2))
-        else:
-            print_summary(summary)
+    try:
+        with Interrupts() as interrupts:   # a signal during the summary changes nothing either
+            result = run_embedded(setup, bus=args.bus,
+                                  progress=not (args.no_progress or args.json),
+                                  interrupts=interrupts)
+            summary = session_summary(result)
+            if args.json:
+                print(json.dumps(summary, indent=2))
+            else:
+                print_summary(summary)
+    finally:
+        if setup.live is not None:
+            setup.live.close()
     return summary["exit"]
 
 

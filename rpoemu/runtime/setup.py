@@ -52,6 +52,10 @@ class SessionSetup:
     """Once the session has ended, how long the backend may take to finish braking and stop
     its drives before the process tears its bus down anyway (the outcome then says the stop
     is not confirmed)."""
+    scene: bool = True
+    """The recorder adds the rig's frames and scene for viewers (rpoemu/viz/recording.py)."""
+    live: object | None = None
+    """A :class:`~rpoemu.viz.live.LiveServer` the recorder also sends the scene to."""
     metadata: dict[str, str] = field(default_factory=dict)
     backend_options: dict = field(default_factory=dict)
     """Backend-specific: for "can" ``can_interface``, ``armed``, ``raw_log_prefix``,

@@ -17,18 +17,11 @@ from rpoemu.log.compare import compare, evaluate, fail_if, parse
 from rpoemu.log.decode import Columns
 from rpoemu.log.scan import Batch, Channel
 from rpoemu.log.sidebyside import Pair, provenance_diff
-from tests.runtime.conftest import PHYSICS, REPO, session_args
+from tests.runtime.conftest import PHYSICS, REPO, completed_session
 
 
 def _run(out, **kw):
-    from rpoemu.runtime.run import build_setup
-    from rpoemu.runtime.session import run_embedded
-
-    setup, report = build_setup(session_args(out, duration=2.5, **kw))
-    assert report.feasible
-    r = run_embedded(setup, progress=False)
-    assert r.state == "done", r.reason
-    return out
+    return completed_session(out, 2.5, **kw)
 
 
 @pytest.fixture(scope="module")

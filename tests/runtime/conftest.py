@@ -39,6 +39,18 @@ def node_cli_args(duration: float, backend: str = "sim", *extra) -> list[str]:
     return [str(a) for a in args]
 
 
+def completed_session(out: Path, duration: float, **kw) -> Path:
+    """A lockstep session of :func:`session_args` run to its end (``done``); its log."""
+    from rpoemu.runtime.run import build_setup
+    from rpoemu.runtime.session import run_embedded
+
+    setup, report = build_setup(session_args(out, duration=duration, **kw))
+    assert report.feasible
+    r = run_embedded(setup, progress=False)
+    assert r.state == "done", r.reason
+    return out
+
+
 @pytest.fixture
 def make_setup(tmp_path):
     from rpoemu.runtime.run import build_setup

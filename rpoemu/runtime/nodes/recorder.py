@@ -52,6 +52,18 @@ class RecorderNode(Node):
         self._bad = itertools.count(1)
         self.error: RecordingError | None = None
         self._types: dict[str, type | None] = {}
+        self.viz = None
+        self.viz_failed = ""
+        sinks = ([self.writer.write_json] if self.setup.scene else []) + \
+            ([self.setup.live.write] if self.setup.live is not None else [])
+        if sinks:                            # the rig for viewers (rpoemu/viz/recording.py)
+            from rpoemu.viz.recording import SceneRecorder, schema_of
+
+            def write(topic: str, name: str, data: bytes, t_ns: int) -> None:
+                for sink in sinks:
+                    sink(topic, name, schema_of(name), data, t_ns)
+            self.viz = SceneRecorder.of_setup(self.setup, write)
+            self.viz.start(0)
         self.tap = self.bus.subscribe_raw(self.keys.all, self.record, self.record_local)
         self.slice = 0 if self.setup.lockstep else REALTIME_SLICE
 
@@ -67,10 +79,10 @@ class RecorderNode(Node):
 
     def record_local(self, key: str, msg: Message, data: bytes) -> None:
         """One message from a publisher in this process: its stamp needs no parsing."""
-        self._write(key, data, msg.stamp_ns, msg.seq)
+        self._write(key, data, msg.stamp_ns, msg.seq, msg=msg)
 
-    def _write(self, key: str, data: bytes, stamp_ns: int, seq: int, raw: bool = False
-               ) -> None:
+    def _write(self, key: str, data: bytes, stamp_ns: int, seq: int, raw: bool = False,
+               msg: Message | None = None) -> None:
         """Any error here (a write error, or a bug) faults the node from ``tick``: it runs
         inside other nodes' puts and Zenoh's callbacks, which must not swallow it."""
         try:
@@ -79,6 +91,8 @@ class RecorderNode(Node):
             except KeyError:
                 t = self._types[key] = None if raw else self.keys.type_of(key)
             self.writer.write(key, t, data, stamp_ns, stamp_ns, seq)
+            if self.viz is not None:
+                self._view(t, msg, data, stamp_ns)
         except RecordingError as err:
             self.error = self.error or err
             return
@@ -91,7 +105,20 @@ class RecorderNode(Node):
         if t is not Heartbeat:
             self.recorded += 1
 
+    def _view(self, t, msg, data: bytes, stamp_ns: int) -> None:
+        """The viewers' scene from this state; one that fails is said once and dropped (a
+        picture is no reason to stop the motors; the session's own channels go on)."""
+        try:
+            self.viz.on_message(t, msg, data, stamp_ns)
+        except RecordingError:
+            raise
+        except Exception as err:  # noqa: BLE001 - said in tick, as a notice
+            self.viz, self.viz_failed = None, f"{type(err).__name__}: {err}"
+
     def tick(self) -> None:
+        if self.viz_failed:
+            self.event("notice", f"the viewers' scene stopped: {self.viz_failed}")
+            self.viz_failed = ""
         self.tap.drain(self.slice)
         if self.tap.dropped and self.error is None:
             self.error = RecordingError(f"{self.tap.dropped} messages dropped: the recorder "
