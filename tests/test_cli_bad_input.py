@@ -26,7 +26,8 @@ POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check"
                ("export",): ["x.mcap", "-o", "d"], ("compare",): ["x.mcap", "y.mcap"],
                ("pki", "init"): ["d", "--rig", "lab"], ("pki", "issue"): ["d", "backend"],
                ("acl",): ["--rig", "lab"], ("estop",): ["--rig", "lab"],
-               ("view",): [TRAJ], ("log", "foxglove"): ["x.mcap", "-o", "y.mcap"]}
+               ("view",): [TRAJ], ("log", "foxglove"): ["x.mcap", "-o", "y.mcap"],
+               ("log", "scene"): ["x.mcap", "-o", "y.png"]}
 """What each command needs besides the option under test (nothing here opens anything)."""
 
 

@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+from rpoemu.cli_args import NON_NEGATIVE_S
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 
 
@@ -41,7 +42,7 @@ def add_commands(sub) -> None:
                     "its figures (PNG) into DIR")
     an.set_defaults(func=cmd_analyze)
 
-    log = sub.add_parser("log", help="log files: info, recover, foxglove")
+    log = sub.add_parser("log", help="log files: info, recover, foxglove, scene")
     log_sub = log.add_subparsers(dest="log_command", required=True)
     info = log_sub.add_parser("info", help="channels, counts, rates, duration, provenance, "
                               "whether the file is complete")
@@ -61,6 +62,13 @@ def add_commands(sub) -> None:
     fox.add_argument("--session-clock", action="store_true", help="keep the log times on the "
                      "session clock (from 0) instead of the real date")
     fox.set_defaults(func=cmd_foxglove)
+    pic = log_sub.add_parser("scene", help="draw the log's 3D scene at one instant (PNG), "
+                             "from its own Foxglove messages")
+    pic.add_argument("log")
+    pic.add_argument("-o", "--out", required=True, metavar="SCENE.png")
+    pic.add_argument("--at", type=NON_NEGATIVE_S, default=None, metavar="S",
+                     help="session time (default: the last frame)")
+    pic.set_defaults(func=cmd_scene)
 
     from rpoemu.log import compare, export
 
@@ -186,7 +194,7 @@ def cmd_info(args) -> int:
                                                       "count": 0, "first_ns": None,
                                                       "last_ns": None})
         c["count"] += len(batch.payloads)
-        lo, hi = int(batch.log_time_ns.min()), int(batch.log_time_ns.max())
+        lo, hi = int(batch.session_ns.min()), int(batch.session_ns.max())
         c["first_ns"] = lo if c["first_ns"] is None else min(c["first_ns"], lo)
         c["last_ns"] = hi if c["last_ns"] is None else max(c["last_ns"], hi)
     first = min((c["first_ns"] for c in channels.values()), default=0)
@@ -240,4 +248,12 @@ def cmd_foxglove(args) -> int:
     when = f"+ {n['offset_ns']} ns (the real date)" if n["offset_ns"] else "on the session clock"
     print(f"wrote {out}: {n['copied']} messages of {src} and {n['written'] - n['copied']} of "
           f"the scene; log times {when}")
+    return EXIT_OK
+
+
+def cmd_scene(args) -> int:
+    from rpoemu.viz.render import render
+
+    when = render(_existing(args.log), Path(args.out), args.at)
+    print(f"wrote {args.out}: the scene at t = {when:.3f} s")
     return EXIT_OK

@@ -105,11 +105,11 @@ class Analysis:
         seq = batch.sequence
         if c is None:
             c = self.channels[topic] = {"schema": schema, "count": 0, "seq_gaps": 0,
-                                        "seq_lost": 0, "first_ns": int(batch.log_time_ns[0]),
+                                        "seq_lost": 0, "first_ns": int(batch.session_ns[0]),
                                         "last_ns": 0, "_last_seq": None}
         c["count"] += len(seq)
-        c["first_ns"] = min(c["first_ns"], int(batch.log_time_ns.min()))
-        c["last_ns"] = max(c["last_ns"], int(batch.log_time_ns.max()))
+        c["first_ns"] = min(c["first_ns"], int(batch.session_ns.min()))
+        c["last_ns"] = max(c["last_ns"], int(batch.session_ns.max()))
         full = seq if c["_last_seq"] is None else np.concatenate([[c["_last_seq"]], seq])
         steps = np.diff(full)
         c["seq_gaps"] += int((steps > 1).sum())

@@ -137,7 +137,7 @@ class Log:
         for parts in groups:
             ch = parts[0].channel
             batch = parts[0] if len(parts) == 1 else Batch(
-                ch, np.concatenate([b.log_time_ns for b in parts]),
+                ch, np.concatenate([b.session_ns for b in parts]),
                 np.concatenate([b.sequence for b in parts]),
                 [p for b in parts for p in b.payloads])
             wanted = fields.get(ch.schema)
@@ -150,14 +150,14 @@ class Log:
             yield batch, cols
 
     def table(self, schema: str, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
-        """Every message of one schema as columns (``log_time_ns`` besides the fields)."""
+        """Every message of one schema as columns (``session_ns`` besides the fields)."""
         parts: list[tuple[np.ndarray, Columns]] = []
         for batch, cols in self.batches({schema: fields}):
             if batch.channel.schema == schema:
-                parts.append((batch.log_time_ns, cols))
+                parts.append((batch.session_ns, cols))
         if not parts:
             return {}
-        out = {"log_time_ns": np.concatenate([t for t, _ in parts])}
+        out = {"session_ns": np.concatenate([t for t, _ in parts])}
         for name in parts[0][1].data:
             out[name] = np.concatenate([c.data[name] for _, c in parts])
         return out

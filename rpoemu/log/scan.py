@@ -32,6 +32,7 @@ _MSG = struct.Struct("<HIQQ")                # channel, sequence, log time, publ
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK = struct.Struct("<QQQI")              # start, end, uncompressed size, CRC
 _PAYLOAD = 9 + _MSG.size                     # a message record's bytes before its payload
+_PUBLISH = 9 + 2 + 4 + 8                     # ... and before its publish_time
 AHEAD = 4
 """Chunks decompressed ahead of the one being handed on (256 KB each, about 1 MB inflated)."""
 
@@ -49,7 +50,8 @@ class Batch:
     """A chunk's messages on one channel, in file order."""
 
     channel: Channel
-    log_time_ns: np.ndarray      # int64
+    session_ns: np.ndarray       # int64: the session clock, the records' publish_time (an
+    #                              rpoemu log's log_time is the real date, for viewers)
     sequence: np.ndarray         # int64
     payloads: list[bytes] = field(default_factory=list)
 
@@ -125,8 +127,8 @@ class LogScan:
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                     self._meta_record(op, body)
                 elif op == OP_MESSAGE:                   # outside chunks (not ours)
-                    cid, seq, log_time, _ = _MSG.unpack_from(body, 0)
-                    yield Batch(self._channel(cid), np.array([log_time], np.int64),
+                    cid, seq, _, publish = _MSG.unpack_from(body, 0)
+                    yield Batch(self._channel(cid), np.array([publish], np.int64),
                                 np.array([seq], np.int64), [body[_MSG.size:]])
             while ahead:
                 yield from self._chunk_messages(*ahead.popleft())
@@ -175,7 +177,8 @@ class LogScan:
         for body in indexes:
             cid = _U16.unpack_from(body, 0)[0]
             pairs = np.frombuffer(body, "<u8", offset=6)
-            times, offsets = pairs[0::2].astype(np.int64), pairs[1::2].astype(np.int64)
+            offsets = pairs[1::2].astype(np.int64)
+            times = _gather(view, offsets + _PUBLISH, "<u8").astype(np.int64)
             ends = offsets + 9 + _gather(view, offsets + 1, "<u8").astype(np.int64)
             seqs = _gather(view, offsets + 11, "<u4").astype(np.int64)
             yield Batch(self._channel(cid), times, seqs,
@@ -190,9 +193,9 @@ class LogScan:
             op, length = _HEAD.unpack_from(data, pos)
             pos += 9
             if op == OP_MESSAGE:
-                cid, seq, log_time, _ = _MSG.unpack_from(data, pos)
+                cid, seq, _, publish = _MSG.unpack_from(data, pos)
                 g = groups.setdefault(cid, ([], [], []))
-                g[0].append(log_time)
+                g[0].append(publish)
                 g[1].append(seq)
                 g[2].append(data[pos + _MSG.size:pos + length])
             elif op in (OP_SCHEMA, OP_CHANNEL):

@@ -107,7 +107,7 @@ class Pair:
             key = parts[2] if len(parts) == 3 and parts[0] == "rpoemu" else ch.topic
             self.schemas[key] = ch.schema
             self.topics.setdefault(key, ch.topic)
-            self.raw.setdefault(key, _Pending()).add(side, batch.log_time_ns, batch.payloads)
+            self.raw.setdefault(key, _Pending()).add(side, batch.session_ns, batch.payloads)
         if ch.schema in BODIES and cols.data:
             self.states.setdefault(ch.schema, _Pending()).add(
                 side, cols.data["stamp_ns"], cols.data["pose_m_rad"])
@@ -255,7 +255,7 @@ def side_by_side(paths: Sequence[str | Path]) -> tuple[list[Log], list[Analysis]
         else:
             batch, cols = got
             analyses[i].feed(batch, cols)
-            progress[i] = max(progress[i], int(batch.log_time_ns.max()))
+            progress[i] = max(progress[i], int(batch.session_ns.max()))
             for j, pair in enumerate(pairs):
                 if i in (0, j + 1):
                     pair.add(0 if i == 0 else 1, batch, cols)

@@ -1,9 +1,9 @@
 """The log as Arrow tables: one long table per channel, lossless.
 
-A long table has ``log_time_ns``, ``stamp_ns`` and ``seq`` (int64) first, then every field
+A long table has ``session_ns``, ``stamp_ns`` and ``seq`` (int64) first, then every field
 of the message in its payload's order: a list as one column per element (``pose_m_rad_0``,
 ``pose_m_rad_1``, ...), text as strings. A reference window becomes one row per sample
-(``stamp_ns`` the sample's, ``seq`` and ``log_time_ns`` the window's, ``sample`` its index
+(``stamp_ns`` the sample's, ``seq`` and ``session_ns`` the window's, ``sample`` its index
 in the window, and ``period_ns``).
 
 Reading: JSON float parsing is most of the cost (256 MB of payloads in the demo log), so
@@ -41,7 +41,7 @@ IN_FLIGHT = 6
 """Pieces queued or being parsed before the scan waits for the oldest (bounds memory)."""
 SHAPES = 4
 """Shapes of message a piece is read as by tokens; the rest go to Arrow's JSON reader."""
-LEADING = ("log_time_ns", "stamp_ns", "seq", "sample", "period_ns")
+LEADING = ("session_ns", "stamp_ns", "seq", "sample", "period_ns")
 def suffix_of(topic: str) -> str:
     """``rpoemu/<rig>/base/state`` -> ``base/state`` (any other topic as it is)."""
     parts = topic.split("/")
@@ -97,7 +97,7 @@ class _Channel:
 def _parse(ch: _Channel, payloads: list[bytes], log_ns: np.ndarray) -> pa.Table:
     """One piece of a channel as long-table rows, in message order."""
     if not ch.channel.schema:                     # raw bytes: kept as they are (base64)
-        return pa.table({"log_time_ns": pa.array(log_ns, pa.int64()),
+        return pa.table({"session_ns": pa.array(log_ns, pa.int64()),
                          "payload_base64": [base64.b64encode(p).decode() for p in payloads]})
     rest = np.arange(len(payloads))
     parts: list[pa.Table] = []
@@ -172,7 +172,7 @@ def _by_tokens(first: dict, tokens: pa.StringArray, start: np.ndarray, same: np.
     rows = base.size * S
     j = np.tile(np.arange(S), base.size)
     at = np.repeat(base, S)                       # each row's message's first token
-    out: dict[str, pa.Array] = {"log_time_ns": pa.array(np.repeat(log_ns[same], S))}
+    out: dict[str, pa.Array] = {"session_ns": pa.array(np.repeat(log_ns[same], S))}
     pos = 0
     for name, v in first.items():
         if name in windows:
@@ -212,7 +212,7 @@ def _json(payloads: list[bytes], log_ns: np.ndarray, ch: _Channel) -> pa.Table:
                                                        unexpected_field_behavior="infer"))
         if t.num_rows != len(payloads):
             raise _Irregular
-        out: dict[str, pa.Array] = {"log_time_ns": pa.array(log_ns, pa.int64()),
+        out: dict[str, pa.Array] = {"session_ns": pa.array(log_ns, pa.int64()),
                                     "_row": pa.array(np.arange(len(payloads)))}
         for n in _ordered(t.column_names, ch.order):
             c = t.column(n).combine_chunks()
@@ -247,7 +247,7 @@ def flat_rows(msg: dict, log_ns: int) -> list[dict]:
         width = {k: max(len(r) for r in msg[k]) for k in windows}
         rows = []
         for j in range(max(len(msg[k]) for k in windows)):
-            row = {"log_time_ns": log_ns, "stamp_ns": msg["stamp_ns"] + j * msg["period_ns"],
+            row = {"session_ns": log_ns, "stamp_ns": msg["stamp_ns"] + j * msg["period_ns"],
                    "sample": j}
             for k, v in msg.items():
                 if k in windows:
@@ -256,7 +256,7 @@ def flat_rows(msg: dict, log_ns: int) -> list[dict]:
                     _put(row, k, v)
             rows.append(row)
         return rows
-    row: dict = {"log_time_ns": log_ns}
+    row: dict = {"session_ns": log_ns}
     for k, v in msg.items():
         _put(row, k, v)
     return [row]
@@ -281,7 +281,7 @@ def _slow(payloads: list[bytes], log_ns: np.ndarray, order: list[str]) -> pa.Tab
         except ValueError:
             msg = None
         got = flat_rows(msg, t) if isinstance(msg, dict) else \
-            [{"log_time_ns": t, "payload_base64": base64.b64encode(p).decode()}]
+            [{"session_ns": t, "payload_base64": base64.b64encode(p).decode()}]
         rows.extend({**g, "_row": r} for g in got)
     cols = {}
     for n in _ordered(list(dict.fromkeys(k for r in rows for k in r)), order):
@@ -326,7 +326,7 @@ def tables(log: Log | str | Path, topics: Sequence[str] | None = None) -> dict[s
             if ch.skip:
                 continue
             ch.payloads.extend(batch.payloads)
-            ch.log_times.append(batch.log_time_ns)
+            ch.log_times.append(batch.session_ns)
             ch.nbytes += sum(map(len, batch.payloads))
             if ch.nbytes >= PIECE_BYTES:
                 flush(ch)

@@ -22,6 +22,10 @@ from rpoemu.runtime.codec import Decoder
 from rpoemu.runtime.mcap_writer import McapWriter
 from rpoemu.runtime.messages import MESSAGE_TYPES, Message, json_schema, schema_name
 
+LOG_TIME_OFFSET = "log_time_offset_ns"
+"""Metadata key: what the recorder adds to the session clock for the records' log_time (the
+wall clock at the session's start, = started_utc), so a viewer shows the real date; the
+session clock stays in publish_time and in every message's stamp_ns."""
 CHUNK_BYTES = 256 * 1024
 """Uncompressed bytes per chunk. 1 MiB made embedded lockstep ~2 % faster (the writer thread
 woke 4x less often), but realtime lateness peaks grew from ~1.2 to ~2.2 ms across processes:
@@ -67,8 +71,8 @@ class LogWriter:
             self._w.add_message(cid, seq & 0xFFFFFFFF, log_ns, publish_ns, data)
             self.count += 1
 
-    def write_json(self, topic: str, name: str, schema: bytes, data: bytes, log_ns: int
-                   ) -> None:
+    def write_json(self, topic: str, name: str, schema: bytes, data: bytes, log_ns: int,
+                   publish_ns: int) -> None:
         """A log-only JSON channel under a foreign schema (Foxglove's, for viewers)."""
         with self._lock:
             if self._closed:
@@ -76,7 +80,7 @@ class LogWriter:
             cid = self._channels.get(topic)
             if cid is None:
                 cid = self._channels[topic] = self._json_channel(topic, name, lambda: schema)
-            self._w.add_message(cid, 0, log_ns, log_ns, data)
+            self._w.add_message(cid, 0, log_ns, publish_ns, data)
             self.count += 1
 
     def flush(self) -> None:
@@ -104,9 +108,10 @@ class LogWriter:
 
 def read_log(path: str | Path, log_time_order: bool = True
              ) -> Iterator[tuple[str, str, int, bytes, Message]]:
-    """(topic, schema name, log_time, bytes, decoded message) for every message, in log-time
-    order (or, faster and in bounded memory, in file order), CRCs validated, each decoded by
-    the type its schema names."""
+    """(topic, schema name, session time, bytes, decoded message) for every message, in
+    log-time order (or, faster and in bounded memory, in file order), CRCs validated, each
+    decoded by the type its schema names. The session time is the record's publish_time (the
+    message's stamp; its log_time is the real date a viewer shows: ``LOG_TIME_OFFSET``)."""
     decoders = {schema_name(t): Decoder(t) for t in MESSAGE_TYPES.values()}
     with Path(path).open("rb") as f:
         if log_time_order:
@@ -116,7 +121,7 @@ def read_log(path: str | Path, log_time_order: bool = True
         for schema, channel, message in messages:
             dec = decoders.get(schema.name) if schema is not None else None
             msg = dec(message.data) if dec is not None else None
-            yield channel.topic, schema.name if schema else "", message.log_time, \
+            yield channel.topic, schema.name if schema else "", message.publish_time, \
                 message.data, msg
 
 

@@ -17,6 +17,7 @@ from rpoemu import __version__
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 from rpoemu.rig import at_control_rate, load_rig
 from rpoemu.runtime.backend import backend_options
+from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET
 from rpoemu.runtime.request import RunRequest
 from rpoemu.runtime.run_checks import check_duration, check_plant_rate
 from rpoemu.session_config import load_session, with_control_rate
@@ -37,7 +38,7 @@ def session_metadata(request, out: Path, plant_rate_Hz: float | None = None,
                      control_rate_Hz: float | None = None) -> dict[str, str]:
     """What the log records to repeat and judge the run: the files (their text and hash),
     the version, the options as given, and when it started (UTC, ISO 8601)."""
-    from datetime import UTC, datetime
+    from datetime import UTC, datetime, timedelta
 
     from rpoemu.runtime.clock import wall_ns
 
@@ -46,7 +47,8 @@ def session_metadata(request, out: Path, plant_rate_Hz: float | None = None,
     for f in files:
         digest.update(Path(f).read_bytes())
     options = request.logged_options()
-    started = datetime.fromtimestamp(wall_ns() * 1e-9, UTC)
+    start_us = wall_ns() // 1000            # exact in both forms: no float in between
+    started = datetime(1970, 1, 1, tzinfo=UTC) + timedelta(microseconds=start_us)
     return {"out": str(out), "rig_toml": Path(request.rig).read_text(),
             "session_toml": Path(request.session).read_text(),
             "trajectory_files": " ".join(str(f) for f in files),
@@ -58,7 +60,8 @@ def session_metadata(request, out: Path, plant_rate_Hz: float | None = None,
             **backend_options(request.backend).metadata(request),
             "bus_layout": options.get("bus") or ",".join(options.get("name") or ()),
             "options_json": json.dumps(options, sort_keys=True),
-            "started_utc": started.isoformat(timespec="microseconds")}
+            "started_utc": started.isoformat(timespec="microseconds"),
+            LOG_TIME_OFFSET: str(start_us * 1000)}                 # = started_utc
 
 
 def truncate(plan: Plan, seconds: float) -> Plan:

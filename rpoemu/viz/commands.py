@@ -11,7 +11,7 @@ import sys
 import threading
 
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, Interrupted
-from rpoemu.runtime.clock import monotonic_ns
+from rpoemu.runtime.clock import monotonic_ns, wall_ns
 
 POLL_S = 0.1
 
@@ -25,7 +25,7 @@ def run_view(args) -> int:
     from rpoemu.runtime.run import build_setup
     from rpoemu.runtime.setup import DEFAULT_ROUTER
     from rpoemu.viz.live import LiveServer
-    from rpoemu.viz.recording import SceneRecorder, schema_of
+    from rpoemu.viz.recording import SceneRecorder
 
     request = RunRequest(args.trajectory, rig=args.rig, session=args.session,
                          attitude=args.attitude, target=args.target, format=args.format,
@@ -44,8 +44,10 @@ def run_view(args) -> int:
                 raise Interrupted(interrupts.signum, str(err)) from err
             raise
         try:
+            # the real date, as the session's log has it, within the view's start-up
+            offset = wall_ns()
             viz = SceneRecorder.of_setup(setup, lambda topic, name, data, t: live.write(
-                topic, name, schema_of(name), data, t))
+                topic, data, t + offset), offset)
             viz.start(0)
             lock = threading.Lock()
 

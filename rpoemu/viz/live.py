@@ -17,12 +17,21 @@ HOST = "127.0.0.1"
 
 
 class LiveServer:
+    """Every channel is made before the server starts: one made while a client connects can
+    miss that client's advertisement (seen once in a loaded test run: every frame but none
+    of ``/tf``)."""
+
     def __init__(self, port: int = 8765, name: str = "rpoemu") -> None:
         import foxglove
 
+        from rpoemu.viz.recording import SCHEMA_OF, schema_of
+
         self._fx = foxglove
         self.context = foxglove.Context()
-        self._channels: dict[str, object] = {}
+        self._channels = {topic: foxglove.Channel(
+            topic, schema=foxglove.Schema(name=schema, encoding="jsonschema",
+                                          data=schema_of(schema)),
+            message_encoding="json", context=self.context) for topic, schema in SCHEMA_OF.items()}
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._lock = threading.Lock()
         live = self
@@ -43,18 +52,12 @@ class LiveServer:
     def url(self) -> str:
         return f"ws://{HOST}:{self.port}"
 
-    def write(self, topic: str, schema_name: str, schema: bytes, data: bytes,
-              log_ns: int) -> None:
-        with self._lock:
-            ch = self._channels.get(topic)
-            if ch is None:
-                ch = self._channels[topic] = self._fx.Channel(
-                    topic, schema=self._fx.Schema(name=schema_name, encoding="jsonschema",
-                                                  data=schema),
-                    message_encoding="json", context=self.context)
-            if topic in LATCHED:
+    def write(self, topic: str, data: bytes, log_ns: int) -> None:
+        """One message of a viewers' channel (rpoemu.viz.recording.TOPICS)."""
+        if topic in LATCHED:
+            with self._lock:
                 self._latched[topic] = (data, log_ns)
-        ch.log(data, log_time=log_ns)
+        self._channels[topic].log(data, log_time=log_ns)
 
     def _resend(self, topic: str) -> None:
         with self._lock:

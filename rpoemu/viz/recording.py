@@ -54,13 +54,13 @@ def schema_of(name: str) -> bytes:
 
 
 Write = Callable[[str, str, bytes, int], None]
-"""write(topic, schema name, JSON bytes, log_time_ns)"""
+"""write(topic, schema name, JSON bytes, session time ns): the sink adds its log's offset."""
 
 
 class SceneRecorder:
     """``ref_t_ns`` (N,) and ``ref_q_m`` (N, 6): the plate's planned pose (lab) over time;
-    ``base_path_m`` (M, >= 2): the base's planned x, y. ``offset_ns`` is added to every log
-    time written (a viewer's date)."""
+    ``base_path_m`` (M, >= 2): the base's planned x, y. ``offset_ns`` is added to the
+    timestamps inside Foxglove's messages (they must be on the log's log_time axis)."""
 
     def __init__(self, rig, target_lab_m, ref_t_ns: np.ndarray, ref_q_m: np.ndarray,
                  base_path_m: np.ndarray, write: Write, offset_ns: int = 0) -> None:
@@ -81,14 +81,15 @@ class SceneRecorder:
         self._encode = msgspec.json.Encoder().encode
 
     @classmethod
-    def of_setup(cls, setup, write: Write) -> SceneRecorder:
+    def of_setup(cls, setup, write: Write, offset_ns: int = 0) -> SceneRecorder:
         q, _, _ = setup.plate_reference()
         t = np.arange(q.shape[0], dtype=np.int64) * setup.period_ns
-        return cls(setup.rig, setup.session.lab.origin_m, t, q, setup.plan.base.pos, write)
+        return cls(setup.rig, setup.session.lab.origin_m, t, q, setup.plan.base.pos, write,
+                   offset_ns)
 
     def _put(self, which: str, message, t_ns: int) -> None:
         topic = TOPICS[which]
-        self.write(topic, SCHEMA_OF[topic], self._encode(message), t_ns + self.offset_ns)
+        self.write(topic, SCHEMA_OF[topic], self._encode(message), t_ns)
 
     def start(self, t_ns: int = 0) -> None:
         self._put("rig", self.scene.static(t_ns + self.offset_ns), t_ns)

@@ -1,19 +1,21 @@
-"""``rpoemu log foxglove OLD -o VIEW``: a copy of a log for viewers. Every message as it was,
-the scene of :mod:`rpoemu.viz.recording` added (replacing one the log had) from the log's
-own rig, lab mapping, references and states, and the log times moved to the session's real
-date (``started_utc`` + session time: a viewer shows when it ran, not 1970; every message's
-``stamp_ns`` still holds the session clock). Analyse the original: the copy is for looking."""
+"""``rpoemu log foxglove OLD -o VIEW``: a log with the viewers' scene (an older log, or one
+written with ``--no-scene``). Every message as it was, the scene of
+:mod:`rpoemu.viz.recording` added (replacing one the log had) from the log's own rig, lab
+mapping, references and states, and the log times at the session's real date (``started_utc``
++ session time, as the recorder writes them now: a viewer shows when it ran, not 1970); the
+session clock stays in publish_time and in every message's ``stamp_ns``, so the copy
+analyses as the original does."""
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 from mcap.reader import make_reader
 
 from rpoemu.errors import InputError, RecordingError
-from rpoemu.runtime.mcap_log import LogWriter
+from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter
 from rpoemu.runtime.messages import MESSAGE_TYPES, BaseReference, PlatformReference
 from rpoemu.viz.recording import TOPICS, SceneRecorder, schema_of
 
@@ -69,29 +71,31 @@ def write_view(src: Path, out: Path, real_date: bool = True) -> dict:
     offset = 0
     if real_date:
         try:
-            offset = round(datetime.fromisoformat(meta["started_utc"]).timestamp() * 1e9)
+            started = datetime.fromisoformat(meta["started_utc"])
+            offset = int(meta.get(LOG_TIME_OFFSET) or 1000 * (
+                (started - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1)))
         except (KeyError, ValueError) as err:
             raise InputError(str(src), "no readable started_utc: give --session-clock") \
                 from err
     ts, q, base = references(src)
-    meta.update({"view_of": str(src), "log_time_offset_ns": str(offset)})
+    meta.update({"view_of": str(src), LOG_TIME_OFFSET: str(offset)})
     writer = LogWriter(out, meta)
     viz = SceneRecorder(prov.rig, prov.session.lab.origin_m, ts, q, base,
-                        lambda topic, name, data, t: writer.write_json(topic, name,
-                                                                       schema_of(name), data, t),
+                        lambda topic, name, data, t: writer.write_json(
+                            topic, name, schema_of(name), data, t + offset, t),
                         offset_ns=offset)
     ours = set(TOPICS.values())
     copied = 0
     try:
         viz.start(0)
-        for topic, schema, log_ns, pub_ns, seq, data in _messages(src):
+        for topic, schema, _, pub_ns, seq, data in _messages(src):
             if topic in ours:
                 continue
             t = _type(schema)
-            writer.write(topic, t, data, log_ns + offset, pub_ns + offset, seq)
+            writer.write(topic, t, data, pub_ns + offset, pub_ns, seq)
             copied += 1
             if t is not None:
-                viz.on_message(t, None, data, log_ns)
+                viz.on_message(t, None, data, pub_ns)
     finally:
         writer.close()
     return {"copied": copied, "written": writer.count, "offset_ns": offset}

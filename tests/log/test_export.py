@@ -29,7 +29,7 @@ def _rows(path, schema: str) -> list[dict]:
         windows = [k for k, v in m.items() if v and isinstance(v, list)
                    and isinstance(v[0], list)]
         for j in range(len(m[windows[0]]) if windows else 1):
-            row = {"log_time_ns": log_time}
+            row = {"session_ns": log_time}
             for k, v in m.items():
                 v = v[j] if k in windows else v
                 if k == "stamp_ns" and windows:
@@ -69,8 +69,8 @@ def test_parquet_holds_every_message_number_for_number(session_log, parquet_dir,
     if file is None:             # one file per channel: the heartbeats of all nodes together
         got = [r for p in sorted(parquet_dir.glob("heartbeat.*.parquet"))
                for r in pq.read_table(p).to_pylist()]
-        got.sort(key=lambda r: (r["log_time_ns"], r["node"]))
-        want = sorted(_rows(session_log, schema), key=lambda r: (r["log_time_ns"], r["node"]))
+        got.sort(key=lambda r: (r["session_ns"], r["node"]))
+        want = sorted(_rows(session_log, schema), key=lambda r: (r["session_ns"], r["node"]))
     else:
         got, want = pq.read_table(parquet_dir / f"{file}.parquet").to_pylist(), \
             _rows(session_log, schema)
@@ -81,7 +81,7 @@ def test_parquet_holds_every_message_number_for_number(session_log, parquet_dir,
 def test_stamps_are_integer_nanoseconds_and_the_provenance_rides_along(session_log,
                                                                       parquet_dir):
     t = pq.read_table(parquet_dir / "platform.ref.parquet")
-    for col in ("log_time_ns", "stamp_ns", "seq", "period_ns"):
+    for col in ("session_ns", "stamp_ns", "seq", "period_ns"):
         assert str(t.schema.field(col).type) == "int64"
     prov = json.loads(t.schema.metadata[b"rpoemu.provenance"])
     meta = metadata(session_log)

@@ -7,7 +7,7 @@ to a log without it, at the real date; the layout reads only what a log has."""
 from __future__ import annotations
 
 import json
-from datetime import datetime
+from datetime import UTC, datetime, timedelta
 
 import jsonschema
 import numpy as np
@@ -85,12 +85,12 @@ def test_frames_are_the_states_at_their_stamps_at_50_hz(logs):
     topics = _by_topic(logs[0])
     base, plate = _states(topics)
     tfs = topics["/tf"]
-    stamps = [_ns(doc["transforms"][0]["timestamp"]) for _, _, doc, _ in tfs]
-    assert stamps == [log_ns for _, log_ns, _, _ in tfs]
+    offset = int(metadata_of(logs[0])["log_time_offset_ns"])      # the real date (below)
+    stamps = [_ns(doc["transforms"][0]["timestamp"]) - offset for _, _, doc, _ in tfs]
+    assert stamps == [t for _, t, _, _ in tfs]                     # = publish_time
     assert np.all(np.diff(stamps) == 20_000_000) and len(stamps) == 2.0 * 50 + 1
-    for _, _, doc, _ in tfs:
+    for _, t, doc, _ in tfs:
         tf = {x["child_frame_id"]: x for x in doc["transforms"]}
-        t = _ns(tf["base"]["timestamp"])
         b, p = base[t], plate[t]
         assert tf["base"]["parent_frame_id"] == "lab" == tf["plate"]["parent_frame_id"]
         np.testing.assert_allclose(_t(tf["base"]["translation"]), [*b.pose_m_rad[:2], 0.0])
@@ -112,7 +112,7 @@ def test_wheel_frames_sit_where_the_papers_castor_kinematics_put_the_wheels(logs
     g = RIG.base.geometry
     for _, _, doc, _ in topics["/tf"][::10]:
         tf = {x["child_frame_id"]: x for x in doc["transforms"]}
-        b = base[_ns(tf["base"]["timestamp"])]
+        b = base[_ns(tf["base"]["timestamp"]) - int(metadata_of(logs[0])["log_time_offset_ns"])]
         x, y, psi = b.pose_m_rad
         for i in range(3):
             castor, wheels = tf[f"castor{i + 1}"], (tf[f"wheel{i + 1}a"], tf[f"wheel{i + 1}b"])
@@ -167,22 +167,45 @@ def test_the_scene_changes_no_physics(logs):
     assert not set(SCENE) & set(_by_topic(logs[1]))
 
 
-def test_log_foxglove_adds_the_same_scene_at_the_real_date(logs, tmp_path):
+def _log_times(path) -> dict[str, list[int]]:
+    from mcap.reader import make_reader
+
+    out: dict[str, list[int]] = {}
+    with open(path, "rb") as f:
+        for _, channel, m in make_reader(f).iter_messages(log_time_order=True):
+            out.setdefault(channel.topic, []).append(m.log_time - m.publish_time)
+    return out
+
+
+def test_log_times_are_the_real_date_and_the_session_clock_stays(logs):
+    """log_time = started_utc + session time (a viewer shows when it ran); publish_time and
+    stamp_ns keep the session clock."""
+    meta = metadata_of(logs[0])
+    since = datetime.fromisoformat(meta["started_utc"]) - datetime(1970, 1, 1, tzinfo=UTC)
+    started = 1000 * (since // timedelta(microseconds=1))
+    for topic, diffs in _log_times(logs[0]).items():
+        assert set(diffs) == {started}, topic
+    for topic, rows in _by_topic(logs[0]).items():
+        if topic.startswith("rpoemu/"):
+            assert all(t == doc["stamp_ns"] for _, t, doc, _ in rows), topic
+
+
+def test_log_foxglove_adds_the_same_scene_to_a_log_without_it(logs, tmp_path):
     view = tmp_path / "view.mcap"
     assert main(["log", "foxglove", str(logs[1]), "-o", str(view)]) == 0
-    started = datetime.fromisoformat(metadata_of(logs[1])["started_utc"])
-    offset = round(started.timestamp() * 1e9)
     old, new, live = _by_topic(logs[1]), _by_topic(view), _by_topic(logs[0])
-    for topic, rows in old.items():                # every message, as it was, later
-        assert [(s, t + offset, d) for s, t, d, _ in rows] == \
-            [(s, t, d) for s, t, d, _ in new[topic]]
-    for topic in SCENE:                             # the recorder's scene, shifted
+    for topic, rows in old.items():                # every message, as it was
+        assert [(s, t, d) for s, t, d, _ in rows] == [(s, t, d) for s, t, d, _ in new[topic]]
+    offset = int(metadata_of(logs[1])["log_time_offset_ns"])
+    assert set().union(*map(set, _log_times(view).values())) == {offset}
+    live_offset = int(metadata_of(logs[0])["log_time_offset_ns"])
+    for topic in SCENE:                             # the recorder's scene, on its own date
         assert len(new[topic]) == len(live[topic])
     for (_, t_new, doc_new, _), (_, t_live, doc_live, _) in zip(new["/tf"], live["/tf"],
                                                                  strict=True):
-        assert t_new == t_live + offset
+        assert t_new == t_live
         for a, b in zip(doc_new["transforms"], doc_live["transforms"], strict=True):
-            assert _ns(a.pop("timestamp")) == _ns(b.pop("timestamp")) + offset
+            assert _ns(a.pop("timestamp")) - offset == _ns(b.pop("timestamp")) - live_offset
             assert a == b
     assert new["/plots"][0][2]["error"] == live["/plots"][0][2]["error"]
 
@@ -209,3 +232,24 @@ def test_the_layout_reads_only_channels_and_fields_every_log_has(logs):
         return [node] if isinstance(node, str) else panels(node["first"]) + \
             panels(node["second"])
     assert sorted(panels(layout["layout"])) == sorted(layout["configById"])
+
+
+def test_log_scene_draws_the_frames_where_the_states_put_them(logs, tmp_path):
+    """``rpoemu log scene``: the composed frames at 1 s put the plate and each wheel where
+    the states say (the wheels by the kinematics above), and the picture is drawn."""
+    from matplotlib.image import imread
+
+    from rpoemu.viz.render import scene_at
+
+    poses, entities, when = scene_at(logs[0], 1.0)
+    assert when == pytest.approx(1.0)
+    _, plate = _states(_by_topic(logs[0]))
+    p = plate[1_000_000_000]
+    np.testing.assert_allclose(poses["plate"][1], p.pose_m_rad[:3], atol=1e-12)
+    assert {e["id"] for e in entities} >= {"base", "plate", "plate_ref", "target", "legs",
+                                           "path_plate", "path_base", "wheel3b"}
+    png = tmp_path / "scene.png"
+    assert main(["log", "scene", str(logs[0]), "-o", str(png), "--at", "1"]) == 0
+    img = imread(png)
+    assert img.shape[:2] == (660, 880) and np.unique(img.reshape(-1, img.shape[2]),
+                                                     axis=0).shape[0] > 50

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -32,11 +33,18 @@ def _states(path):
 def _check(got, log, least: int):
     """Every received frame is the log's state at its stamp; most of the run arrived."""
     base, plate = _states(log)
+    assert {"/tf", "/plots", "/scene/legs"} <= set(got), {k: len(v) for k, v in got.items()}
     tfs = got["/tf"]
     assert len(tfs) >= least, len(tfs)
+    # a frame's /plots (same log time) names its session stamp; the log time is the real date
+    stamp_of = {log_ns: doc["stamp_ns"] for log_ns, doc in got["/plots"]}
+    offsets = {log_ns - s for log_ns, s in stamp_of.items()}
+    assert len(offsets) == 1 and abs(offsets.pop() - time.time_ns()) < 3600e9
     for log_ns, doc in tfs:
         tf = {x["child_frame_id"]: x for x in doc["transforms"]}
-        b, p = base[log_ns], plate[log_ns]
+        assert all(x["timestamp"]["sec"] * 10**9 + x["timestamp"]["nsec"] == log_ns
+                   for x in doc["transforms"])
+        b, p = base[stamp_of[log_ns]], plate[stamp_of[log_ns]]
         t = tf["base"]["translation"]
         np.testing.assert_allclose([t["x"], t["y"]], b.pose_m_rad[:2])
         t = tf["plate"]["translation"]
@@ -63,6 +71,7 @@ def test_run_live_serves_the_logs_frames_to_a_websocket_client(tmp_path):
 
 @pytest.mark.timeout(400)
 def test_view_serves_a_multiprocess_session_without_being_part_of_it(tmp_path):
+    """Lockstep (a loaded host slows it, never faults it); the view links first."""
     router, endpoint = start_router()
     log = tmp_path / "mp.mcap"
     procs = {"router": router}
@@ -75,8 +84,7 @@ def test_view_serves_a_multiprocess_session_without_being_part_of_it(tmp_path):
         url = URL.search(view.wait_line("rpoemu view: the scene", 120)).group(0)
         group = "supervisor,recorder,reference,base_controller,stewart_controller,backend"
         procs["session"] = Proc(subprocess.Popen(
-            cli("node", group, *node_cli_args(4.0, "sim", "--realtime", "--out", log,
-                                              "--connect", endpoint)),
+            cli("node", group, *node_cli_args(4.0, "sim", "--out", log, "--connect", endpoint)),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
         got = collect(url, deadline_s=150)
         assert procs["session"].wait(60) == 0, procs["session"].lines[-20:]

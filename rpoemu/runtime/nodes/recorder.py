@@ -1,6 +1,8 @@
 """Recorder: every message under ``rpoemu/<rig>/**`` into MCAP, as-is, with its schema.
 
-log_time is the message's own stamp (the session clock), so two runs give the same log; a
+publish_time is the message's own stamp (the session clock) and log_time that plus the
+wall clock at the start (``LOG_TIME_OFFSET``: a viewer shows the real date), so two runs give
+the same log but for that offset; a
 payload without a readable stamp goes to a raw ``#malformed`` channel and is counted (full
 validation is the consumers' job: they count what they cannot decode). On the embedded
 session's shared bus each message is written in the publisher's thread, inside its ``put``
@@ -21,7 +23,7 @@ import msgspec
 
 from rpoemu.errors import RecordingError
 from rpoemu.runtime.clock import monotonic_ns
-from rpoemu.runtime.mcap_log import LogWriter
+from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter
 from rpoemu.runtime.messages import Heartbeat, Message
 from rpoemu.runtime.nodes.base import Node
 
@@ -52,17 +54,21 @@ class RecorderNode(Node):
         self._bad = itertools.count(1)
         self.error: RecordingError | None = None
         self._types: dict[str, type | None] = {}
+        # log_time is the real date (a viewer's), the session clock stays in publish_time
+        self.offset_ns = int(self.setup.metadata.get(LOG_TIME_OFFSET, 0))
         self.viz = None
         self.viz_failed = ""
-        sinks = ([self.writer.write_json] if self.setup.scene else []) + \
-            ([self.setup.live.write] if self.setup.live is not None else [])
-        if sinks:                            # the rig for viewers (rpoemu/viz/recording.py)
+        live = self.setup.live
+        if self.setup.scene or live is not None:   # the rig for viewers (rpoemu/viz/)
             from rpoemu.viz.recording import SceneRecorder, schema_of
 
             def write(topic: str, name: str, data: bytes, t_ns: int) -> None:
-                for sink in sinks:
-                    sink(topic, name, schema_of(name), data, t_ns)
-            self.viz = SceneRecorder.of_setup(self.setup, write)
+                if self.setup.scene:
+                    self.writer.write_json(topic, name, schema_of(name), data,
+                                           t_ns + self.offset_ns, t_ns)
+                if live is not None:
+                    live.write(topic, data, t_ns + self.offset_ns)
+            self.viz = SceneRecorder.of_setup(self.setup, write, self.offset_ns)
             self.viz.start(0)
         self.tap = self.bus.subscribe_raw(self.keys.all, self.record, self.record_local)
         self.slice = 0 if self.setup.lockstep else REALTIME_SLICE
@@ -90,7 +96,7 @@ class RecorderNode(Node):
                 t = self._types[key]
             except KeyError:
                 t = self._types[key] = None if raw else self.keys.type_of(key)
-            self.writer.write(key, t, data, stamp_ns, stamp_ns, seq)
+            self.writer.write(key, t, data, stamp_ns + self.offset_ns, stamp_ns, seq)
             if self.viz is not None:
                 self._view(t, msg, data, stamp_ns)
         except RecordingError as err:
