@@ -47,6 +47,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_session.py
 	$(BIN)/python bench/bench_analyze.py
 	$(BIN)/python bench/bench_secure.py
+	$(BIN)/python bench/bench_viz.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -65,6 +65,34 @@ def realtime(tmp: Path, seconds: float, live: bool) -> dict:
     return out
 
 
+def with_view(tmp: Path, seconds: float, view: bool) -> float:
+    """Lockstep RTF of a session in one node process through a router, with ``rpoemu view``
+    subscribed to its states (their puts then cross Zenoh) or without."""
+    import re
+    import subprocess
+
+    from rpoemu.runtime.launch import Proc, cli, start_router, stop_all
+
+    router, ep = start_router()
+    procs = {"router": router}
+    out = tmp / f"mp{view}.mcap"
+    fly = REPO / "examples/flyaround.csv"
+    try:
+        if view:
+            procs["view"] = Proc(subprocess.Popen(
+                cli("view", fly, "--connect", ep, "--live-port", "0", "--timeout", "600"),
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+            re.search(r"ws://\S+", procs["view"].wait_line("rpoemu view: the scene", 120))
+        group = "supervisor,recorder,reference,base_controller,stewart_controller,backend"
+        procs["session"] = Proc(subprocess.Popen(
+            cli("node", group, fly, "--duration", seconds, "--out", out, "--connect", ep),
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        procs["session"].wait(900)
+    finally:
+        stop_all(procs)
+    return seconds / summarize(out)["loop_wall_s"]
+
+
 def scene_cost_us(tmp: Path) -> float:
     """One frame of the recorder's scene (transforms, legs, plots, JSON) into a no-op sink."""
     from rpoemu.runtime.messages import BaseState, PlatformState
@@ -105,6 +133,15 @@ def main() -> None:
                   f"{max(rtf):.2f}), log {size / 1e6:.2f} MB", flush=True)
         ratio = rows[True][0][1] / rows[False][0][1]
         print(f"the scene adds {100 * (ratio - 1):.1f} % to the log", flush=True)
+        views: dict[bool, list] = {True: [], False: []}
+        for _ in range(a.repeat):
+            for view in (False, True):
+                views[view].append(with_view(tmp, a.duration, view))
+        for view in (False, True):
+            print(f"one node process through a router, lockstep {a.duration:g} s, "
+                  f"{'with rpoemu view subscribed' if view else 'no view'}: loop RTF median "
+                  f"{statistics.median(views[view]):.2f}x (range {min(views[view]):.2f}-"
+                  f"{max(views[view]):.2f})", flush=True)
         for live in (False, True):
             rt = realtime(tmp, a.realtime_s, live)
             what = "--live with a connected client" if live else "no live view"

@@ -292,9 +292,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_log_commands(sub)
     add_secure_commands(sub)
+    from rpoemu.sweep.commands import add_command as add_sweep_command
     from rpoemu.viz.commands import add_command as add_view_command
 
     add_view_command(sub)
+    add_sweep_command(sub)
 
     gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
     from rpoemu.traj.generate import add_arguments

@@ -53,6 +53,7 @@ POSITIVE_S = Number(float, gt=0, unit="s")
 POSITIVE_HZ = Number(float, gt=0, unit="Hz")
 PORT = Number(int, ge=0, le=65535)
 NON_NEGATIVE_S = Number(float, ge=0, unit="s")
+NON_NEGATIVE = Number(float, ge=0)
 
 _ENDPOINT = re.compile(r"^(?P<proto>tcp|udp|tls|quic|ws)/(?P<host>\[[0-9a-fA-F:]+\]|[^/:\[\]]+)"
                        r":(?P<port>\d{1,5})(?P<rest>[?#].*)?$")

@@ -27,7 +27,8 @@ POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check"
                ("pki", "init"): ["d", "--rig", "lab"], ("pki", "issue"): ["d", "backend"],
                ("acl",): ["--rig", "lab"], ("estop",): ["--rig", "lab"],
                ("view",): [TRAJ], ("log", "foxglove"): ["x.mcap", "-o", "y.mcap"],
-               ("log", "scene"): ["x.mcap", "-o", "y.png"]}
+               ("log", "scene"): ["x.mcap", "-o", "y.png"], ("replay",): ["x.mcap"],
+               ("sweep",): ["x.toml", "--out", "d"]}
 """What each command needs besides the option under test (nothing here opens anything)."""
 
 

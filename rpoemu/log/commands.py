@@ -8,7 +8,7 @@ import json
 import math
 from pathlib import Path
 
-from rpoemu.cli_args import NON_NEGATIVE_S
+from rpoemu.cli_args import NON_NEGATIVE, NON_NEGATIVE_S
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 
 
@@ -74,6 +74,22 @@ def add_commands(sub) -> None:
 
     export.add_command(sub)
     compare.add_command(sub)
+    rep = sub.add_parser("replay", help="the log's states and references through today's "
+                         "controllers (no plant, no bus), their commands against the recorded "
+                         "(exit 1 beyond --tolerance)")
+    rep.add_argument("log")
+    from rpoemu.runtime.controllers import base_controllers
+
+    rep.add_argument("--base-controller", choices=list(base_controllers()), default=None,
+                     help="what another base law would have commanded on that run (open "
+                     "loop: the states stay the recorded ones)")
+    rep.add_argument("--rig", metavar="FILE.toml", help="controllers' gains and models from "
+                     "this rig file instead of the log's")
+    rep.add_argument("--tolerance", type=NON_NEGATIVE, default=0.0, metavar="X",
+                     help="largest difference per command value still accepted (default 0: "
+                     "identical)")
+    rep.add_argument("--json", action="store_true", help="print one JSON object")
+    rep.set_defaults(func=cmd_replay)
 
 
 def cmd_analyze(args) -> int:
@@ -257,3 +273,31 @@ def cmd_scene(args) -> int:
     when = render(_existing(args.log), Path(args.out), args.at)
     print(f"wrote {args.out}: the scene at t = {when:.3f} s")
     return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    from rpoemu.log.replay import replay
+
+    r = replay(_existing(args.log), args.base_controller, args.rig, args.tolerance)
+    if args.json:
+        print(json.dumps(r, indent=2))
+    else:
+        loop = (f" (open loop: {r['controllers']['base']} on the states of a "
+                f"{r['recorded_base_controller']} run)" if r["open_loop"] else "")
+        print(f"{r['log']}: replayed through {r['controllers']['base']} and "
+              f"{r['controllers']['platform']}{loop}: {r['verdict'].upper()}")
+        if r["first_divergence"]:
+            f = r["first_divergence"]
+            print(f"  first divergence: {f['channel']} at t = {f['t_s']:.6f} s")
+        for ch, c in r["channels"].items():
+            extra = f", {c['unmatched']} unmatched" if c["unmatched"] else ""
+            if c["comparable"]:
+                print(f"  {ch:13s} {c['compared']:7d} commands ({c['recorded_mode']}): max "
+                      f"|diff| {c['max_abs_diff']:.6g}, RMS {c['rms_diff']:.6g}{extra}")
+            else:
+                print(f"  {ch:13s} {c['compared']:7d} commands: {c['replayed_mode']} replayed "
+                      f"where the log has {c['recorded_mode']}, not comparable; replayed RMS "
+                      f"{c['replayed_rms']:.6g}, max |value| {c['replayed_max_abs']:.6g}{extra}")
+    if r["open_loop"] and not r["comparable"]:
+        return EXIT_OK                     # a what-if with another kind of command
+    return EXIT_OK if r["within_tolerance"] else EXIT_CHECK_FAILED

@@ -10,15 +10,17 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from rpoemu.runtime.mcap_log import CHUNK_BYTES
+from rpoemu.runtime.mcap_log import CHUNK_BYTES, LOG_TIME_OFFSET
 from rpoemu.runtime.mcap_writer import McapWriter
 
 
 def messages(path: Path) -> list[tuple[str, str, bytes, int, int, int]]:
-    """(topic, schema name, schema data, log time, sequence, payload) in log-time order."""
+    """(topic, schema name, schema data, session time, sequence, payload) in log-time order;
+    the session time is the record's publish_time (its log_time is the real date)."""
     with path.open("rb") as f:
-        return [(c.topic, s.name if s else "", s.data if s else b"", m.log_time, m.sequence,
-                 m.data) for s, c, m in make_reader(f).iter_messages(log_time_order=True)]
+        return [(c.topic, s.name if s else "", s.data if s else b"", m.publish_time,
+                 m.sequence, m.data)
+                for s, c, m in make_reader(f).iter_messages(log_time_order=True)]
 
 
 def metadata(path: Path) -> dict[str, str]:
@@ -32,12 +34,14 @@ def rewrite(src: Path, dst: Path, edit: Callable[[str, dict], dict | None] = lam
     it) and ``schema_of(name, data)`` the JSON Schema stored for a type; returns the number
     of messages written."""
     n = 0
+    meta = metadata(src)
+    offset = int(meta.get(LOG_TIME_OFFSET, 0))          # log_time = the real date
     with dst.open("wb") as f:
         w = McapWriter(f, CHUNK_BYTES)
-        w.add_metadata("rpoemu", metadata(src))
+        w.add_metadata("rpoemu", meta)
         schemas: dict[str, int] = {}
         channels: dict[str, int] = {}
-        for topic, name, data, log_time, seq, payload in messages(src):
+        for topic, name, data, session_ns, seq, payload in messages(src):
             msg = edit(name, json.loads(payload))
             if msg is None:
                 continue
@@ -45,7 +49,7 @@ def rewrite(src: Path, dst: Path, edit: Callable[[str, dict], dict | None] = lam
                 if name not in schemas:
                     schemas[name] = w.add_schema(name, "jsonschema", schema_of(name, data))
                 channels[topic] = w.add_channel(topic, "json", schemas[name])
-            w.add_message(channels[topic], seq, log_time, log_time,
+            w.add_message(channels[topic], seq, session_ns + offset, session_ns,
                           json.dumps(msg, separators=(",", ":")).encode())
             n += 1
         w.finish()

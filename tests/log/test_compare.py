@@ -37,14 +37,15 @@ def logs(tmp_path_factory):
 
 
 def _walk(path) -> dict[tuple[str, int], list[bytes]]:
-    """Every control-loop message by (topic, log time), read with mcap's own reader."""
+    """Every control-loop message by (topic, session time: the record's publish_time), read
+    with mcap's own reader."""
     from mcap.reader import make_reader
 
     out: dict[tuple[str, int], list[bytes]] = {}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
             if schema is not None and schema.name in PHYSICS:
-                out.setdefault((channel.topic, message.log_time), []).append(message.data)
+                out.setdefault((channel.topic, message.publish_time), []).append(message.data)
     return out
 
 

@@ -111,3 +111,24 @@ def test_the_kinematic_controller_runs_over_can_in_profile_velocity(tmp_path):
                  "--base-controller", "kinematic", "--out", str(out), "--no-progress"]) == 0
     assert _modes(out) == Counter({"velocity": 201})
     assert metadata(out)["control_rate_Hz"] == "400"
+
+
+@pytest.mark.timeout(600)
+def test_the_papers_controller_comparison_holds_in_full_sessions(rpoemu_run):
+    """Paper §2.4 (Figs 7-9), here on the whole rig in real sessions: both base controllers
+    track, and the dynamic one does it with less control effort (the kinematic one's wheels,
+    each on its own speed servo, fight each other)."""
+    from rpoemu.testing import assert_completed, assert_metrics
+
+    effort = {}
+    for law in ("dynamic", "kinematic"):
+        run = rpoemu_run(FLY, duration=20.0, base_controller=law)
+        assert_completed(run)
+        assert_metrics(run, {"base_tracking.position_m.rms": 1e-3})
+        assert run.analysis["provenance"]["options"]["base_controller"] == law
+        wheels = run.analysis["effort"]["wheels"]
+        effort[law] = (wheels["electrical_energy_J"], sum(wheels["current_integral_As"]))
+    # 20 s of the fly-around: 4.8 mJ against 8.9 mJ, 0.11 against 0.35 A s (the first 10 s
+    # alone, accelerating from rest, are about even: 0.35 mJ each)
+    assert effort["dynamic"][0] < 0.8 * effort["kinematic"][0], effort
+    assert effort["dynamic"][1] < 0.5 * effort["kinematic"][1], effort

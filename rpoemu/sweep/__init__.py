@@ -1,0 +1,1 @@
+"""Beyond one run: Monte Carlo sweeps on Dask (rpoemu sweep)."""
