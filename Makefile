@@ -48,6 +48,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_analyze.py
 	$(BIN)/python bench/bench_secure.py
 	$(BIN)/python bench/bench_viz.py
+	$(BIN)/python bench/bench_sweep.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

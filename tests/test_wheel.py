@@ -52,7 +52,9 @@ def test_the_wheel_holds_the_package_data(installed):
     names = set(zipfile.ZipFile(wheel).namelist())
     for needed in ("rpoemu/data/rig.toml", "rpoemu/data/session.toml",
                    "rpoemu/data/session_can.toml", "rpoemu/data/schemas/rpoemu.BaseState.json",
-                   "rpoemu/drivers/eds/smartmotor.eds", "rpoemu/drivers/eds/leg_actuator.eds"):
+                   "rpoemu/drivers/eds/smartmotor.eds", "rpoemu/drivers/eds/leg_actuator.eds",
+                   "rpoemu/data/foxglove/SceneUpdate.json",
+                   "rpoemu/data/foxglove/FrameTransforms.json"):
         assert needed in names, needed
 
 
@@ -66,12 +68,15 @@ def test_the_installed_rpoemu_runs_its_defaults_outside_the_repository(installed
     r = _run([rpoemu, "run", "approach.oem", "--attitude", "approach.aem", "--duration", 1,
               "--out", "sim.mcap", "--no-progress"], cwd=work)
     assert "session done" in r.stdout and (work / "sim.mcap").stat().st_size > 0
+    assert "scene stopped" not in r.stdout                  # the viewers' schemas are there
     r = _run([rpoemu, "run", "approach.oem", "--attitude", "approach.aem", "--duration", 0.5,
               "--backend", "can", "--can-interface", "virtual", "--out", "can.mcap",
               "--no-progress"], cwd=work)
     assert "quick stop confirmed by 12 of 12 drives" in r.stdout
     r = _run([rpoemu, "validate", "base"], cwd=work)
     assert "failed: none" in r.stdout
+    r = _run([rpoemu, "log", "info", "sim.mcap"], cwd=work)
+    assert "foxglove.FrameTransforms" in r.stdout and "foxglove.SceneUpdate" in r.stdout
     r = _run([rpoemu, "analyze", "sim.mcap"], cwd=work)
     assert "session done" in r.stdout
     assert not any(work.rglob("*.nbi"))                     # numba's cache is the package's

@@ -9,6 +9,9 @@ from pathlib import Path
 
 from rpoemu.errors import RecordingError
 from rpoemu.runtime.mcap_log import read_log
+from rpoemu.viz.recording import TOPICS
+
+VIEWERS = frozenset(TOPICS.values())
 
 
 class _Tracking:
@@ -57,7 +60,7 @@ def summarize(path: str | Path) -> dict:
         for topic, schema, log_time, _, msg in read_log(path, log_time_order=False):
             counts[schema or topic] += 1
             if msg is None:
-                malformed += 1
+                malformed += topic not in VIEWERS      # the viewers' channels are not ours
                 continue
             name = schema.removeprefix("rpoemu.")
             if name in tracks:

@@ -8,7 +8,7 @@ import threading
 import numpy as np
 import pytest
 
-from rpoemu.runtime.analysis import summarize
+from rpoemu.runtime.analysis import VIEWERS, summarize
 from rpoemu.runtime.mcap_log import metadata_of, read_log
 from rpoemu.runtime.nodes.backend import BackendNode
 from rpoemu.runtime.nodes.controllers import BaseControllerNode
@@ -36,7 +36,9 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
     assert len(meta["trajectory_sha256"]) == 64 and "[base.geometry]" in meta["rig_toml"]
     assert "[split]" in meta["session_toml"] and meta["rpoemu_version"] and meta["git_commit"]
     ref_stamps, base_of = [], {}
-    for _, schema, _, _, msg in read_log(r.mcap):       # CRC-validated, decoded by schema
+    for topic, schema, _, _, msg in read_log(r.mcap):   # CRC-validated, decoded by schema
+        if topic in VIEWERS:                            # Foxglove's (tests/viz)
+            continue
         assert msg is not None and schema == f"rpoemu.{type(msg).__name__}"
         if schema == "rpoemu.BaseReference":
             assert msg.stamp_ns % (WINDOW_PERIODS * setup.period_ns) == 0
