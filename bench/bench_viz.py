@@ -107,7 +107,8 @@ def scene_cost_us(tmp: Path) -> float:
     p = PlatformState(stamp_ns=0, seq=0, pose_m_rad=[0.0, 0.0, 0.7, 0.0, 0.0, 0.0],
                       velocity_m_s_rad_s=[0.0] * 6, leg_lengths_m=[0.4] * 6,
                       leg_speeds_m_s=[0.0] * 6, leg_forces_N=[0.0] * 6,
-                      interaction_N_N_N_m=[0.0] * 3, base_pose_m_rad=[0.1] * 3)
+                      interaction_N_N_N_m=[0.0] * 3, base_pose_m_rad=[0.1] * 3,
+                      base_velocity_m_s_rad_s=[0.0] * 3)
     return per_step_us(lambda: viz._frame(b, p), 200, 5)
 
 

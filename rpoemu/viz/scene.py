@@ -15,10 +15,11 @@ trails the pivot by rho, the wheels at +-d along c2, spinning about it by Pi: Eq
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rpoemu.rig import RigConfig
-from rpoemu.traj.rotations import euler_zyx_to_matrix, euler_zyx_to_quat
 
 FRAME_RATE_HZ = 50.0
 """Frames and legs are recorded at this rate (the session runs at 500-1000 Hz)."""
@@ -45,11 +46,11 @@ def _quat_wxyz(q) -> dict:
 
 
 def _yaw(angle: float) -> dict:
-    return {"x": 0.0, "y": 0.0, "z": float(np.sin(angle / 2)), "w": float(np.cos(angle / 2))}
+    return {"x": 0.0, "y": 0.0, "z": math.sin(angle / 2), "w": math.cos(angle / 2)}
 
 
 def _spin_y(angle: float) -> dict:
-    return {"x": 0.0, "y": float(np.sin(angle / 2)), "z": 0.0, "w": float(np.cos(angle / 2))}
+    return {"x": 0.0, "y": math.sin(angle / 2), "z": 0.0, "w": math.cos(angle / 2)}
 
 
 def _tf(t: dict, parent: str, child: str, translation, rotation: dict) -> dict:
@@ -77,8 +78,23 @@ def _line(points, color: dict, kind: int = 0, colors=(), thickness: float = 0.01
             "indices": []}
 
 
+def _zyx(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) row by row, from nine products (the scene runs at
+    50 Hz inside the recorder: numpy's small-array overhead was 0.6 ms a frame)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
+
+
 def _plate_quat(rpy) -> dict:
-    return _quat_wxyz(euler_zyx_to_quat(rpy[0], rpy[1], rpy[2]).reshape(4))
+    """The quaternion of R = Rz(yaw) Ry(pitch) Rx(roll) (as rotations.euler_zyx_to_quat)."""
+    hr, hp, hy = 0.5 * rpy[0], 0.5 * rpy[1], 0.5 * rpy[2]
+    cr, sr, cp, sp = math.cos(hr), math.sin(hr), math.cos(hp), math.sin(hp)
+    cy, sy = math.cos(hy), math.sin(hy)
+    return {"x": sr * cp * cy - cr * sp * sy, "y": cr * sp * cy + sr * cp * sy,
+            "z": cr * cp * sy - sr * sp * cy, "w": cr * cp * cy + sr * sp * sy}
 
 
 class RigScene:
@@ -94,7 +110,10 @@ class RigScene:
         self.top_joints_m = np.array(pg.top_joints_m)
         self.leg_min_m, self.leg_max_m = pg.leg_min_length_m, pg.leg_max_length_m
         self.target_m = np.asarray(target_lab_m, float) + [0.0, 0.0, self.mount_m]
-
+        self._base_j = [tuple(map(float, j)) for j in self.base_joints_m]
+        self._top_j = [tuple(map(float, j)) for j in self.top_joints_m]
+        self._pivots = [(self.R_m * math.cos(a), self.R_m * math.sin(a), 0.0)
+                        for a in self.phi_rad]
     # -- per frame
     def transforms(self, t_ns: int, pose_b, castor_rad, wheel_rad, pose_m,
                    ref_m=None) -> dict:
@@ -107,8 +126,7 @@ class RigScene:
                _tf(t, "lab", "plate", pose_m[:3], _plate_quat(pose_m[3:6])),
                _tf(t, "lab", "target", self.target_m, IDENTITY)]
         for i in range(3):
-            pivot = self.R_m * np.array([np.cos(self.phi_rad[i]), np.sin(self.phi_rad[i]), 0.0])
-            out.append(_tf(t, "base", f"castor{i + 1}", pivot, _yaw(castor_rad[i])))
+            out.append(_tf(t, "base", f"castor{i + 1}", self._pivots[i], _yaw(castor_rad[i])))
             for j, side in enumerate("ab"):          # wheel 2i-1 at +d c2, 2i at -d c2
                 offset = (-self.rho_m, self.d_m if j == 0 else -self.d_m, 0.0)
                 out.append(_tf(t, f"castor{i + 1}", f"wheel{i + 1}{side}", offset,
@@ -117,13 +135,15 @@ class RigScene:
             out.append(_tf(t, "lab", "plate_ref", ref_m[:3], _plate_quat(ref_m[3:6])))
         return {"transforms": out}
 
-    def leg_points_m(self, pose_b, pose_m) -> tuple[np.ndarray, np.ndarray]:
+    def leg_points_m(self, pose_b, pose_m) -> tuple[list, list]:
         """The six legs' base and top joints in the lab (the base's pose and the plate's)."""
-        c, s = np.cos(pose_b[2]), np.sin(pose_b[2])
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        bottom = self.base_joints_m @ Rz.T + [pose_b[0], pose_b[1], 0.0]
-        R = euler_zyx_to_matrix(pose_m[3], pose_m[4], pose_m[5]).reshape(3, 3)
-        top = self.top_joints_m @ R.T + np.asarray(pose_m[:3])
+        c, s = math.cos(pose_b[2]), math.sin(pose_b[2])
+        bx, by = pose_b[0], pose_b[1]
+        bottom = [(bx + c * x - s * y, by + s * x + c * y, z) for x, y, z in self._base_j]
+        r = _zyx(pose_m[3], pose_m[4], pose_m[5])
+        px, py, pz = pose_m[0], pose_m[1], pose_m[2]
+        top = [(px + r[0] * x + r[1] * y + r[2] * z, py + r[3] * x + r[4] * y + r[5] * z,
+                pz + r[6] * x + r[7] * y + r[8] * z) for x, y, z in self._top_j]
         return bottom, top
 
     def legs(self, t_ns: int, pose_b, pose_m, lengths_m) -> dict:
@@ -134,7 +154,7 @@ class RigScene:
         points, colors = [], []
         for i in range(6):
             margin = min(lengths_m[i] - self.leg_min_m, self.leg_max_m - lengths_m[i]) / half
-            m = float(np.clip(margin, 0.0, 1.0))
+            m = min(max(margin, 0.0), 1.0)
             color = {"r": 1.0 - m, "g": 0.2 + 0.7 * m, "b": 0.2, "a": 1.0}
             points += [bottom[i], top[i]]
             colors += [color, color]
