@@ -94,21 +94,16 @@ class SessionRunner:
         self.count = 0
 
     def __call__(self, trajectory, **kw) -> SessionRun:
-        from dataclasses import fields
-
         from rpoemu.runtime.backend import backend_options
         from rpoemu.runtime.request import RunRequest
         from rpoemu.runtime.run import build_setup, preflight_verdict
         from rpoemu.runtime.session import run_embedded
 
         self.count += 1
-        names = {f.name for f in fields(RunRequest)}
-        own = {k: kw.pop(k) for k in list(kw) if k not in names}
         kw.setdefault("out", self.where / f"session{self.count}.mcap")
         kw.setdefault("rig", self.rig)
         kw.setdefault("session", self.session)
-        request = RunRequest(trajectory, backend_args={**kw.pop("backend_args", {}), **own},
-                             **kw)
+        request = RunRequest.of(trajectory, **kw)
         setup, report = build_setup(request)
         said: list[str] = []
         if not preflight_verdict(setup, report, said.append):

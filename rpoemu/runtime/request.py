@@ -61,6 +61,14 @@ class RunRequest:
         self.backend_args = backend_options(self.backend).coerce(self.backend_args, self.backend)
 
     @classmethod
+    def of(cls, trajectory, **kw) -> RunRequest:
+        """Keywords as the fields; any other is an option of the backend (as its dest:
+        ``can_interface="virtual"``), joined to ``backend_args``."""
+        names = {f.name for f in fields(cls)}
+        own = {k: kw.pop(k) for k in list(kw) if k not in names}
+        return cls(trajectory, backend_args={**kw.pop("backend_args", {}), **own}, **kw)
+
+    @classmethod
     def from_namespace(cls, args: argparse.Namespace, where: str = "") -> RunRequest:
         """From ``rpoemu run``/``node``'s parsed options. :raises InputError: an option of a
         backend that was not chosen (``where`` says why it cannot apply)"""

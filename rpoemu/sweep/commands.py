@@ -12,7 +12,15 @@ _SCHEDULER = re.compile(r"^tcp://[^/:]+:\d{1,5}$")
 
 
 def cmd_sweep(args) -> int:
+    import logging
+
     from rpoemu.sweep.run import run_sweep
+
+    # the application's choice: a sample's failure is its row; distributed's own warnings
+    # (tasks cancelled by a Ctrl-C) and tornado's error from its cancelled sync call add
+    # nothing but tracebacks to "interrupted: N rows kept"
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
 
     if args.workers is not None and args.scheduler:
         raise InputError("--workers", "a lab's scheduler has its own workers: give one of "

@@ -10,11 +10,12 @@ starts, so the workers only load the shared cache."""
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
 
 import msgspec
 
-from rpoemu.errors import ConfigError, InputError
+from rpoemu.errors import ConfigError, InputError, Interrupted
 from rpoemu.sweep.sample import nominal_trees, nominal_values, run_sample
 from rpoemu.sweep.spec import draw, load_spec
 
@@ -77,7 +78,7 @@ def _write_row(job: dict, row: dict) -> dict:
 def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, say=print) -> list[dict]:
     """Every sample's row, sorted; the table and the report written into ``out``."""
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client
 
     todo, rows, names = jobs(spec_path, out, resume)
     out.mkdir(parents=True, exist_ok=True)
@@ -85,29 +86,57 @@ def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
         say(f"sweep: {len(rows)} rows already in {out}, {len(todo)} samples to run")
     if todo:
         _warm_kernels(todo[0])
-        cluster = None if scheduler else LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None)
-        with Client(scheduler or cluster) as client:
-            say(f"sweep: {len(todo)} samples on {len(client.scheduler_info()['workers'])} "
-                f"Dask workers ({scheduler or 'a local cluster'})")
-            futures = {client.submit(run_sample, job, pure=False, key=f"sample-{job['sample']}"):
-                       job for job in todo}
-            for n, fut in enumerate(as_completed(futures), 1):
-                job = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as err:  # noqa: BLE001 - a dead worker: the row says so
-                    row = {"sample": job["sample"],
-                           **dict(zip(names, job["values"], strict=True)),
-                           "state": "error", "error": f"{type(err).__name__}: {err}"}
-                rows.append(_write_row(job, row))
-                say(f"sweep: {n}/{len(todo)} sample {row['sample']}: {row['state']}")
-        if cluster is not None:
-            cluster.close()
+        cluster = None if scheduler else _local_cluster(workers)
+        try:
+            _run_all(Client(scheduler or cluster), todo, rows, names, scheduler, say)
+        except KeyboardInterrupt:
+            raise Interrupted(signal.SIGINT, f"sweep interrupted: {len(rows)} rows kept in "
+                              f"{out}; --resume continues it") from None
+        finally:
+            if cluster is not None:
+                cluster.close()
     rows.sort(key=lambda r: r["sample"])
     from rpoemu.sweep.report import write_report, write_table
 
     write_table(rows, out / "results.parquet")
     write_report(rows, names, out)
     return rows
+
+
+def _local_cluster(workers: int | None):
+    """Workers on 127.0.0.1, one thread each, no dashboard; started with SIGINT ignored, which
+    they inherit: Ctrl-C reaches this process alone, which closes them (else every worker
+    printed its own KeyboardInterrupt traceback)."""
+    import os
+
+    from distributed import LocalCluster
+
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")   # the workers' own logs
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address=None)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _run_all(client, todo: list[dict], rows: list[dict], names: list[str],
+             scheduler: str | None, say) -> None:
+    """Every job on the cluster; each row written (and appended) as its sample finishes."""
+    from distributed import as_completed
+
+    with client:
+        say(f"sweep: {len(todo)} samples on {len(client.scheduler_info()['workers'])} "
+            f"Dask workers ({scheduler or 'a local cluster'})")
+        futures = {client.submit(run_sample, job, pure=False, key=f"sample-{job['sample']}"):
+                   job for job in todo}
+        for n, fut in enumerate(as_completed(futures), 1):
+            job = futures[fut]
+            try:
+                row = fut.result()
+            except Exception as err:  # noqa: BLE001 - a dead worker: the row says so
+                row = {"sample": job["sample"],
+                       **dict(zip(names, job["values"], strict=True)),
+                       "state": "error", "error": f"{type(err).__name__}: {err}"}
+            rows.append(_write_row(job, row))
+            say(f"sweep: {n}/{len(todo)} sample {row['sample']}: {row['state']}")

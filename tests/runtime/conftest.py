@@ -15,18 +15,12 @@ def session_args(out: Path, duration: float = 1.5, **kw):
     """A request for a short run of the fly-around on the example rig (the sim plant at 1 kHz
     unless told otherwise); a keyword that is no field of the request is an option of the
     backend (``metrology="encoders"``)."""
-    from dataclasses import fields
-
     from rpoemu.runtime.request import RunRequest
 
-    names = {f.name for f in fields(RunRequest)}
-    own = {k: kw.pop(k) for k in list(kw) if k not in names}
-    kw.setdefault("backend_args", {}).update(own)
     base = dict(rig=REPO / "examples" / "rig.toml", session=REPO / "examples" / "session.toml",
-                trajectory=REPO / "examples" / "flyaround.csv", duration=duration, out=out,
-                plant_rate=1000.0)
+                duration=duration, out=out, plant_rate=1000.0)
     base.update(kw)
-    return RunRequest(**base)
+    return RunRequest.of(REPO / "examples" / "flyaround.csv", **base)
 
 
 def node_cli_args(duration: float, backend: str = "sim", *extra) -> list[str]:

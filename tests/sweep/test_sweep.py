@@ -139,3 +139,29 @@ def test_a_bad_spec_names_file_line_and_key(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{tmp_path / 'bad.toml'}:" in err and "`vary[0]`" in err and "needs std" in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.timeout(900)
+def test_ctrl_c_keeps_the_rows_and_says_how_to_go_on(sweeps, tmp_path):
+    """SIGINT mid-sweep: exit 130, the finished rows kept, no worker's traceback; --resume
+    then completes the same table."""
+    import signal
+
+    from rpoemu.runtime.launch import Proc, cli
+
+    out = tmp_path / "cut"
+    p = Proc(subprocess.Popen(cli("sweep", sweeps / "spec.toml", "--out", out, "--workers",
+                                  "2"), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True))
+    p.wait_line("1/4 sample", 300)
+    p.popen.send_signal(signal.SIGINT)
+    assert p.wait(120) == 130
+    said = "".join(p.lines)
+    assert "interrupted" in said and "--resume continues it" in said
+    assert "Traceback" not in said, said[-2000:]
+    kept = len(list((out / "samples").glob("*/row.json")))
+    assert 1 <= kept < 4
+    r = _sweep(sweeps / "spec.toml", out, "--resume")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert pq.read_table(out / "results.parquet").to_pylist() == \
+        pq.read_table(sweeps / "a" / "results.parquet").to_pylist()
