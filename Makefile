@@ -14,11 +14,16 @@ PLUGIN  := tests/plugin_example
 
 # the example plugin (tests/test_plugins.py) is a distribution of its own, installed as a
 # lab's would be; built offline by the test extra's setuptools
+# tests/foxglove_cdr: Foxglove's own IDL parser and CDR reader (npm, pinned by its lock file),
+# the second reader of the CDR channels (tests/runtime/test_wire.py)
+FOXGLOVE_CDR := tests/foxglove_cdr
+
 $(STAMP): pyproject.toml $(PLUGIN)/pyproject.toml $(wildcard $(PLUGIN)/rpoemu_example_plugin/*) \
-		| $(BIN)/python
+		$(FOXGLOVE_CDR)/package-lock.json | $(BIN)/python
 	$(BIN)/pip install --upgrade pip >/dev/null
 	$(BIN)/pip install -e '.[test]'
 	$(BIN)/pip install --no-build-isolation --no-deps --force-reinstall $(PLUGIN)
+	npm ci --prefix $(FOXGLOVE_CDR) --no-audit --no-fund --loglevel=error
 	touch $(STAMP)
 
 # the report test drives Debian's Chromium (Playwright with that executable: no download)

@@ -7,5 +7,5 @@ equations of the rig live in ``model``; see ``docs/architecture.md``.
 
 from rpoemu.errors import ConfigError, RpoemuError, TrajectoryError
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 __all__ = ["ConfigError", "RpoemuError", "TrajectoryError", "__version__"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import os
@@ -83,10 +84,16 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from rpoemu.runtime.wire import CDR_TYPES, idl
+
     for t in MESSAGE_TYPES.values():
         path = out / f"{schema_name(t)}.json"
         path.write_text(json.dumps(json_schema(t), indent=2, sort_keys=True) + "\n")
         print(f"wrote {path}")
+        if t in CDR_TYPES:                   # what it travels as: the IDL its logs hold
+            path = out / f"{schema_name(t)}.idl"
+            path.write_text(idl(t))
+            print(f"wrote {path}")
     return EXIT_OK
 
 
@@ -197,17 +204,75 @@ class Parser(argparse.ArgumentParser):
 _ARGV: list[str] = []
 
 
-def build_parser() -> argparse.ArgumentParser:
+COMMANDS = ("rig", "check", "run", "can-budget", "schema", "router", "node", "analyze", "log",
+            "export", "compare", "replay", "pki", "acl", "estop", "view", "sweep", "gen",
+            "validate")
+"""Every subcommand (tests/test_cli_bad_input.py checks this against the parser)."""
+_REGISTERED_ELSEWHERE = (          # (names, the module that adds their parsers, its function)
+    (("pki", "acl", "estop"), "rpoemu.secure.commands", "add_commands"),
+    (("view",), "rpoemu.viz.commands", "add_command"),
+    (("sweep",), "rpoemu.sweep.commands", "add_command"),
+    (("validate",), "rpoemu.validation.commands", "add_commands"),
+)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Every subcommand, or with ``command`` (the one being run) that one alone (or with the
+    few registered beside it, as ``pki``, ``acl`` and ``estop``): the others' parsers import
+    their modules, and ``run`` and ``node`` load every backend (the simulated
+    plant, its compiled kernels, any plugin's): most of ``rpoemu analyze``'s start-up."""
     parser = Parser(prog="rpoemu", description=__doc__)
+    only = command if command in COMMANDS else None       # a typo: all, to list them
+
+    def wants(*names: str) -> bool:
+        return only is None or only in names
+
     parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    if wants("rig"):
+        rig = sub.add_parser("rig", help="rig configuration tools")
+        rig_sub = rig.add_subparsers(dest="rig_command", required=True)
+        check = rig_sub.add_parser("check", help="validate a rig TOML file (exit 2 if invalid)")
+        check.add_argument("rig", help="rig TOML file")
+        check.set_defaults(func=_cmd_rig_check)
+    if wants("check"):
+        _add_check(sub)
+    if wants("run"):
+        _add_run(sub)
+    if wants("can-budget"):
+        can = sub.add_parser("can-budget", help="CAN bus time per cycle with worst-case bit "
+                             "stuffing, per bus (exit 1 if a bus is over its load limit)")
+        can.add_argument("--rig", default=str(default_rig_path()), help="rig TOML with [can]")
+        can.add_argument("--rate", type=POSITIVE_HZ, default=None, help="cycle rate to check "
+                         "(default [can] rate_Hz)")
+        can.set_defaults(func=_cmd_can_budget)
+    if wants("schema"):
+        sch = sub.add_parser("schema", help="write the JSON Schema of every bus message, and "
+                             "the OMG IDL of those that travel as CDR")
+        sch.add_argument("--out", default="schemas", help="directory (default schemas/)")
+        sch.set_defaults(func=_cmd_schema)
+    if wants("router"):
+        _add_router(sub)
+    if wants("node"):
+        _add_node(sub)
+    if wants("analyze", "log", "export", "compare", "replay"):
+        from rpoemu.log.commands import add_commands as add_log_commands
 
-    rig = sub.add_parser("rig", help="rig configuration tools")
-    rig_sub = rig.add_subparsers(dest="rig_command", required=True)
-    check = rig_sub.add_parser("check", help="validate a rig TOML file (exit 2 if invalid)")
-    check.add_argument("rig", help="rig TOML file")
-    check.set_defaults(func=_cmd_rig_check)
+        add_log_commands(sub, only)
+    if wants("gen"):
+        gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM "
+                             "or CSV)")
+        from rpoemu.traj.generate import add_arguments
 
+        add_arguments(gen)
+        gen.set_defaults(func=_cmd_gen)
+    for names, module, add in _REGISTERED_ELSEWHERE:
+        if wants(*names):
+            getattr(importlib.import_module(module), add)(sub)
+    return parser
+
+
+def _add_check(sub) -> None:
     chk = sub.add_parser("check", help="preflight a trajectory: parse, map into the lab, split "
                          "base/platform, check every sample (exit 0 feasible, 1 infeasible, "
                          "2 bad input)")
@@ -218,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "the exit code stays the given session's verdict")
     chk.set_defaults(func=_cmd_check)
 
+
+def _add_run(sub) -> None:
     run = sub.add_parser("run", help="the main job: preflight, then a full emulation session "
                          "on the bus, recorded to MCAP, with a tracking summary")
     _add_session_arguments(run)
@@ -235,17 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
-    can = sub.add_parser("can-budget", help="CAN bus time per cycle with worst-case bit "
-                         "stuffing, per bus (exit 1 if a bus is over its load limit)")
-    can.add_argument("--rig", default=str(default_rig_path()), help="rig TOML with [can]")
-    can.add_argument("--rate", type=POSITIVE_HZ, default=None, help="cycle rate to check (default "
-                     "[can] rate_Hz)")
-    can.set_defaults(func=_cmd_can_budget)
 
-    sch = sub.add_parser("schema", help="write the JSON Schema of every bus message")
-    sch.add_argument("--out", default="schemas", help="directory (default schemas/)")
-    sch.set_defaults(func=_cmd_schema)
-
+def _add_router(sub) -> None:
     rtr = sub.add_parser("router", help="run a Zenoh router (loopback, scouting off) until "
                          "interrupted")
     rtr.add_argument("--listen", type=LISTEN_ENDPOINT, help="endpoint (default "
@@ -257,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "rig; listens on tls/127.0.0.1:7448 unless --listen says otherwise")
     rtr.set_defaults(func=_cmd_router)
 
+
+def _add_node(sub) -> None:
     node = sub.add_parser("node", help="run one session node (or a group sharing one "
                           "session) as a Zenoh client of a router or a peer of the other "
                           "node processes")
@@ -287,28 +347,6 @@ def build_parser() -> argparse.ArgumentParser:
                       f"long (+10 s) for the session to start (default {START_TIMEOUT_S:g})")
     node.set_defaults(func=_cmd_node)
 
-    from rpoemu.log.commands import add_commands as add_log_commands
-    from rpoemu.secure.commands import add_commands as add_secure_commands
-
-    add_log_commands(sub)
-    add_secure_commands(sub)
-    from rpoemu.sweep.commands import add_command as add_sweep_command
-    from rpoemu.viz.commands import add_command as add_view_command
-
-    add_view_command(sub)
-    add_sweep_command(sub)
-
-    gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM or CSV)")
-    from rpoemu.traj.generate import add_arguments
-
-    add_arguments(gen)
-    gen.set_defaults(func=_cmd_gen)
-
-    from rpoemu.validation.commands import add_commands as add_validate_commands
-
-    add_validate_commands(sub)
-    return parser
-
 
 def main(argv: list[str] | None = None) -> int:
     """Exit 0 ok, 1 a check failed or the session did not complete, 2 bad input, 130/143 a
@@ -318,7 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     # errors say (a library import changes no other library's logging)
     logging.getLogger("canopen").setLevel(logging.ERROR)
     try:
-        args = build_parser().parse_args(argv)
+        # the first word that is no option is the subcommand ("": none, as for --version)
+        args = build_parser(next((a for a in _ARGV if not a.startswith("-")), "")
+                            ).parse_args(argv)
         if getattr(args, "session", "") is None:
             from rpoemu.session_config import default_session_path
 

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from rpoemu.cli import build_parser, main
+from rpoemu.cli import COMMANDS, build_parser, main
 from tests.conftest import REPO
 
 TRAJ = str(REPO / "examples" / "flyaround.csv")
@@ -50,6 +50,11 @@ def _typed_options():
 
 def test_every_command_has_positionals_in_the_table():
     assert {path for path, _ in _commands(build_parser())} == set(POSITIONALS)
+    assert set(COMMANDS) == {path[0] for path in POSITIONALS}
+    for name in COMMANDS:                           # what main builds one of, by name
+        built = {p for p, _ in _commands(build_parser(name))}
+        assert {p for p in POSITIONALS if p[0] == name} <= built, name
+        assert len(built) <= 4, (name, built)               # not all 24
 
 
 def test_every_typed_option_uses_a_checking_type():

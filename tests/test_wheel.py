@@ -52,6 +52,7 @@ def test_the_wheel_holds_the_package_data(installed):
     names = set(zipfile.ZipFile(wheel).namelist())
     for needed in ("rpoemu/data/rig.toml", "rpoemu/data/session.toml",
                    "rpoemu/data/session_can.toml", "rpoemu/data/schemas/rpoemu.BaseState.json",
+                   "rpoemu/data/schemas/rpoemu.BaseState.idl",
                    "rpoemu/drivers/eds/smartmotor.eds", "rpoemu/drivers/eds/leg_actuator.eds",
                    "rpoemu/data/foxglove/SceneUpdate.json",
                    "rpoemu/data/foxglove/FrameTransforms.json"):

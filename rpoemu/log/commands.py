@@ -27,7 +27,23 @@ def window(text: str) -> tuple[float, float]:
 window.bad_examples = lambda: ["5", "5:2", "-1:3", "a:b", "0:inf"]  # type: ignore[attr-defined]
 
 
-def add_commands(sub) -> None:
+def add_commands(sub, only: str | None = None) -> None:
+    """The log commands (``only``: that one of them alone)."""
+    if only in (None, "analyze"):
+        _add_analyze(sub)
+    if only in (None, "log"):
+        _add_log(sub)
+    from rpoemu.log import compare, export
+
+    if only in (None, "export"):
+        export.add_command(sub)
+    if only in (None, "compare"):
+        compare.add_command(sub)
+    if only in (None, "replay"):
+        _add_replay(sub)
+
+
+def _add_analyze(sub) -> None:
     an = sub.add_parser("analyze", help="emulation fidelity (lab and orbital frame), tracking, "
                         "effort, timing, events, docking verdict of one log (exit 1 if a "
                         "requirement fails)")
@@ -42,6 +58,8 @@ def add_commands(sub) -> None:
                     "its figures (PNG) into DIR")
     an.set_defaults(func=cmd_analyze)
 
+
+def _add_log(sub) -> None:
     log = sub.add_parser("log", help="log files: info, recover, foxglove, scene")
     log_sub = log.add_subparsers(dest="log_command", required=True)
     info = log_sub.add_parser("info", help="channels, counts, rates, duration, provenance, "
@@ -70,10 +88,8 @@ def add_commands(sub) -> None:
                      help="session time (default: the last frame)")
     pic.set_defaults(func=cmd_scene)
 
-    from rpoemu.log import compare, export
 
-    export.add_command(sub)
-    compare.add_command(sub)
+def _add_replay(sub) -> None:
     rep = sub.add_parser("replay", help="the log's states and references through today's "
                          "controllers (no plant, no bus), their commands against the recorded "
                          "(exit 1 beyond --tolerance)")
@@ -209,7 +225,7 @@ def cmd_info(args) -> int:
         c = channels.setdefault(batch.channel.topic, {"schema": batch.channel.schema,
                                                       "count": 0, "first_ns": None,
                                                       "last_ns": None})
-        c["count"] += len(batch.payloads)
+        c["count"] += len(batch)
         lo, hi = int(batch.session_ns.min()), int(batch.session_ns.max())
         c["first_ns"] = lo if c["first_ns"] is None else min(c["first_ns"], lo)
         c["last_ns"] = hi if c["last_ns"] is None else max(c["last_ns"], hi)

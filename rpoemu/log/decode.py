@@ -1,4 +1,7 @@
-"""A batch of JSON payloads -> columns (numpy arrays), by the schema the log itself names.
+"""A batch of payloads -> columns (numpy arrays), by the schema the log itself names.
+
+CDR payloads (the states and commands: :mod:`rpoemu.runtime.wire`) are read by the layout
+of the IDL the log holds, the whole batch as one numpy record array: no text to parse.
 
 A schema that is today's (the JSON Schema stored in the log equals the one this version
 generates) decodes through msgspec structs, one ``decode`` per batch, and only the fields
@@ -17,6 +20,7 @@ from itertools import chain
 import msgspec
 import numpy as np
 
+from rpoemu.runtime import wire
 from rpoemu.runtime.messages import MESSAGE_TYPES, json_schema, schema_name
 
 _CURRENT = {schema_name(t): json_schema(t) for t in MESSAGE_TYPES.values()}
@@ -34,8 +38,99 @@ class Columns:
     """Payloads that did not decode as their schema (left out of the columns)."""
 
 
+class _CdrDecoder:
+    """For one CDR schema (the IDL as the log holds it) and a set of fields."""
+
+    def __init__(self, schema: str, schema_data: bytes, fields: tuple[str, ...]) -> None:
+        self.fields = fields
+        self.widths = _widths(schema)
+        try:
+            self.layout = wire.parse_idl(schema_data.decode(), schema)
+        except (ValueError, UnicodeDecodeError):
+            self.layout = None                   # a schema rpoemu cannot read: all malformed
+        have = {f.name: f for f in self.layout.fields} if self.layout else {}
+        self.missing = {f for f in fields if f not in have}
+        self._labels = {f.name: np.array(f.labels, dtype=object) for f in have.values()
+                        if f.labels}
+        self._width = {f.name: f.seq for f in have.values() if f.seq}
+        self._seq_name = next(iter(self._width), "")
+
+    def __call__(self, payloads: list[bytes]) -> Columns:
+        if self.layout is None:
+            return Columns(0, {"stamp_ns": np.zeros(0, np.int64), "seq": np.zeros(0, np.int64)},
+                           set(self.fields), len(payloads))
+        if self.layout.size is None:
+            return self._windows(payloads)
+        return self.columns(*self.layout.records(payloads))
+
+    @property
+    def fixed(self) -> bool:
+        return self.layout is not None and self.layout.size is not None
+
+    def columns(self, rec: np.ndarray, kept: np.ndarray) -> Columns:
+        """A fixed layout's record array (and which payloads it holds) as columns."""
+        n, bad = len(rec), len(kept) - len(rec)
+        data = {"stamp_ns": np.asarray(rec["stamp_ns"], np.int64) if "stamp_ns" in
+                self.layout.dtype.names else np.full(n, -1, np.int64),
+                "seq": np.asarray(rec["seq"], np.int64) if "seq" in self.layout.dtype.names
+                else np.full(n, -1, np.int64)}
+        for f in self.fields:
+            if f in self.missing:                    # NaN, in today's shape
+                width = self.widths.get(f, 0)
+                data[f] = np.full((n, width) if width else n, np.nan)
+            elif f in self._labels:
+                data[f] = self._labels[f][rec[f]]
+            else:
+                data[f] = np.array(rec[f], dtype=float)
+        return Columns(n, data, set(self.missing), bad)
+
+    def _windows(self, payloads: list[bytes]) -> Columns:
+        """Reference windows, one row per sample, as the JSON path gives them; each window
+        length of the batch one record array. What its type would refuse (a window not
+        finite, ``period_ns`` <= 0) or what fits no record (ragged, cut) is malformed."""
+        rows, kept = [], 0
+        for idx, rec in self.layout.records(payloads):
+            ok = rec["period_ns"] > 0 if "period_ns" in rec.dtype.names else \
+                np.ones(len(rec), bool)
+            for f in self.layout.fields:
+                if f.seq:
+                    ok &= np.isfinite(rec[f.name]).all(axis=(1, 2))
+            idx, rec = idx[ok], rec[ok]
+            kept += len(rec)
+            n = rec.dtype[self._seq_name].shape[0] if len(rec) else 0
+            rows.append((np.repeat(idx, n), rec, n))
+        order = np.argsort(np.concatenate([r[0] for r in rows]), kind="stable") if rows \
+            else np.zeros(0, np.int64)
+
+        def column(values) -> np.ndarray:
+            v = np.concatenate(values) if values else np.zeros(0)
+            return v[order] if len(rows) > 1 else v
+
+        names = set(self.layout.dtype_for(1).names)
+        has = {f: f in names for f in ("stamp_ns", "seq", "period_ns")}
+        stamps = [(rec["stamp_ns"][:, None] + rec["period_ns"][:, None] * np.arange(n)).ravel()
+                  if has["stamp_ns"] and has["period_ns"] else np.full(len(rec) * n, -1)
+                  for _, rec, n in rows]
+        data = {"stamp_ns": column(stamps).astype(np.int64),
+                "seq": column([np.repeat(rec["seq"] if has["seq"] else -1, n) for _, rec, n
+                               in rows]).astype(np.int64),
+                "period_ns": column([np.repeat(rec["period_ns"] if has["period_ns"] else -1,
+                                               n) for _, rec, n in rows])}
+        total = len(data["stamp_ns"])
+        for f in self.fields:
+            if f == "period_ns":
+                continue
+            width = self.widths.get(f, 0) or self._width.get(f, 1)
+            if f in self.missing:
+                data[f] = np.full((total, width), np.nan)
+            else:
+                data[f] = column([rec[f].reshape(-1, width) for _, rec, _ in rows]) \
+                    if rows else np.zeros((0, width))
+        return Columns(total, data, set(self.missing), len(payloads) - kept)
+
+
 class _Decoder:
-    """For one schema (as the log holds it) and a set of fields."""
+    """For one JSON schema (as the log holds it) and a set of fields."""
 
     def __init__(self, schema: str, schema_data: bytes, fields: tuple[str, ...]) -> None:
         self.fields = fields
@@ -159,9 +254,16 @@ class Decoders:
     def __init__(self) -> None:
         self._made: dict[tuple, _Decoder] = {}
 
-    def decode(self, channel, payloads: list[bytes], fields: tuple[str, ...]) -> Columns:
-        key = (channel.schema, channel.schema_data, fields)
+    def decode(self, channel, batch, fields: tuple[str, ...]) -> Columns:
+        """``batch``: a scan's Batch (its payloads, or where they lie), or a list of
+        payloads."""
+        key = (channel.schema, channel.schema_data, channel.encoding, fields)
         dec = self._made.get(key)
         if dec is None:
-            dec = self._made[key] = _Decoder(channel.schema, channel.schema_data, fields)
-        return dec(payloads)
+            make = _CdrDecoder if channel.encoding == "cdr" else _Decoder
+            dec = self._made[key] = make(channel.schema, channel.schema_data, fields)
+        if isinstance(batch, list):
+            return dec(batch)
+        if isinstance(dec, _CdrDecoder) and batch.spans and dec.fixed:
+            return dec.columns(*dec.layout.gather(batch.spans))     # no bytes per message
+        return dec(batch.payloads)

@@ -79,6 +79,9 @@ def cmd_export(args) -> int:
         print(f"{f['file']:40s} {f['rows']:9d} rows")
     for name, un in manifest["unmatched"].items():
         print(f"{name}: {un}")
+    if manifest["not_exported"]:
+        print(f"not exported (the viewers' channels, made from the states; name them in "
+              f"--topics to export them): {', '.join(manifest['not_exported'])}")
     if manifest["truncated"]:
         print(f"the log was cut short: {manifest['truncated']}")
     print(f"wrote {len(manifest['files'])} tables and manifest.json to {args.out}")
@@ -97,7 +100,8 @@ def export(log: Log | str | Path, out: Path, fmt: str = "parquet",
     if out.exists() and not out.is_dir():
         raise InputError("--out", f"{out} exists and is not a directory")
     provenance = log.provenance.to_dict()
-    long = tables(log, topics)
+    viewers: list[str] = []
+    long = tables(log, topics, viewers)
     out.mkdir(parents=True, exist_ok=True)
     files, unmatched = [], {}
     for name, t in long.items():
@@ -109,7 +113,9 @@ def export(log: Log | str | Path, out: Path, fmt: str = "parquet",
             files.append(_write(t, out / (f"aligned.{body}" + FORMATS[fmt]), fmt, provenance))
     manifest = {"log": str(log.path), "format": fmt, "align": _align_text(align),
                 "truncated": log.truncated, "provenance": provenance, "files": files,
-                "unmatched": unmatched}
+                "unmatched": unmatched,
+                "not_exported": {t: "a viewers' channel, made from the states (rpoemu.viz): "
+                                 f"--topics {t} exports it" for t in sorted(viewers)}}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
 
@@ -196,13 +202,18 @@ def _held(stamps: np.ndarray, at: np.ndarray) -> np.ndarray:
 
 
 def _write(t: pa.Table, path: Path, fmt: str, provenance: dict) -> dict:
+    import pyarrow as pa
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
 
     if fmt == "parquet":
         meta = dict(t.schema.metadata or {})
         meta[b"rpoemu.provenance"] = json.dumps(provenance).encode()
-        pq.write_table(t.replace_schema_metadata(meta), path)
+        # dictionary pages for text only: tried on every float column they cost the time
+        # (a 102 101-row table of 40 float columns: 0.74 s with them, 0.11 s without, and
+        # 20 % smaller without)
+        text = [f.name for f in t.schema if pa.types.is_string(f.type)]
+        pq.write_table(t.replace_schema_metadata(meta), path, use_dictionary=text)
     elif fmt == "csv":
         pcsv.write_csv(t, path)
     else:

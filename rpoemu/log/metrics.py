@@ -82,8 +82,8 @@ class Analysis:
         if name in ("BaseReference", "PlatformReference"):
             self.refs["base" if name == "BaseReference" else "plate"].add(d)
             pending, self.pending[name] = self.pending[name], []
-            for state in pending:                 # states that came before this window
-                self._state(state[0], state[1])
+            for state in pending:                 # states that came before this window:
+                self._track(state[0], state[1])   # tracked now (counted when they came)
         elif name in ("BaseState", "PlatformState"):
             self._state(name, d)
         elif name == "SessionEvent":
@@ -125,7 +125,8 @@ class Analysis:
         keep &= finite
         if not keep.any():
             return
-        d = {k: v[keep] for k, v in d.items()}
+        if not keep.all():
+            d = {k: v[keep] for k, v in d.items()}
         self.states += int(keep.sum())
         if name == "BaseState":
             self.wheels.add(d["motor_currents_A"], d["motor_voltages_V"], self._wheel_limit())

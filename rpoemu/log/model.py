@@ -74,8 +74,9 @@ def provenance_of(metadata: dict[str, str]) -> Provenance:
     return p
 
 
-COALESCE = 8192
-"""Messages gathered before they are decoded and handed on (a few MB of JSON)."""
+COALESCE = 32768
+"""Messages gathered before they are decoded and handed on (about 11 MB of CDR): numpy's
+cost per call is paid per round (docs/benchmarks.md, log analysis)."""
 FIRST = {"rpoemu.BaseReference": 0, "rpoemu.PlatformReference": 0}
 """Handed on first in a round: what the states are compared with."""
 
@@ -123,7 +124,7 @@ class Log:
         count = 0
         for batch in scan:
             held.setdefault(batch.channel.id, []).append(batch)
-            count += len(batch.payloads)
+            count += len(batch)
             if count >= coalesce:
                 yield from self._flush(held, fields)
                 held, count = {}, 0
@@ -136,15 +137,12 @@ class Log:
         groups = sorted(held.values(), key=lambda g: FIRST.get(g[0].channel.schema, 1))
         for parts in groups:
             ch = parts[0].channel
-            batch = parts[0] if len(parts) == 1 else Batch(
-                ch, np.concatenate([b.session_ns for b in parts]),
-                np.concatenate([b.sequence for b in parts]),
-                [p for b in parts for p in b.payloads])
+            batch = Batch.joined(parts)
             wanted = fields.get(ch.schema)
             if wanted is None:
-                yield batch, Columns(len(batch.payloads), {})
+                yield batch, Columns(len(batch), {})
                 continue
-            cols = self._decoders.decode(ch, batch.payloads, wanted)
+            cols = self._decoders.decode(ch, batch, wanted)
             if cols.missing:
                 self.missing.setdefault(ch.schema, set()).update(cols.missing)
             yield batch, cols

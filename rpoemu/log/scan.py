@@ -23,7 +23,7 @@ import numpy as np
 import zstandard
 
 from rpoemu.errors import RecordingError
-from rpoemu.runtime.mcap_log import MAGIC, complete_prefix
+from rpoemu.runtime.mcap_log import MAGIC, complete_prefix, schema_key
 
 OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_METADATA = \
     0x03, 0x04, 0x05, 0x06, 0x07, 0x0C
@@ -33,8 +33,10 @@ _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK = struct.Struct("<QQQI")              # start, end, uncompressed size, CRC
 _PAYLOAD = 9 + _MSG.size                     # a message record's bytes before its payload
 _PUBLISH = 9 + 2 + 4 + 8                     # ... and before its publish_time
-AHEAD = 4
-"""Chunks decompressed ahead of the one being handed on (256 KB each, about 1 MB inflated)."""
+AHEAD = 48
+"""Chunks decompressed ahead of the one being handed on (256 KB each inflated: 12 MB): as
+many as a round of :data:`rpoemu.log.model.COALESCE` messages fills, so that the next
+round can inflate on the second core while this one is decoded."""
 
 
 @dataclass(frozen=True)
@@ -42,18 +44,54 @@ class Channel:
     id: int
     topic: str
     schema: str                  # the schema's name ("rpoemu.BaseState"), "" for raw bytes
-    schema_data: bytes           # the JSON Schema the log itself holds
+    schema_data: bytes           # the schema the log itself holds: a JSON Schema, or IDL
+    encoding: str = "json"       # the messages' ("json" or "cdr": rpoemu.runtime.wire)
 
 
-@dataclass
 class Batch:
-    """A chunk's messages on one channel, in file order."""
+    """Messages on one channel, in file order: ``session_ns`` (int64: the session clock, the
+    records' publish_time; an rpoemu log's log_time is the real date, for viewers),
+    ``sequence`` (int64) and the payloads, as bytes (``payloads``, made on first use) or
+    where they lie in the decompressed chunks (``spans``: (chunk, starts, ends)), which a
+    fixed-layout reader gathers with numpy, without a bytes object per message."""
 
-    channel: Channel
-    session_ns: np.ndarray       # int64: the session clock, the records' publish_time (an
-    #                              rpoemu log's log_time is the real date, for viewers)
-    sequence: np.ndarray         # int64
-    payloads: list[bytes] = field(default_factory=list)
+    __slots__ = ("channel", "session_ns", "sequence", "spans", "_payloads")
+
+    def __init__(self, channel: Channel, session_ns: np.ndarray, sequence: np.ndarray,
+                 payloads: list[bytes] | None = None,
+                 spans: tuple[tuple[bytes, np.ndarray, np.ndarray], ...] = ()) -> None:
+        self.channel, self.session_ns, self.sequence = channel, session_ns, sequence
+        self.spans = spans if payloads is None else ()
+        self._payloads = payloads
+
+    def __len__(self) -> int:
+        return len(self.session_ns)
+
+    @property
+    def payloads(self) -> list[bytes]:
+        if self._payloads is None:
+            self._payloads = [data[a:b] for data, starts, ends in self.spans
+                              for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+        return self._payloads
+
+    @property
+    def nbytes(self) -> int:
+        """The payloads' bytes."""
+        if self._payloads is not None:
+            return sum(map(len, self._payloads))
+        return int(sum((ends - starts).sum() for _, starts, ends in self.spans))
+
+    @classmethod
+    def joined(cls, parts: list[Batch]) -> Batch:
+        """One batch of several of one channel, in their order."""
+        if len(parts) == 1:
+            return parts[0]
+        times = np.concatenate([b.session_ns for b in parts])
+        seqs = np.concatenate([b.sequence for b in parts])
+        if all(b._payloads is None for b in parts):
+            return cls(parts[0].channel, times, seqs, spans=tuple(
+                s for b in parts for s in b.spans))
+        return cls(parts[0].channel, times, seqs, [p for b in parts for p in b.payloads])
 
 
 @dataclass
@@ -82,10 +120,35 @@ def _string_map(b, pos: int) -> tuple[dict[str, str], int]:
     return out, end
 
 
-def _gather(data: np.ndarray, at: np.ndarray, dtype: str) -> np.ndarray:
+def at_every_byte(data: bytes, dtype) -> np.ndarray:
+    """``data`` as items of ``dtype`` starting at every byte (a view, stride 1): indexing it
+    with byte offsets reads unaligned items with one numpy call, no index matrix."""
+    dtype = np.dtype(dtype)
+    return np.ndarray((max(len(data) - dtype.itemsize + 1, 0),), dtype, data, 0, (1,))
+
+
+def _gather(data: bytes, at: np.ndarray, dtype: str) -> np.ndarray:
     """Little-endian integers of ``dtype`` at byte offsets ``at`` (unaligned)."""
-    width = np.dtype(dtype).itemsize
-    return data[at[:, None] + np.arange(width)].view(dtype).ravel()
+    return at_every_byte(data, dtype)[at]
+
+
+class _Blocks:
+    """``read(n)`` from a file, served from blocks of ``BLOCK`` bytes: most of a log's records
+    are small (a message index per channel and chunk): two ``f.read`` calls each were 31 634
+    calls for the demo log."""
+
+    BLOCK = 4 << 20
+
+    def __init__(self, f) -> None:
+        self._f, self._buf, self._at = f, b"", 0
+
+    def read(self, n: int) -> bytes:
+        if self._at + n > len(self._buf):
+            rest = self._buf[self._at:]
+            self._buf, self._at = rest + self._f.read(max(self.BLOCK, n - len(rest))), 0
+        out = self._buf[self._at:self._at + n]
+        self._at += n
+        return out
 
 
 class LogScan:
@@ -109,10 +172,11 @@ class LogScan:
                 return
             f.seek(len(MAGIC))
             pos = len(MAGIC)
+            read = _Blocks(f).read
             ahead: deque[tuple] = deque()            # chunks decompressing, with their indexes
             while pos + 9 <= limit:
-                op, length = _HEAD.unpack(f.read(9))
-                body = f.read(length)
+                op, length = _HEAD.unpack(read(9))
+                body = read(length)
                 pos += 9 + length
                 if op == OP_MESSAGE_INDEX and ahead:
                     ahead[-1][1].append(body)
@@ -142,9 +206,10 @@ class LogScan:
             self._schemas[sid] = (name, bytes(b[pos + 4:pos + 4 + n]))
         elif op == OP_CHANNEL:
             cid, sid = struct.unpack_from("<HH", b, 0)
-            topic, _ = _string(b, 4)
+            topic, pos = _string(b, 4)
+            encoding, _ = _string(b, pos)
             name, data = self._schemas.get(sid, ("", b""))
-            self.header.channels[cid] = Channel(cid, topic, name, data)
+            self.header.channels[cid] = Channel(cid, topic, schema_key(name), data, encoding)
         else:
             name, pos = _string(b, 0)
             self.header.metadata[name], _ = _string_map(b, pos)
@@ -173,17 +238,22 @@ class LogScan:
         if not indexes:
             yield from self._record_by_record(data)
             return
-        view = np.frombuffer(data, np.uint8)
-        for body in indexes:
-            cid = _U16.unpack_from(body, 0)[0]
-            pairs = np.frombuffer(body, "<u8", offset=6)
-            offsets = pairs[1::2].astype(np.int64)
-            times = _gather(view, offsets + _PUBLISH, "<u8").astype(np.int64)
-            ends = offsets + 9 + _gather(view, offsets + 1, "<u8").astype(np.int64)
-            seqs = _gather(view, offsets + 11, "<u4").astype(np.int64)
-            yield Batch(self._channel(cid), times, seqs,
-                        [data[s:e] for s, e in zip((offsets + _PAYLOAD).tolist(),
-                                                   ends.tolist(), strict=True)])
+        view = data
+        # every channel's offsets at once: numpy's cost per call is paid per chunk, not per
+        # channel and chunk (three gathers of ~10 messages each cost more than the bytes)
+        cids = [_U16.unpack_from(body, 0)[0] for body in indexes]
+        parts = [np.frombuffer(body, "<u8", offset=6)[1::2] for body in indexes]
+        offsets = np.concatenate(parts).astype(np.int64)
+        times = _gather(view, offsets + _PUBLISH, "<u8").astype(np.int64)
+        ends = offsets + 9 + _gather(view, offsets + 1, "<u8").astype(np.int64)
+        seqs = _gather(view, offsets + 11, "<u4").astype(np.int64)
+        starts = offsets + _PAYLOAD
+        at = 0
+        for cid, part in zip(cids, parts, strict=True):
+            k = at + len(part)
+            yield Batch(self._channel(cid), times[at:k], seqs[at:k],
+                        spans=((data, starts[at:k], ends[at:k]),))
+            at = k
 
     def _record_by_record(self, data: bytes) -> Iterator[Batch]:
         """A chunk without message indexes (another writer's): its records one by one."""

@@ -25,6 +25,8 @@ import numpy as np
 from rpoemu.log.accumulate import Series
 from rpoemu.log.metrics import BASE_AXES, FIELDS, PLATE_LAB_AXES, Analysis
 from rpoemu.log.model import Log, open_log
+from rpoemu.runtime.codec import any_encoding
+from rpoemu.runtime.messages import MESSAGE_TYPES
 
 PHYSICS = ("rpoemu.BaseReference", "rpoemu.PlatformReference", "rpoemu.BaseState",
            "rpoemu.PlatformState", "rpoemu.WheelCommand", "rpoemu.LegCommand")
@@ -214,6 +216,19 @@ class _Sums:
                 for i, name in enumerate(self.names)}
 
 
+def _as_dict(schema: str, data: bytes) -> dict:
+    """A payload's fields (CDR or JSON, as the message was logged), {} when unreadable."""
+    t = MESSAGE_TYPES.get(schema.removeprefix("rpoemu."))
+    msg = any_encoding(t)(data) if t is not None else None
+    if msg is not None:
+        return msgspec.to_builtins(msg)
+    try:
+        got = json.loads(data)
+    except ValueError:
+        return {}
+    return got if isinstance(got, dict) else {}
+
+
 def _divergence(topic: str, schema: str, stamp: int, a: list[bytes], b: list[bytes]) -> dict:
     """Where two logs first differ on a channel, and by how much (the largest difference of
     a numeric field of the messages there)."""
@@ -222,7 +237,7 @@ def _divergence(topic: str, schema: str, stamp: int, a: list[bytes], b: list[byt
         out["kind"] = f"only in {'B' if not a else 'A'}"
         return out
     out["kind"] = "bytes differ"
-    fa, fb = flatten(json.loads(a[0]), "", True), flatten(json.loads(b[0]), "", True)
+    fa, fb = flatten(_as_dict(schema, a[0]), "", True), flatten(_as_dict(schema, b[0]), "", True)
     differing = [k for k in fa.keys() | fb.keys() if repr(fa.get(k)) != repr(fb.get(k))]
     out["fields_differing"] = len(differing)
     numeric = [(abs(fb[k] - fa[k]), k) for k in differing

@@ -30,18 +30,19 @@ import pyarrow.compute as pc
 import pyarrow.json as pj
 
 from rpoemu.errors import InputError
-from rpoemu.log.json_tokens import KIND as _KIND
-from rpoemu.log.json_tokens import tokens as _tokens
+from rpoemu.log.cdr_tables import cdr_table, ordered, raw_table
 from rpoemu.log.model import Log
-from rpoemu.log.scan import Channel
+from rpoemu.log.scan import Batch, Channel
 
 PIECE_BYTES = 8 << 20
 """Payload bytes of one channel parsed at a time, on a worker thread."""
 IN_FLIGHT = 6
 """Pieces queued or being parsed before the scan waits for the oldest (bounds memory)."""
+TOKENS_BYTES = 1 << 20
+"""A piece of fewer JSON bytes goes to Arrow's JSON reader at once: loading the compiled
+token pass (numba) costs 0.3-0.5 s, more than reading a heartbeat channel takes."""
 SHAPES = 4
 """Shapes of message a piece is read as by tokens; the rest go to Arrow's JSON reader."""
-LEADING = ("session_ns", "stamp_ns", "seq", "sample", "period_ns")
 def suffix_of(topic: str) -> str:
     """``rpoemu/<rig>/base/state`` -> ``base/state`` (any other topic as it is)."""
     parts = topic.split("/")
@@ -79,6 +80,8 @@ class _Channel:
     order: list[str] = field(default_factory=list)
     payloads: list[bytes] = field(default_factory=list)
     log_times: list[np.ndarray] = field(default_factory=list)
+    held: list[Batch] = field(default_factory=list)
+    """CDR: the batches themselves (a fixed layout gathers their payloads where they lie)."""
     nbytes: int = 0
     pieces: list[Future] = field(default_factory=list)
 
@@ -94,14 +97,19 @@ class _Channel:
         self.types = {k: t for k, p in props.items() if (t := _arrow_type(p)) is not None}
 
 
-def _parse(ch: _Channel, payloads: list[bytes], log_ns: np.ndarray) -> pa.Table:
-    """One piece of a channel as long-table rows, in message order."""
+def _parse(ch: _Channel, payloads: list[bytes] | Batch, log_ns: np.ndarray) -> pa.Table:
+    """One piece of a channel as long-table rows, in message order (a CDR channel's piece
+    a Batch)."""
     if not ch.channel.schema:                     # raw bytes: kept as they are (base64)
-        return pa.table({"session_ns": pa.array(log_ns, pa.int64()),
-                         "payload_base64": [base64.b64encode(p).decode() for p in payloads]})
+        return raw_table(payloads.payloads if isinstance(payloads, Batch) else payloads, log_ns)
+    if ch.channel.encoding == "cdr":
+        return cdr_table(ch.channel, payloads, log_ns)
     rest = np.arange(len(payloads))
     parts: list[pa.Table] = []
-    for _ in range(SHAPES):
+    if sum(map(len, payloads)) >= TOKENS_BYTES:     # worth the compiled pass's loading
+        from rpoemu.log.json_tokens import KIND as _KIND
+        from rpoemu.log.json_tokens import tokens as _tokens
+    for _ in range(SHAPES if sum(map(len, payloads)) >= TOKENS_BYTES else 0):
         if not rest.size:
             break
         sub = [payloads[i] for i in rest]
@@ -197,7 +205,7 @@ def _by_tokens(first: dict, tokens: pa.StringArray, start: np.ndarray, same: np.
     if windows:
         stamp = out["stamp_ns"].to_numpy() + out["period_ns"].to_numpy() * j
         out["stamp_ns"], out["sample"] = pa.array(stamp), pa.array(j)
-    return pa.table({n: out[n] for n in _ordered(list(out), ch.order)})
+    return pa.table({n: out[n] for n in ordered(list(out), ch.order)})
 
 
 def _json(payloads: list[bytes], log_ns: np.ndarray, ch: _Channel) -> pa.Table:
@@ -214,7 +222,7 @@ def _json(payloads: list[bytes], log_ns: np.ndarray, ch: _Channel) -> pa.Table:
             raise _Irregular
         out: dict[str, pa.Array] = {"session_ns": pa.array(log_ns, pa.int64()),
                                     "_row": pa.array(np.arange(len(payloads)))}
-        for n in _ordered(t.column_names, ch.order):
+        for n in ordered(t.column_names, ch.order):
             c = t.column(n).combine_chunks()
             if pa.types.is_list(c.type) and not pa.types.is_nested(c.type.value_type):
                 k = pc.max(pc.list_value_length(c)).as_py() or 0
@@ -227,14 +235,6 @@ def _json(payloads: list[bytes], log_ns: np.ndarray, ch: _Channel) -> pa.Table:
         return pa.table(out)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, _Irregular):
         return _slow(payloads, log_ns, ch.order)
-
-
-def _ordered(names: Sequence[str], order: list[str]) -> list[str]:
-    rank: dict[str, int] = {}
-    for n in (*LEADING, *order):
-        rank.setdefault(n, len(rank))
-    return sorted(names, key=lambda n: rank.get(n.rpartition("_")[0], rank.get(n, len(rank)))
-                  if n not in rank else rank[n])
 
 
 def flat_rows(msg: dict, log_ns: int) -> list[dict]:
@@ -284,7 +284,7 @@ def _slow(payloads: list[bytes], log_ns: np.ndarray, order: list[str]) -> pa.Tab
             [{"session_ns": t, "payload_base64": base64.b64encode(p).decode()}]
         rows.extend({**g, "_row": r} for g in got)
     cols = {}
-    for n in _ordered(list(dict.fromkeys(k for r in rows for k in r)), order):
+    for n in ordered(list(dict.fromkeys(k for r in rows for k in r)), order):
         values = [r.get(n) for r in rows]
         try:
             cols[n] = pa.array(values)
@@ -293,11 +293,19 @@ def _slow(payloads: list[bytes], log_ns: np.ndarray, order: list[str]) -> pa.Tab
     return pa.table(cols)
 
 
-def tables(log: Log | str | Path, topics: Sequence[str] | None = None) -> dict[str, pa.Table]:
-    """Every channel of ``log`` (or those whose key ends in one of ``topics``, or matches
-    it as a glob) as a long table, by key suffix (``base/state``), sorted; each table's
-    schema metadata names its topic and schema. One pass over the file; afterwards
-    ``log.truncated`` says whether it was whole.
+def is_viewer(topic: str) -> bool:
+    """A channel for viewers (``/tf``, ``/scene/*``, ``/plots``: :mod:`rpoemu.viz`), derived
+    from the session's own; not a bus key."""
+    return topic.startswith("/")
+
+
+def tables(log: Log | str | Path, topics: Sequence[str] | None = None,
+           skipped: list[str] | None = None) -> dict[str, pa.Table]:
+    """Every session channel of ``log`` (or those whose key ends in one of ``topics``, or
+    matches it as a glob: the viewers' channels only so) as a long table, by key suffix
+    (``base/state``), sorted; each table's schema metadata names its topic and schema. The
+    viewers' channels left out are appended to ``skipped``. One pass over the file;
+    afterwards ``log.truncated`` says whether it was whole.
     :raises InputError: a requested topic the log does not have (key ``--topics``)"""
     log = log if isinstance(log, Log) else Log(log)
     chans: dict[int, _Channel] = {}
@@ -308,10 +316,11 @@ def tables(log: Log | str | Path, topics: Sequence[str] | None = None) -> dict[s
         def flush(ch: _Channel) -> None:
             while len(waiting) >= IN_FLIGHT:
                 waiting.pop(0).result()
-            f = pool.submit(_parse, ch, ch.payloads, np.concatenate(ch.log_times))
+            f = pool.submit(_parse, ch, Batch.joined(ch.held) if ch.held else ch.payloads,
+                            np.concatenate(ch.log_times))
             ch.pieces.append(f)
             waiting.append(f)
-            ch.payloads, ch.log_times, ch.nbytes = [], [], 0
+            ch.payloads, ch.held, ch.log_times, ch.nbytes = [], [], [], 0
 
         for batch, _ in log.batches({}):
             ch = chans.get(batch.channel.id)
@@ -319,15 +328,22 @@ def tables(log: Log | str | Path, topics: Sequence[str] | None = None) -> dict[s
                 suffix = suffix_of(batch.channel.topic)
                 seen.add(suffix)
                 hits = _wanted(suffix, topics)
+                if topics is None and is_viewer(batch.channel.topic):
+                    hits = []
+                    if skipped is not None:
+                        skipped.append(batch.channel.topic)
                 used.update(hits)
                 ch = chans[batch.channel.id] = _Channel(batch.channel, skip=not hits)
-                if hits:
+                if hits and batch.channel.encoding != "cdr":
                     ch.start(batch.payloads[0])
             if ch.skip:
                 continue
-            ch.payloads.extend(batch.payloads)
+            if batch.channel.encoding == "cdr":
+                ch.held.append(batch)
+            else:
+                ch.payloads.extend(batch.payloads)
             ch.log_times.append(batch.session_ns)
-            ch.nbytes += sum(map(len, batch.payloads))
+            ch.nbytes += batch.nbytes
             if ch.nbytes >= PIECE_BYTES:
                 flush(ch)
         unknown = [t for t in topics or () if t not in used]
@@ -335,7 +351,7 @@ def tables(log: Log | str | Path, topics: Sequence[str] | None = None) -> dict[s
             raise InputError("--topics", f"{', '.join(map(repr, unknown))}: not in "
                              f"{log.path}, which holds {', '.join(sorted(seen)) or 'nothing'}")
         for ch in chans.values():
-            if ch.payloads:
+            if ch.payloads or ch.held:
                 flush(ch)
         out = {}
         for ch in chans.values():

@@ -18,7 +18,7 @@ import zenoh
 
 from rpoemu.errors import BusError, ConfigError, DeliveryError
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
-from rpoemu.runtime.codec import Decoder, encode
+from rpoemu.runtime.codec import Decoder, encode, encoding_of
 from rpoemu.runtime.local_routes import LocalDelivery, LocalRoutes, Route
 from rpoemu.runtime.messages import Message
 
@@ -130,8 +130,8 @@ class Publisher:
         supervisor arms only once every node's token is up."""
 
     def put(self, build: Callable[[int], Message]) -> bytes:
-        """``build(seq)`` returns the message; its JSON bytes go on the bus (to other sessions
-        while any subscribes) and are returned.
+        """``build(seq)`` returns the message; its bytes (``codec``) go on the bus (to other
+        sessions while any subscribes) and are returned.
         Zenoh sends them first, then the subscribers in this process get the message itself
         (``LocalRoutes``): a message that one of them puts in turn follows this one on the
         wire too.
@@ -265,9 +265,12 @@ class Bus:
             raise
         return bus
 
-    def publisher(self, key: str) -> Publisher:
+    def publisher(self, key: str, t: type[Message] | None = None) -> Publisher:
+        """``t``: the type it carries, for the encoding Zenoh declares (CDR or JSON)."""
         dest = {} if self._local is None else {"allowed_destination": zenoh.Locality.REMOTE}
-        zpub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
+        encoding = zenoh.Encoding.APPLICATION_CDR if t is not None and \
+            encoding_of(t) == "cdr" else zenoh.Encoding.APPLICATION_JSON
+        zpub = self.session.declare_publisher(key, encoding=encoding,
                                               congestion_control=zenoh.CongestionControl.BLOCK,
                                               **dest)
         self._declared.append(zpub)

@@ -1,4 +1,5 @@
-"""MCAP logs: one channel per key with its ``rpoemu.<Type>`` JSON Schema, the bus bytes as-is
+"""MCAP logs: one channel per key with its schema (``rpoemu.<Type>``'s JSON Schema, or for a
+CDR message the OMG IDL of ``rpoemu::<Type>``: :mod:`rpoemu.runtime.wire`), the bus bytes as-is
 (written by :mod:`rpoemu.runtime.mcap_writer`); a reader that validates CRCs and decodes
 through the schemas (mcap's); recovery of a file whose writer died before ``finish`` (every
 complete chunk comes back)."""
@@ -18,9 +19,10 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
 from rpoemu.errors import RecordingError
-from rpoemu.runtime.codec import Decoder
+from rpoemu.runtime.codec import Decoder, encoding_of
 from rpoemu.runtime.mcap_writer import McapWriter
 from rpoemu.runtime.messages import MESSAGE_TYPES, Message, json_schema, schema_name
+from rpoemu.runtime.wire import idl, idl_name
 
 LOG_TIME_OFFSET = "log_time_offset_ns"
 """Metadata key: what the recorder adds to the session clock for the records' log_time (the
@@ -50,9 +52,14 @@ class LogWriter:
         self._closed = False
         self.count = 0
 
-    def _channel(self, key: str, t: type[Message] | None) -> int:
+    def _channel(self, key: str, t: type[Message] | None, encoding: str | None) -> int:
         if t is None:
             return self._w.add_channel(key, "application/octet-stream", 0)
+        if (encoding or encoding_of(t)) == "cdr":
+            name = idl_name(t)
+            if name not in self._schemas:
+                self._schemas[name] = self._w.add_schema(name, "omgidl", idl(t).encode())
+            return self._w.add_channel(key, "cdr", self._schemas[name])
         return self._json_channel(key, schema_name(t), lambda: json.dumps(json_schema(t)).encode())
 
     def _json_channel(self, key: str, name: str, schema) -> int:
@@ -61,13 +68,15 @@ class LogWriter:
         return self._w.add_channel(key, "json", self._schemas[name])
 
     def write(self, key: str, t: type[Message] | None, data: bytes, log_ns: int,
-              publish_ns: int, seq: int) -> None:
+              publish_ns: int, seq: int, encoding: str | None = None) -> None:
+        """``encoding``: what ``data`` is when not what ``t`` travels as today (a copy of an
+        older log's JSON)."""
         with self._lock:
             if self._closed:
                 raise RecordingError(f"{self.path}: a message on {key} after the log closed")
             cid = self._channels.get(key)
             if cid is None:
-                cid = self._channels[key] = self._channel(key, t)
+                cid = self._channels[key] = self._channel(key, t, encoding)
             self._w.add_message(cid, seq & 0xFFFFFFFF, log_ns, publish_ns, data)
             self.count += 1
 
@@ -112,17 +121,24 @@ def read_log(path: str | Path, log_time_order: bool = True
     log-time order (or, faster and in bounded memory, in file order), CRCs validated, each
     decoded by the type its schema names. The session time is the record's publish_time (the
     message's stamp; its log_time is the real date a viewer shows: ``LOG_TIME_OFFSET``)."""
-    decoders = {schema_name(t): Decoder(t) for t in MESSAGE_TYPES.values()}
+    decoders = {(schema_name(t), enc): Decoder(t, enc) for t in MESSAGE_TYPES.values()
+                 for enc in ("json", "cdr") if enc == "json" or encoding_of(t) == "cdr"}
     with Path(path).open("rb") as f:
         if log_time_order:
             messages = make_reader(f, validate_crcs=True).iter_messages(log_time_order=True)
         else:
             messages = _in_file_order(f, path)
         for schema, channel, message in messages:
-            dec = decoders.get(schema.name) if schema is not None else None
+            name = schema_key(schema.name) if schema is not None else ""
+            dec = decoders.get((name, channel.message_encoding))
             msg = dec(message.data) if dec is not None else None
-            yield channel.topic, schema.name if schema else "", message.publish_time, \
-                message.data, msg
+            yield channel.topic, name, message.publish_time, message.data, msg
+
+
+def schema_key(name: str) -> str:
+    """The name rpoemu knows a log's schema by: ``rpoemu.BaseState`` for the IDL's
+    ``rpoemu::BaseState`` too (the same message, in CDR)."""
+    return name.replace("::", ".")
 
 
 MAGIC = b"\x89MCAP0\r\n"

@@ -16,6 +16,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
+from rpoemu.runtime.codec import any_encoding
 from rpoemu.runtime.messages import BaseState, PlatformState, SessionStatus
 from rpoemu.viz.scene import FRAME_RATE_HZ, RigScene
 
@@ -76,8 +77,7 @@ class SceneRecorder:
         self.next_ns = 0
         self.state = "idle"
         self.base: BaseState | None = None
-        self._decode = {t: msgspec.json.Decoder(t).decode
-                        for t in (BaseState, PlatformState, SessionStatus)}
+        self._decode = {t: any_encoding(t) for t in (BaseState, PlatformState, SessionStatus)}
         self._encode = msgspec.json.Encoder().encode
 
     @classmethod

@@ -15,18 +15,20 @@ import numpy as np
 from mcap.reader import make_reader
 
 from rpoemu.errors import InputError, RecordingError
-from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter
+from rpoemu.runtime.codec import any_encoding
+from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter, schema_key
 from rpoemu.runtime.messages import MESSAGE_TYPES, BaseReference, PlatformReference
 from rpoemu.viz.recording import TOPICS, SceneRecorder, schema_of
 
 
 def _messages(path: Path):
-    """(topic, schema name, log_time, publish_time, sequence, bytes) in log-time order."""
+    """(topic, schema name, message encoding, publish_time, sequence, bytes) in log-time
+    order."""
     try:
         with path.open("rb") as f:
             for schema, channel, m in make_reader(f).iter_messages(log_time_order=True):
-                yield (channel.topic, schema.name if schema else "", m.log_time,
-                       m.publish_time, m.sequence, m.data)
+                yield (channel.topic, schema_key(schema.name) if schema else "",
+                       channel.message_encoding, m.publish_time, m.sequence, m.data)
     except Exception as err:  # noqa: BLE001 - mcap raises several kinds; say which file
         raise RecordingError(f"{path}: cannot be read to the end ({type(err).__name__}: "
                              f"{err}); `rpoemu log recover` it first") from err
@@ -40,15 +42,12 @@ def _type(schema: str):
 def references(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The plate's planned poses (stamps, (N, 6)) and the base's planned x, y, from the
     log's reference windows."""
-    import msgspec
-
-    dec = {t: msgspec.json.Decoder(t).decode for t in (BaseReference, PlatformReference)}
+    dec = {t: any_encoding(t) for t in (BaseReference, PlatformReference)}
     plate: dict[int, list] = {}
     base: dict[int, list] = {}
     for _, schema, _, _, _, data in _messages(path):
         t = _type(schema)
-        if t in dec:
-            w = dec[t](data)
+        if t in dec and (w := dec[t](data)) is not None:
             into = plate if t is PlatformReference else base
             for i, pose in enumerate(w.pose_m_rad):
                 into[w.stamp_of(i)] = pose
@@ -88,11 +87,11 @@ def write_view(src: Path, out: Path, real_date: bool = True) -> dict:
     copied = 0
     try:
         viz.start(0)
-        for topic, schema, _, pub_ns, seq, data in _messages(src):
+        for topic, schema, encoding, pub_ns, seq, data in _messages(src):
             if topic in ours:
                 continue
             t = _type(schema)
-            writer.write(topic, t, data, pub_ns + offset, pub_ns, seq)
+            writer.write(topic, t, data, pub_ns + offset, pub_ns, seq, encoding=encoding)
             copied += 1
             if t is not None:
                 viz.on_message(t, None, data, pub_ns)

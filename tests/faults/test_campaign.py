@@ -11,9 +11,11 @@ committed one from this run."""
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
+import struct
 
 import pytest
 
@@ -35,10 +37,11 @@ EXPECTED = {
                                          r"(base|stewart)_controller: state_watchdog: no state "
                                          r"for 2 s \(lockstep\)"),
     "NaN on base/cmd": ("faulted", 1, "braked at 0 V",
-                        r"backend: malformed_command: a malformed command: .*base/cmd"),
+                        r"backend: malformed_command: a malformed command: .*base/cmd: "
+                        r"WheelCommand: a value that is not finite"),
     "malformed bytes on base/cmd": ("faulted", 1, "braked at 0 V",
                                     r"backend: malformed_command: a malformed command: "
-                                    r".*JSON is malformed"),
+                                    r".*WheelCommand: 9 bytes, not its 76 of CDR"),
     "a second publisher on base/cmd": ("faulted", 1, "braked at 0 V",
                                        r"backend: command_conflict: two WheelCommands for "
                                        r"t = .* a second publisher on a command key"),
@@ -121,8 +124,10 @@ def _rogue(name: str, payload):
 
 
 def _nan(setup, now_ns):
-    bad = b'{"stamp_ns":%d,"seq":0,"mode":"voltage","values":[NaN,0,0,0,0,0]}' % (
-        now_ns + 10 * setup.period_ns)
+    """A WheelCommand in CDR (XCDR1: header, int64 stamp_ns, int64 seq, uint8 mode, padding
+    to 8, double values[6]) whose first voltage is NaN."""
+    bad = b"\x00\x01\x00\x00" + struct.pack("<qqB7x6d", now_ns + 10 * setup.period_ns, 0, 0,
+                                             math.nan, 0, 0, 0, 0, 0)
     return setup.keys.base_cmd, bad
 
 

@@ -15,7 +15,7 @@ import pytest
 from rpoemu.cli import main
 from rpoemu.log.metrics import analyze
 from tests.conftest import REPO
-from tests.log.rewrite import messages, rewrite
+from tests.log.rewrite import decoded, messages, rewrite
 
 IDSS = REPO / "examples" / "requirements" / "idss.toml"
 
@@ -23,8 +23,7 @@ IDSS = REPO / "examples" / "requirements" / "idss.toml"
 def _pairs(path, state: str, ref: str, width: int):
     """(stamps, state poses, reference poses) at equal stamps, read without rpoemu."""
     states, refs = {}, {}
-    for _, name, _, _, _, payload in messages(path):
-        m = json.loads(payload)
+    for _, name, _, _, m in decoded(path):
         if name == state:
             states[m["stamp_ns"]] = m["pose_m_rad"]
         elif name == ref:
@@ -140,6 +139,55 @@ def test_a_log_of_another_version_reads_through_its_own_schema(session_log, tmp_
     assert r["effort"]["wheels"]["electrical_energy_J"] is None
     assert "effort.wheels.electrical_energy_J" in r["non_finite_metrics"]
     json.loads(json.dumps(r, allow_nan=False))              # valid JSON: no NaN
+
+
+def test_the_same_log_as_json_analyses_as_its_cdr(session_log, tmp_path):
+    """The states and commands rewritten as the JSON of 0.3 (floats by repr, exact): the
+    JSON path and the CDR path read the same numbers, so every metric is equal."""
+    as_json = tmp_path / "json.mcap"
+    rewrite(session_log, as_json, schema_of=lambda name, data: data)
+    assert {e for _, _, _, e, *_ in _records_of(as_json)} == {"json"}
+    a, b = analyze(session_log), analyze(as_json)
+    assert a["malformed"] == b["malformed"] == 0
+    fa, fb = _leaves(a), _leaves(b)
+    numbers = [k for k in fa if k.split(".")[0] in ("fidelity", "base_tracking", "effort")
+               and isinstance(fa[k], float)]
+    assert len(numbers) > 100 and fa.keys() == fb.keys()
+    for k in numbers:    # the same numbers, summed in other batches (chunks differ in size)
+        assert fb[k] == pytest.approx(fa[k], rel=1e-12, abs=1e-300), k
+
+
+def test_states_before_their_reference_are_counted_once(session_log, tmp_path):
+    """Every reference window moved to the file's end: each state waits for its window and
+    is tracked when it comes, but its effort and count were taken once, when it came (they
+    were taken again: the wheel current integral was 1 % high whenever chunks put a state
+    before its window)."""
+    late = tmp_path / "late.mcap"
+    rewrite(session_log, late, last=lambda name: name.endswith("Reference"))
+    a, b = analyze(session_log), analyze(late)
+    assert b["states"] == a["states"] == 2 * 3001
+    assert b["states_without_reference"] == 0
+    assert b["fidelity"]["lab"]["samples"] == a["fidelity"]["lab"]["samples"] > 2900
+    assert b["effort"]["wheels"]["current_integral_As"] == pytest.approx(
+        a["effort"]["wheels"]["current_integral_As"], rel=1e-12)
+    assert b["fidelity"]["lab"]["x_m"]["rms"] == pytest.approx(
+        a["fidelity"]["lab"]["x_m"]["rms"], rel=1e-9)
+
+
+def _leaves(tree, prefix: str = "") -> dict:
+    if isinstance(tree, dict):
+        return {k: v for key, sub in tree.items()
+                for k, v in _leaves(sub, f"{prefix}{key}.").items()}
+    if isinstance(tree, list):
+        return {k: v for i, sub in enumerate(tree)
+                for k, v in _leaves(sub, f"{prefix}{i}.").items()}
+    return {prefix[:-1]: tree}
+
+
+def _records_of(path):
+    from tests.log.rewrite import _records
+
+    return _records(path)
 
 
 def test_a_log_without_states_says_so_and_exits_1(session_log, tmp_path, capsys):

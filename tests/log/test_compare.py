@@ -17,6 +17,7 @@ from rpoemu.log.compare import compare, evaluate, fail_if, parse
 from rpoemu.log.decode import Columns
 from rpoemu.log.scan import Batch, Channel
 from rpoemu.log.sidebyside import Pair, provenance_diff
+from tests.log.rewrite import decoded
 from tests.runtime.conftest import PHYSICS, REPO, completed_session
 
 
@@ -44,7 +45,7 @@ def _walk(path) -> dict[tuple[str, int], list[bytes]]:
     out: dict[tuple[str, int], list[bytes]] = {}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
-            if schema is not None and schema.name in PHYSICS:
+            if schema is not None and schema.name.replace("::", ".") in PHYSICS:
                 out.setdefault((channel.topic, message.publish_time), []).append(message.data)
     return out
 
@@ -81,7 +82,8 @@ def test_a_changed_gain_diverges_where_the_logs_really_do(logs, tmp_path, capsys
     lt, _, topic = bad[0]
     assert (first["stamp_ns"], first["topic"]) == (lt, topic)
     assert all(wa[k] == wb[k] for k in wa if k[1] < lt)              # identical before it
-    ma, mb = json.loads(wa[topic, lt][0]), json.loads(wb[topic, lt][0])
+    ma, mb = (next(m for t, _, at, _, m in decoded(p) if (t, at) == (topic, lt))
+              for p in (logs["a"], logs["k"]))
     field, i = re.fullmatch(r"(\w+)\[(\d+)\]", first["field"]).groups()
     assert (ma[field][int(i)], mb[field][int(i)]) == (first["a"], first["b"])
     assert first["difference"] == max(abs(x - y) for x, y in zip(ma[field], mb[field],

@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from rpoemu.cli import main
-from tests.log.rewrite import messages, metadata, rewrite
+from tests.log.rewrite import decoded, messages, metadata, rewrite
 
 STATE, REF = "rpoemu.PlatformState", "rpoemu.PlatformReference"
 
@@ -22,10 +22,9 @@ def _rows(path, schema: str) -> list[dict]:
     """The long-table rows of one type, flattened here from plain json: a list one column
     per element, a window (lists of lists) one row per sample."""
     rows = []
-    for _, name, _, log_time, _, payload in messages(path):
+    for _, name, log_time, _, m in decoded(path):
         if name != schema:
             continue
-        m = json.loads(payload)
         windows = [k for k, v in m.items() if v and isinstance(v, list)
                    and isinstance(v[0], list)]
         for j in range(len(m[windows[0]]) if windows else 1):
@@ -207,3 +206,18 @@ def test_the_api_gives_the_same_tracking_table_as_the_export(session_log, parque
     assert list(every) == ["base/state"]
     assert every["base/state"].to_pydict() == pq.read_table(
         parquet_dir / "base.state.parquet").to_pydict()
+
+
+def test_the_viewers_channels_are_named_not_exported_unless_asked(session_log, parquet_dir,
+                                                                  tmp_path):
+    """/tf, /scene/* and /plots are made from the states (rpoemu.viz): left out by default,
+    each named in the manifest, and exported when --topics names one."""
+    viewers = sorted({t for t, *_ in messages(session_log) if t.startswith("/")})
+    assert {"/tf", "/plots", "/scene/legs"} <= set(viewers)
+    manifest = json.loads((parquet_dir / "manifest.json").read_text())
+    assert sorted(manifest["not_exported"]) == viewers
+    assert not any(f["file"].startswith(("tf", ".tf", "plots")) for f in manifest["files"])
+    out = tmp_path / "tf"
+    assert main(["export", str(session_log), "--topics", "/tf", "-o", str(out)]) == 0
+    (written,) = json.loads((out / "manifest.json").read_text())["files"]
+    assert written["rows"] == sum(1 for t, *_ in messages(session_log) if t == "/tf")

@@ -245,7 +245,7 @@ def test_local_routes_hand_over_the_message_itself_once_and_zenoh_only_the_rest(
         time.sleep(0.3)                                  # nothing else may come, not twice
         assert [m.stamp_ns for m in got] == [*range(20), *range(100, 105)]
         assert [k for k, _ in raw] == [KEY_CMD] * 26       # the tap logs the bad one too
-        assert dec.malformed == 1 and bad and "stamp_ns" in bad[0]
+        assert dec.malformed == 1 and bad and "WheelCommand: 20 bytes" in bad[0]
         # the other session's reader has its own session's five, nothing from us twice
         assert [remote.get(timeout=5.0).stamp_ns for _ in range(5)] == [*range(100, 105)]
         assert remote.empty()

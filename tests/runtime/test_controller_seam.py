@@ -24,7 +24,7 @@ from rpoemu.runtime.signals import (
     PlatformReference,
 )
 from tests.conftest import REPO
-from tests.log.rewrite import messages, metadata
+from tests.log.rewrite import decoded, metadata
 
 RIG = load_rig(REPO / "examples" / "rig.toml")
 FLY = REPO / "examples" / "flyaround.csv"
@@ -64,8 +64,7 @@ def test_an_unknown_controller_is_refused_by_name():
 
 
 def _modes(log) -> Counter:
-    return Counter(json.loads(p)["mode"] for _, s, _, _, _, p in messages(log)
-                   if s == "rpoemu.WheelCommand")
+    return Counter(m["mode"] for _, s, _, _, m in decoded(log) if s == "rpoemu.WheelCommand")
 
 
 def test_the_session_file_and_the_option_choose_the_base_controller(tmp_path, capsys):

@@ -45,8 +45,8 @@ def test_round_trip_and_validation():
     """Each rejected payload is counted, and its error names what is wrong with it (the field
     and the problem), so a log of malformed input says why each was dropped."""
     m = WheelCommand(stamp_ns=5, seq=1, mode="velocity", values=[0.5] * 6)
-    dec = Decoder(WheelCommand)
-    assert dec(encode(m)) == m
+    dec = Decoder(WheelCommand, "json")       # as an older log holds it (today's bus: CDR,
+    assert dec(msgspec.json.encode(m)) == m   # tests/runtime/test_wire.py)
     assert (dec.malformed, dec.last_error) == (0, "")
     bad = [  # payload, what its error must name
         (b'{"stamp_ns": 1, "seq": 0, "mode": "torque", "values": [0,0,0,0,0,0]}',
@@ -60,7 +60,7 @@ def test_round_trip_and_validation():
         assert dec.malformed == n
         assert all(word in dec.last_error for word in names), (payload, dec.last_error)
     assert "$." not in dec.last_error                # invalid JSON: no field to blame
-    assert dec(encode(m)) == m and dec.malformed == 3   # a good payload after bad ones
+    assert dec(msgspec.json.encode(m)) == m and dec.malformed == 3   # a good one after
 
 
 def test_a_reference_window_round_trips_and_refuses_ragged_or_empty_samples():
@@ -68,10 +68,11 @@ def test_a_reference_window_round_trips_and_refuses_ragged_or_empty_samples():
                       pose_m_rad=[[0.0, 1.0, 2.0], [0.5, 1.5, 2.5]],
                       velocity_m_s_rad_s=[[0.1] * 3, [0.2] * 3],
                       acceleration_m_s2_rad_s2=[[0.0] * 3, [0.3] * 3])
-    dec = Decoder(BaseReference)
-    assert dec(encode(w)) == w
+    dec = Decoder(BaseReference, "json")      # as 0.3's logs hold it (CDR: test_wire.py)
+    assert dec(msgspec.json.encode(w)) == w
+    assert Decoder(BaseReference)(encode(w)) == w
     assert [w.stamp_of(i) for i in range(2)] == [2_000_000, 3_000_000]
-    good = json.loads(encode(w))
+    good = json.loads(msgspec.json.encode(w))
     assert dec(json.dumps({**good, "velocity_m_s_rad_s": [[0.1] * 3]}).encode()) is None
     assert "as many velocities and accelerations as poses" in dec.last_error
     for field, value in (("pose_m_rad", []), ("period_ns", 0),

@@ -7,6 +7,7 @@ to a log without it, at the real date; the layout reads only what a log has."""
 from __future__ import annotations
 
 import json
+import struct
 from datetime import UTC, datetime, timedelta
 
 import jsonschema
@@ -37,7 +38,10 @@ def logs(tmp_path_factory):
 def _by_topic(path):
     out: dict[str, list] = {}
     for topic, schema, log_ns, data, msg in read_log(path):
-        out.setdefault(topic, []).append((schema, log_ns, json.loads(data), msg))
+        # a CDR state or command (XCDR1): stamp_ns is the int64 after the 4-byte header
+        doc = {"stamp_ns": struct.unpack_from("<q", data, 4)[0]} if data[:2] == b"\x00\x01" \
+            else json.loads(data)
+        out.setdefault(topic, []).append((schema, log_ns, doc, msg))
     return out
 
 
@@ -76,7 +80,8 @@ def test_every_scene_message_is_valid_under_foxglove_published_schemas(logs):
         from mcap.reader import make_reader
 
         summary = make_reader(f).get_summary()
-    recorded = {s.name: json.loads(s.data) for s in summary.schemas.values()}
+    recorded = {s.name: json.loads(s.data) for s in summary.schemas.values()
+                if s.encoding == "jsonschema"}
     for name in ("foxglove.FrameTransforms", "foxglove.SceneUpdate"):
         assert recorded[name] == json.loads((PUBLISHED / f"{name[9:]}.json").read_text())
 

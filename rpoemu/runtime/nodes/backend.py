@@ -25,7 +25,7 @@ from rpoemu.errors import BusError, WatchdogError
 from rpoemu.runtime import convert
 from rpoemu.runtime.backend import BackendState, StopReport, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
-from rpoemu.runtime.messages import EStop, LegCommand, WheelCommand
+from rpoemu.runtime.messages import BaseState, EStop, LegCommand, PlatformState, WheelCommand
 from rpoemu.runtime.nodes.base import ENDED, LOCKSTEP_BEAT_PERIODS, Node
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
@@ -49,8 +49,8 @@ class BackendNode(Node):
     token_when_ready = True
 
     def declare(self) -> None:
-        self.base_pub = self.bus.publisher(self.keys.base_state)
-        self.plate_pub = self.bus.publisher(self.keys.platform_state)
+        self.base_pub = self.bus.publisher(self.keys.base_state, BaseState)
+        self.plate_pub = self.bus.publisher(self.keys.platform_state, PlatformState)
         for topic, key, t in (("wheel", self.keys.base_cmd, WheelCommand),
                               ("leg", self.keys.platform_cmd, LegCommand)):
             self.bus.subscribe(key, t, self.inbox_sink(topic),

@@ -18,9 +18,11 @@ from rpoemu.runtime.controllers import base_controller_class, platform_controlle
 from rpoemu.runtime.messages import (
     BaseReference,
     BaseState,
+    LegCommand,
     Message,
     PlatformReference,
     PlatformState,
+    WheelCommand,
 )
 from rpoemu.runtime.nodes.base import Node
 from rpoemu.runtime.signals import BaseMeasurement, PlatformMeasurement, ReferenceWindow
@@ -117,7 +119,7 @@ class BaseControllerNode(_ControllerNode):
     ref_topic = "base_ref"
 
     def declare(self) -> None:
-        self.cmd_pub = self.bus.publisher(self.keys.base_cmd)
+        self.cmd_pub = self.bus.publisher(self.keys.base_cmd, WheelCommand)
         for topic, key, t in (("base_ref", self.keys.base_ref, BaseReference),
                               ("base_state", self.keys.base_state, BaseState)):
             self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)
@@ -147,7 +149,7 @@ class StewartControllerNode(_ControllerNode):
     ref_topic = "platform_ref"       # the base's motion is in PlatformState: one state topic
 
     def declare(self) -> None:
-        self.cmd_pub = self.bus.publisher(self.keys.platform_cmd)
+        self.cmd_pub = self.bus.publisher(self.keys.platform_cmd, LegCommand)
         for topic, key, t in (("platform_ref", self.keys.platform_ref, PlatformReference),
                               ("platform_state", self.keys.platform_state, PlatformState)):
             self.bus.subscribe(key, t, self.inbox_sink(topic), self._on_malformed)

@@ -17,11 +17,13 @@ time, so a crash loses at most that."""
 from __future__ import annotations
 
 import itertools
+import struct
 import threading
 
 import msgspec
 
 from rpoemu.errors import RecordingError
+from rpoemu.runtime import wire
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter
 from rpoemu.runtime.messages import Heartbeat, Message
@@ -40,6 +42,7 @@ class _Stamp(msgspec.Struct):
 
 
 _stamp = msgspec.json.Decoder(_Stamp)
+_CDR_STAMP = struct.Struct("<qq")         # a CDR message's first two fields (rpoemu.wire)
 
 
 class RecorderNode(Node):
@@ -76,6 +79,10 @@ class RecorderNode(Node):
     def record(self, key: str, data: bytes) -> None:
         """One sample from another process (in the delivering or the draining thread): its
         stamp is parsed from the bytes."""
+        if data[:4] == wire.HEADER and len(data) >= 20:     # CDR: stamp_ns and seq lead
+            stamp_ns, seq = _CDR_STAMP.unpack_from(data, 4)
+            self._write(key, data, stamp_ns, seq)
+            return
         try:
             head = _stamp.decode(data)          # the consumers validate; we only need stamps
         except msgspec.DecodeError:

@@ -27,8 +27,8 @@ class ReferenceNode(Node):
     name = "reference"
 
     def declare(self) -> None:
-        self.base_pub = self.bus.publisher(self.keys.base_ref)
-        self.plate_pub = self.bus.publisher(self.keys.platform_ref)
+        self.base_pub = self.bus.publisher(self.keys.base_ref, BaseReference)
+        self.plate_pub = self.bus.publisher(self.keys.platform_ref, PlatformReference)
         b = self.setup.plan.base
         self.base = (b.pos, b.vel, b.acc)
         self.plate = self.setup.plate_reference()
