@@ -65,8 +65,7 @@ def _windows(lay, payloads: list[bytes], log_ns: np.ndarray) -> tuple[dict, np.n
         return np.ascontiguousarray(v[order] if len(parts) > 1 else v)
 
     names = set(lay.dtype_for(1).names)
-    cols = {"session_ns": pa.array(column([np.repeat(log_ns[i], n) for i, _, n in
-                                           ((p[0][::max(p[2], 1)], p[1], p[2]) for p in parts)]
+    cols = {"session_ns": pa.array(column([log_ns[rows] for rows, _, _ in parts]  # per row
                                           ).astype(np.int64), pa.int64())}
     if {"stamp_ns", "period_ns"} <= names:
         cols["stamp_ns"] = pa.array(column([(r["stamp_ns"][:, None] + r["period_ns"][:, None]
