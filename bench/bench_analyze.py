@@ -1,7 +1,7 @@
 """Benchmark the log analysis: ``rpoemu analyze LOG --json`` and ``rpoemu export LOG``
 (Parquet) as whole commands (process start-up included) against iterating the same file's
-raw records with the ``mcap`` package, in one run (the ratio is what compares across
-machines), and each command's peak memory (RSS).
+raw records with the ``mcap`` package, in one run, the two alternated (the ratio is what
+compares across machines), and each command's peak memory (RSS).
 
 Usage: .venv/bin/python bench/bench_analyze.py [LOG ...] [--repeat 3] [--no-export]
 (default LOG: out/demo/session.mcap, written by ``make demo``)
@@ -10,6 +10,7 @@ Usage: .venv/bin/python bench/bench_analyze.py [LOG ...] [--repeat 3] [--no-expo
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import subprocess
@@ -34,13 +35,18 @@ def mcap_records_s(path: Path) -> float:
     return time.perf_counter() - t0
 
 
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+"""The commands run as on a user's machine: Python caches the modules' bytecode (a sandbox
+that sets PYTHONDONTWRITEBYTECODE compiles every rpoemu module on every start, 0.05 s)."""
+
+
 def command_s(*args: str) -> tuple[float, float]:
     """Wall seconds and peak RSS (MB) of one rpoemu command (GNU time's, per child)."""
     with tempfile.NamedTemporaryFile("r", suffix=".rss") as rss:
         t0 = time.perf_counter()
         subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, sys.executable, "-m",
                         "rpoemu.cli", *args], check=False, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, cwd=REPO)
+                       stderr=subprocess.DEVNULL, cwd=REPO, env=CHILD_ENV)
         wall = time.perf_counter() - t0
         return wall, int(rss.read().split()[-1]) / 1024
 
@@ -54,8 +60,11 @@ def main() -> None:
     print(calibration_line(), flush=True)
     for log in a.logs:
         size_mb = log.stat().st_size / 1e6
-        raw = [mcap_records_s(log) for _ in range(a.repeat)]
-        runs = [command_s("analyze", str(log), "--json") for _ in range(a.repeat)]
+        command_s("analyze", str(log), "--json")         # warm-up: the bytecode cache
+        raw, runs = [], []
+        for _ in range(a.repeat):                         # alternated: the same load on both
+            raw.append(mcap_records_s(log))
+            runs.append(command_s("analyze", str(log), "--json"))
         version = command_s("--version")[0]
         walls = [w for w, _ in runs]
         print(f"{log} ({size_mb:.1f} MB): mcap raw records {statistics.median(raw):.2f} s "

@@ -77,8 +77,11 @@ class SessionConfig(Strict):
     control: Control = msgspec.field(default_factory=Control)
 
 
-def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
-    """:raises ~rpoemu.errors.ConfigError: on a syntax, schema or consistency error"""
+def parse_session(text: str, path: str | Path = "<string>", *,
+                  controllers_known: bool = True) -> SessionConfig:
+    """``controllers_known``: the controllers it names must be installed here (a session to
+    run; not a log's, which may name a lab's plugin this machine lacks).
+    :raises ~rpoemu.errors.ConfigError: on a syntax, schema or consistency error"""
     path = str(path)
     cfg = convert_toml(text, path, SessionConfig)
     axes = [a[1] for a in cfg.lab.axes]
@@ -99,6 +102,8 @@ def parse_session(text: str, path: str | Path = "<string>") -> SessionConfig:
                               line=find_line(text, f"lab.{key}"))
     if cfg.split.control_rate_Hz is not None:
         _check_replan(cfg, path, text, "control_rate_Hz")
+    if not controllers_known:
+        return cfg
     from rpoemu.runtime.controllers import base_controllers, platform_controllers
 
     for key, known in (("base", base_controllers()), ("platform", platform_controllers())):

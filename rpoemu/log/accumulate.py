@@ -4,9 +4,17 @@ series for figures; and the statistics of a column."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+
+def wrapped(rad: np.ndarray) -> np.ndarray:
+    """Angle differences into [-pi, pi], as IEEE remainder by 2 pi (math.remainder): exact
+    for a small difference (adding pi first, then taking it off, rounds one below pi's
+    spacing, 4e-16 rad, to zero)."""
+    return rad - np.round(rad / math.tau) * math.tau
 
 
 def stats(values: np.ndarray, stamps_ns: np.ndarray) -> dict:

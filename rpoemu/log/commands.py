@@ -33,11 +33,13 @@ def add_commands(sub, only: str | None = None) -> None:
         _add_analyze(sub)
     if only in (None, "log"):
         _add_log(sub)
-    from rpoemu.log import compare, export
-
     if only in (None, "export"):
+        from rpoemu.log import export
+
         export.add_command(sub)
     if only in (None, "compare"):
+        from rpoemu.log import compare
+
         compare.add_command(sub)
     if only in (None, "replay"):
         _add_replay(sub)

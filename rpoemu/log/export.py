@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rpoemu.errors import EXIT_OK, InputError
+from rpoemu.log.accumulate import wrapped
 from rpoemu.log.metrics import BASE_AXES, PLATE_LAB_AXES
 from rpoemu.log.model import Log
 
@@ -180,7 +181,7 @@ def aligned(state: pa.Table, ref: pa.Table, axes: tuple[str, ...], angles: slice
         t, si, ri = t[keep], si[keep], ri[keep]
     sp, rp = s_p[si], r_p[ri]
     err = sp - rp
-    err[:, angles] = np.remainder(err[:, angles] + math.pi, math.tau) - math.pi
+    err[:, angles] = wrapped(err[:, angles])
     cols: dict[str, np.ndarray] = {"stamp_ns": t}
     if mode != "grid":
         cols["reference_stamp_ns"] = r_t[ri]

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from rpoemu.log.accumulate import Effort, Errors, Series, Windows, stats
+from rpoemu.log.accumulate import Effort, Errors, Series, Windows, stats, wrapped
 from rpoemu.log.can_side import analyze_can
 from rpoemu.log.frames import LabMap, attitude_error
 from rpoemu.log.model import Log
@@ -151,7 +151,7 @@ class Analysis:
             return
         if name == "BaseState":
             e = d["pose_m_rad"][idx] - ref["pose_m_rad"]
-            e[:, 2] = np.remainder(e[:, 2] + math.pi, math.tau) - math.pi
+            e[:, 2] = wrapped(e[:, 2])
             self.base.add(t[idx], e, _moving(ref))
             for key, values in (("base_ref", ref["pose_m_rad"]),
                                 ("base", d["pose_m_rad"][idx]), ("base_error", e)):
@@ -159,7 +159,7 @@ class Analysis:
             return
         pose, rp = d["pose_m_rad"][idx], ref["pose_m_rad"]
         e = pose - rp
-        e[:, 3:] = np.remainder(e[:, 3:] + math.pi, math.tau) - math.pi
+        e[:, 3:] = wrapped(e[:, 3:])
         moving = _moving(ref)
         self.plate.add(t[idx], e, moving)
         for key, values in (("plate_ref", rp), ("plate", pose), ("plate_error", e)):

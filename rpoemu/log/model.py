@@ -60,9 +60,12 @@ def provenance_of(metadata: dict[str, str]) -> Provenance:
     from rpoemu.rig import parse_rig
     from rpoemu.session_config import parse_session
 
+    def logged_session(text: str, path: str):     # its controllers may be a lab's plugins
+        return parse_session(text, path, controllers_known=False)
+
     p = Provenance(metadata)
     for attr, key, parse in (("rig", "rig_toml", parse_rig),
-                             ("session", "session_toml", parse_session)):
+                             ("session", "session_toml", logged_session)):
         text = metadata.get(key)
         if text is None:
             p.problems.append(f"the log holds no {key}")
@@ -74,9 +77,6 @@ def provenance_of(metadata: dict[str, str]) -> Provenance:
     return p
 
 
-COALESCE = 32768
-"""Messages gathered before they are decoded and handed on (about 11 MB of CDR): numpy's
-cost per call is paid per round (docs/benchmarks.md, log analysis)."""
 FIRST = {"rpoemu.BaseReference": 0, "rpoemu.PlatformReference": 0}
 """Handed on first in a round: what the states are compared with."""
 
@@ -98,11 +98,8 @@ class Log:
     @property
     def metadata(self) -> dict[str, str]:
         """The run's metadata record (read from the file's head)."""
-        if self._metadata is None:
-            scan = LogScan(self.path)
-            for _ in scan:                        # the metadata comes before any message
-                break
-            self._metadata = scan.header.metadata.get("rpoemu", {})
+        if self._metadata is None:       # it comes before any message
+            self._metadata = LogScan(self.path).head().metadata.get("rpoemu", {})
         return self._metadata
 
     @functools.cached_property
@@ -110,25 +107,20 @@ class Log:
         """Parsed once (the rig and session files' text): the analysis asks for it often."""
         return provenance_of(self.metadata)
 
-    def batches(self, fields: dict[str, tuple[str, ...]], coalesce: int = COALESCE
-                ) -> Iterator[tuple[Batch, Columns]]:
+    def batches(self, fields: dict[str, tuple[str, ...]]) -> Iterator[tuple[Batch, Columns]]:
         """(raw batch, its columns) for every channel whose schema is in ``fields`` (the
         fields asked of it); other channels come with empty columns (their counts and
-        sequence numbers still count). Chunks are gathered into batches of about
-        ``coalesce`` messages (numpy's cost per call is then paid per thousands of
-        messages, not per tens); a batch's messages are in file order, and references are
-        handed on before the states of the same round. Sets ``truncated``.
+        sequence numbers still count). One batch per channel and round of the scan (about
+        :data:`rpoemu.log.scan.ROUND_BYTES` of messages: numpy's cost per call is then paid
+        per thousands of messages, not per tens); a batch's messages are in file order, and
+        references are handed on before the states of the same round. Sets ``truncated``.
         :raises RecordingError: a corrupt chunk"""
         scan = LogScan(self.path)
-        held: dict[int, list[Batch]] = {}
-        count = 0
-        for batch in scan:
-            held.setdefault(batch.channel.id, []).append(batch)
-            count += len(batch)
-            if count >= coalesce:
-                yield from self._flush(held, fields)
-                held, count = {}, 0
-        yield from self._flush(held, fields)
+        for batches in scan.rounds():
+            held: dict[int, list[Batch]] = {}
+            for batch in batches:
+                held.setdefault(batch.channel.id, []).append(batch)
+            yield from self._flush(held, fields)
         self.truncated = scan.header.truncated
         if self._metadata is None:
             self._metadata = scan.header.metadata.get("rpoemu", {})

@@ -15,10 +15,11 @@ import struct
 import zlib
 from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import lz4.frame
 import numpy as np
 import zstandard
 
@@ -33,10 +34,10 @@ _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK = struct.Struct("<QQQI")              # start, end, uncompressed size, CRC
 _PAYLOAD = 9 + _MSG.size                     # a message record's bytes before its payload
 _PUBLISH = 9 + 2 + 4 + 8                     # ... and before its publish_time
-AHEAD = 48
-"""Chunks decompressed ahead of the one being handed on (256 KB each inflated: 12 MB): as
-many as a round of :data:`rpoemu.log.model.COALESCE` messages fills, so that the next
-round can inflate on the second core while this one is decoded."""
+ROUND_BYTES = 12 << 20
+"""Inflated bytes handed on together (a round: about 48 of the recorder's 256 KB chunks,
+35 000 of its states): numpy's cost per call is then paid per round, not per chunk and
+channel (docs/benchmarks.md, log analysis)."""
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class Batch:
     @property
     def payloads(self) -> list[bytes]:
         if self._payloads is None:
-            self._payloads = [data[a:b] for data, starts, ends in self.spans
+            self._payloads = [bytes(data[a:b]) for data, starts, ends in self.spans
                               for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
         return self._payloads
 
@@ -132,28 +133,38 @@ def _gather(data: bytes, at: np.ndarray, dtype: str) -> np.ndarray:
     return at_every_byte(data, dtype)[at]
 
 
-class _Blocks:
-    """``read(n)`` from a file, served from blocks of ``BLOCK`` bytes: most of a log's records
-    are small (a message index per channel and chunk): two ``f.read`` calls each were 31 634
-    calls for the demo log."""
+MAX_CHUNK_BYTES = 1 << 30
+"""A chunk said to inflate to more is corrupt (mcap's writers default to 1 MB, ours 256 KB)."""
+BLOCK = 4 << 20
+"""Bytes read at a time: most records are small (a message index per channel and chunk:
+two ``f.read`` calls each were 31 634 calls for the demo log)."""
 
-    BLOCK = 4 << 20
 
-    def __init__(self, f) -> None:
-        self._f, self._buf, self._at = f, b"", 0
+class _Round:
+    """Chunks inflated into one buffer (``capacity`` bytes, not zeroed), their message
+    indexes beside them: handed on together."""
 
-    def read(self, n: int) -> bytes:
-        if self._at + n > len(self._buf):
-            rest = self._buf[self._at:]
-            self._buf, self._at = rest + self._f.read(max(self.BLOCK, n - len(rest))), 0
-        out = self._buf[self._at:self._at + n]
-        self._at += n
-        return out
+    __slots__ = ("buf", "used", "chunks")
+
+    def __init__(self, capacity: int) -> None:
+        self.buf = np.empty(capacity, np.uint8)
+        self.used = 0
+        self.chunks: list[tuple[Future, int, int, list[bytes]]] = []   # (inflating, at, size)
+
+    def fits(self, size: int) -> bool:
+        return self.used + size <= len(self.buf)
+
+    def add(self, pool: ThreadPoolExecutor, inflate, body: bytes, size: int) -> None:
+        at = self.used
+        self.used += size
+        dest = memoryview(self.buf)[at:at + size]
+        self.chunks.append((pool.submit(inflate, body, dest), at, size, []))
 
 
 class LogScan:
-    """``for batch in LogScan(path): ...``; ``header`` fills as the file is read (metadata
-    and channels come before the messages that need them)."""
+    """``for batch in LogScan(path): ...`` (or ``rounds()``: the batches of each round
+    together); ``header`` fills as the file is read (metadata and channels come before
+    the messages that need them)."""
 
     def __init__(self, path: str | Path, check_crc: bool = True) -> None:
         self.path = Path(path)
@@ -162,40 +173,103 @@ class LogScan:
         self._schemas: dict[int, tuple[str, bytes]] = {}
 
     def __iter__(self) -> Iterator[Batch]:
+        for batches in self.rounds():
+            yield from batches
+
+    def head(self) -> Header:
+        """The header as far as the first chunk or message (an rpoemu log's metadata and
+        first channels), read without inflating anything."""
+        with self.path.open("rb") as f:
+            limit, _ = complete_prefix(f)
+            for op, body in self._top_records(f, limit):
+                if op in (OP_CHUNK, OP_MESSAGE):
+                    break
+                if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
+                    self._meta_record(op, body)
+        return self.header
+
+    def rounds(self) -> Iterator[list[Batch]]:
+        """The messages, a round at a time (about ROUND_BYTES of them inflated: one batch
+        per channel and round), in file order. While one round is handed on, the next
+        inflates on the second thread.
+        :raises RecordingError: a chunk that does not inflate or whose CRC does not match"""
         with self.path.open("rb") as f, ThreadPoolExecutor(1) as pool:
             limit, whole = complete_prefix(f)
             if not whole:
-                self.header.truncated = (f"{self.path}: the file ends early (its writer died "
-                                         f"or its disk failed); read up to byte {limit} of "
-                                         f"{self.path.stat().st_size}")
+                self._cut(limit)
             if limit < len(MAGIC):
                 return
-            f.seek(len(MAGIC))
-            pos = len(MAGIC)
-            read = _Blocks(f).read
-            ahead: deque[tuple] = deque()            # chunks decompressing, with their indexes
-            while pos + 9 <= limit:
-                op, length = _HEAD.unpack(read(9))
-                body = read(length)
-                pos += 9 + length
-                if op == OP_MESSAGE_INDEX and ahead:
-                    ahead[-1][1].append(body)
-                    continue
+            closed: deque[_Round] = deque()          # inflating, in file order
+            filling: _Round | None = None
+            loose: list[bytes] = []                  # messages outside chunks (not ours)
+            for op, body in self._top_records(f, limit):
                 if op == OP_CHUNK:
-                    if len(ahead) >= AHEAD:
-                        yield from self._chunk_messages(*ahead.popleft())
-                    ahead.append((pool.submit(self._decompress, body), []))
+                    if loose:
+                        yield from self._drain(closed, None, loose)
+                        loose = []
+                    size = _U64.unpack_from(body, 16)[0]
+                    if size > MAX_CHUNK_BYTES:
+                        raise RecordingError(f"{self.path}: a chunk says it inflates to "
+                                             f"{size} bytes (over {MAX_CHUNK_BYTES})")
+                    if filling is None or not filling.fits(size):
+                        if filling is not None:
+                            closed.append(filling)
+                        if len(closed) >= 2:         # one handed on, one inflating
+                            yield self._batches(closed.popleft())
+                        filling = _Round(max(ROUND_BYTES, size))
+                    filling.add(pool, self._inflate, body, size)
                     continue
-                while ahead:                             # what follows needs what came
-                    yield from self._chunk_messages(*ahead.popleft())
+                if op == OP_MESSAGE_INDEX and filling is not None and filling.chunks:
+                    filling.chunks[-1][3].append(body)
+                    continue
+                # what follows may need what came before (a channel, its messages)
+                yield from self._drain(closed, filling, [] if op == OP_MESSAGE else loose)
+                filling = None
+                if op == OP_MESSAGE:
+                    loose.append(body)
+                    continue
+                loose = []
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                     self._meta_record(op, body)
-                elif op == OP_MESSAGE:                   # outside chunks (not ours)
-                    cid, seq, _, publish = _MSG.unpack_from(body, 0)
-                    yield Batch(self._channel(cid), np.array([publish], np.int64),
-                                np.array([seq], np.int64), [body[_MSG.size:]])
-            while ahead:
-                yield from self._chunk_messages(*ahead.popleft())
+            yield from self._drain(closed, filling, loose)
+
+    def _top_records(self, f, limit: int) -> Iterator[tuple[int, bytes]]:
+        """(opcode, content) of each top-level record up to ``limit``, read in blocks. A
+        record said to end past ``limit`` (a length the footer check could not see) ends the
+        file there."""
+        pos = len(MAGIC)
+        f.seek(pos)
+        buf, at = b"", 0
+        while pos + 9 <= limit:
+            if at + 9 > len(buf):
+                buf, at = buf[at:] + f.read(BLOCK), 0
+            op, length = _HEAD.unpack_from(buf, at)
+            if pos + 9 + length > limit:
+                self._cut(pos)
+                return
+            end = at + 9 + length
+            if end > len(buf):
+                buf = buf[at:] + f.read(max(BLOCK, end - len(buf)))
+                end, at = end - at, 0
+            yield op, buf[at + 9:end]
+            pos += 9 + length
+            at = end
+
+    def _cut(self, limit: int) -> None:
+        self.header.truncated = (f"{self.path}: the file ends early (its writer died or its "
+                                 f"disk failed); read up to byte {limit} of "
+                                 f"{self.path.stat().st_size}")
+
+    def _drain(self, closed: deque, filling: _Round | None, loose: list[bytes]
+               ) -> Iterator[list[Batch]]:
+        """What is held, in file order (rounds and loose messages are never both held)."""
+        while closed:
+            yield self._batches(closed.popleft())
+        if filling is not None:
+            yield self._batches(filling)
+        if loose:
+            yield self._record_by_record(b"".join(_HEAD.pack(OP_MESSAGE, len(b)) + b
+                                                  for b in loose))
 
     def _meta_record(self, op: int, b: bytes) -> None:
         if op == OP_SCHEMA:
@@ -217,51 +291,90 @@ class LogScan:
     def _channel(self, cid: int) -> Channel:
         return self.header.channels.get(cid) or Channel(cid, f"#channel-{cid}", "", b"")
 
-    def _decompress(self, body: bytes) -> bytes:
+    def _inflate(self, body: bytes, dest: memoryview) -> None:
+        """One chunk into its place in the round (on the second thread: zstd and the CRC
+        release the GIL)."""
         _, _, size, crc = _CHUNK.unpack_from(body, 0)
         compression, pos = _string(body, _CHUNK.size)
         n = _U64.unpack_from(body, pos)[0]
-        raw = body[pos + 8:pos + 8 + n]
+        raw = memoryview(body)[pos + 8:pos + 8 + n]
         if compression == "zstd":
-            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
-        elif compression == "":
-            data = raw
+            got = 0
+            try:
+                with zstandard.ZstdDecompressor().stream_reader(raw) as inflating:
+                    while got < size and (k := inflating.readinto(dest[got:])):
+                        got += k
+            except zstandard.ZstdError as err:
+                raise RecordingError(f"{self.path}: a chunk does not inflate: {err}") from err
+        elif compression in ("", "lz4"):       # lz4: another writer's (mcap's own can)
+            try:
+                data = lz4.frame.decompress(raw) if compression else raw
+            except RuntimeError as err:
+                raise RecordingError(f"{self.path}: a chunk does not inflate: {err}") from err
+            got = min(len(data), size)
+            dest[:got] = data[:got]
         else:
             raise RecordingError(f"{self.path}: a chunk compressed with {compression!r}, "
                                  "which rpoemu does not read")
-        if self.check_crc and crc and zlib.crc32(data) != crc:
+        if got != size:
+            raise RecordingError(f"{self.path}: a chunk holds {got} bytes, not the {size} its "
+                                 "header says")
+        if self.check_crc and crc and zlib.crc32(dest) != crc:
             raise RecordingError(f"{self.path}: a chunk's CRC does not match its data")
-        return data
 
-    def _chunk_messages(self, future, indexes: list[bytes]) -> Iterator[Batch]:
-        data = future.result()
-        if not indexes:
-            yield from self._record_by_record(data)
-            return
-        view = data
-        # every channel's offsets at once: numpy's cost per call is paid per chunk, not per
-        # channel and chunk (three gathers of ~10 messages each cost more than the bytes)
-        cids = [_U16.unpack_from(body, 0)[0] for body in indexes]
-        parts = [np.frombuffer(body, "<u8", offset=6)[1::2] for body in indexes]
-        offsets = np.concatenate(parts).astype(np.int64)
-        times = _gather(view, offsets + _PUBLISH, "<u8").astype(np.int64)
-        ends = offsets + 9 + _gather(view, offsets + 1, "<u8").astype(np.int64)
-        seqs = _gather(view, offsets + 11, "<u4").astype(np.int64)
+    def _batches(self, rnd: _Round) -> list[Batch]:
+        """A round's messages as one batch per channel (found through the chunks' message
+        indexes: every field of every message gathered with numpy, once per round)."""
+        buf, out = rnd.buf, []
+        cids, parts, bases, ends_of = [], [], [], []
+        for future, at, size, indexes in rnd.chunks:
+            future.result()
+            if not indexes:                          # another writer's chunk
+                out += self._record_by_record(bytes(buf[at:at + size]))
+                continue
+            known = self.header.channels
+            if any(_U16.unpack_from(body, 0)[0] not in known for body in indexes):
+                self._record_by_record(bytes(buf[at:at + size]))   # its channels inside it
+            for body in indexes:
+                cids.append(_U16.unpack_from(body, 0)[0])
+                parts.append(np.frombuffer(body, "<u8", offset=6)[1::2])
+                bases.append(at)
+                ends_of.append(at + size)
+        if not parts:
+            return out
+        lengths = np.fromiter(map(len, parts), np.int64, len(parts))
+        lows = np.repeat(bases, lengths)
+        offsets = np.concatenate(parts).astype(np.int64) + lows
+        limits = np.repeat(ends_of, lengths)
+        cid_of = np.repeat(np.array(cids, np.int64), lengths)
+        order = np.argsort(cid_of, kind="stable")        # by channel, each in index order
+        offsets, lows, limits, cid_of = offsets[order], lows[order], limits[order], \
+            cid_of[order]
+        inside = (offsets >= lows) & (offsets + _PAYLOAD <= limits)
+        if not inside.all() or (_gather(buf, offsets, "u1") != OP_MESSAGE).any():
+            raise RecordingError(f"{self.path}: a message index points at no message")
+        ends = offsets + 9 + _gather(buf, offsets + 1, "<u8").astype(np.int64)
+        if (ends > limits).any():
+            raise RecordingError(f"{self.path}: a message runs past the end of its chunk")
+        times = _gather(buf, offsets + _PUBLISH, "<u8").astype(np.int64)
+        seqs = _gather(buf, offsets + 11, "<u4").astype(np.int64)
         starts = offsets + _PAYLOAD
-        at = 0
-        for cid, part in zip(cids, parts, strict=True):
-            k = at + len(part)
-            yield Batch(self._channel(cid), times[at:k], seqs[at:k],
-                        spans=((data, starts[at:k], ends[at:k]),))
-            at = k
+        cuts = np.flatnonzero(np.diff(cid_of)) + 1
+        for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(cid_of)], strict=True):
+            out.append(Batch(self._channel(int(cid_of[a])), times[a:b], seqs[a:b],
+                             spans=((buf, starts[a:b], ends[a:b]),)))
+        return out
 
-    def _record_by_record(self, data: bytes) -> Iterator[Batch]:
-        """A chunk without message indexes (another writer's): its records one by one."""
+    def _record_by_record(self, data: bytes) -> list[Batch]:
+        """Records one by one (another writer's chunk without message indexes, or its
+        messages outside chunks)."""
         groups: dict[int, tuple[list, list, list]] = {}
         pos, end = 0, len(data)
-        while pos < end:
+        while pos + 9 <= end:
             op, length = _HEAD.unpack_from(data, pos)
             pos += 9
+            if pos + length > end:
+                raise RecordingError(f"{self.path}: a record runs past the end of its chunk")
             if op == OP_MESSAGE:
                 cid, seq, _, publish = _MSG.unpack_from(data, pos)
                 g = groups.setdefault(cid, ([], [], []))
@@ -271,6 +384,5 @@ class LogScan:
             elif op in (OP_SCHEMA, OP_CHANNEL):
                 self._meta_record(op, data[pos:pos + length])
             pos += length
-        for cid, (times, seqs, payloads) in groups.items():
-            yield Batch(self._channel(cid), np.array(times, np.int64),
-                        np.array(seqs, np.int64), payloads)
+        return [Batch(self._channel(cid), np.array(times, np.int64), np.array(seqs, np.int64),
+                      payloads) for cid, (times, seqs, payloads) in groups.items()]

@@ -22,7 +22,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from rpoemu.log.accumulate import Series
+from rpoemu.log.accumulate import Series, wrapped
 from rpoemu.log.metrics import BASE_AXES, FIELDS, PLATE_LAB_AXES, Analysis
 from rpoemu.log.model import Log, open_log
 from rpoemu.runtime.codec import any_encoding
@@ -161,7 +161,7 @@ class Pair:
             return
         body, _, angle = BODIES[schema]
         d = vb[ib] - va[ia]
-        d[:, angle:] = np.remainder(d[:, angle:] + math.pi, math.tau) - math.pi
+        d[:, angle:] = wrapped(d[:, angle:])
         ok = np.isfinite(d).all(1)
         d, common = d[ok], common[ok]
         d = np.column_stack([d, np.sqrt((d[:, :angle] ** 2).sum(1))])

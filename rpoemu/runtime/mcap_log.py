@@ -161,14 +161,24 @@ class _Prefix(io.RawIOBase):
         return n
 
 
+_FOOTER = struct.Struct("<BQ20s8s")          # the footer record (20 bytes), then the magic
+
+
 def complete_prefix(f) -> tuple[int, bool]:
     """Bytes of ``f`` up to the end of its last complete top-level record, and whether the
-    file is whole (its closing magic there). Reads only the 9-byte record heads."""
+    file is whole (a footer record and the closing magic end it: then nothing else is read;
+    else every record's 9-byte head, to the last that ends inside the file)."""
     size = os.fstat(f.fileno()).st_size
     f.seek(0)
     if f.read(len(MAGIC)) != MAGIC:
         f.seek(0)
         return 0, False
+    if size >= len(MAGIC) + _FOOTER.size:
+        f.seek(size - _FOOTER.size)
+        op, length, _, magic = _FOOTER.unpack(f.read(_FOOTER.size))
+        if op == 0x02 and length == 20 and magic == MAGIC:
+            f.seek(0)
+            return size, True
     pos = len(MAGIC)
     while pos + 9 <= size:
         f.seek(pos)

@@ -1,12 +1,11 @@
 """Fixed-layout messages as CDR (XCDR1, little-endian: the encoding of ROS 2 and DDS).
 
 A message whose fields all have a fixed size (integers, floats, fixed-length float lists, a
-``Literal`` choice) travels as CDR rather than JSON: the 1 kHz states and commands. Their
-JSON text was 0.6-1 KB a message, and parsing its float text was most of what reading a log
-cost (docs/benchmarks.md, log analysis); as CDR a state is 308 bytes, is packed by ``struct``
-and a log's whole channel reads as one numpy record array. The layout is generated from the
-msgspec definition (the message is still defined once) and published beside it as OMG IDL,
-the schema MCAP and Foxglove take with ``cdr`` (``omgidl``): Foxglove decodes these channels.
+``Literal`` choice) travels as CDR, not JSON: the 1 kHz states and commands. Parsing their
+JSON float text (0.6-1 KB a message) was most of what reading a log cost (docs/benchmarks.md);
+as CDR a state is 308 bytes, packed by ``struct``, and a log's channel reads as one numpy
+record array. The layout is generated from the msgspec definition (a message is still defined
+once) and published as OMG IDL, the schema MCAP and Foxglove take with ``cdr`` (``omgidl``).
 
 Layout (XCDR1): a 4-byte encapsulation header ``00 01 00 00`` (CDR, little-endian), then the
 fields in order, each aligned to its own size counted from the end of the header; ``int`` is
@@ -67,11 +66,13 @@ class Layout:
                                "offsets": [0, *(len(HEADER) + f.offset for f in placed)],
                                "itemsize": self.size})
         self._void = np.dtype(f"V{self.size}")
+        self._doubles = _runs([(len(HEADER) + f.offset, max(f.count, 1)) for f in placed
+                               if f.kind == "double"])   # each run of adjacent ones
         self.encode, self.decode = _compile(self)
 
     # encode and decode are compiled per layout (as ``dataclasses`` writes ``__init__``): a
-    # call with the fields spread by name packs a state in about a third of the time a
-    # generic loop over the fields takes, which would cost more than the JSON it replaces
+    # call with the fields spread by name packs a state in a third of the time a generic
+    # loop over the fields takes, which would cost more than the JSON it replaces
 
     def records(self, payloads: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
         """The payloads as a record array of ``dtype``, and which of them it holds (bool):
@@ -101,16 +102,27 @@ class Layout:
 
     def _checked(self, rec: np.ndarray, sized: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ok = rec["_header"] == _HEADER_U32
+        rec = np.ascontiguousarray(rec)
+        for at, k in self._doubles:      # each run of adjacent doubles as one (n, k) view
+            finite = np.isfinite(np.ndarray((len(rec), k), "<f8", rec, at, (self.size, 8)))
+            if not finite.all():         # (a whole block at once is 10x faster per row)
+                ok &= finite.all(axis=1)
         for f in self.fields:
-            col = rec[f.name]
-            if f.kind == "double":
-                ok &= np.isfinite(col).reshape(len(rec), -1).all(axis=1)
-            elif f.labels:
-                ok &= col < len(f.labels)
+            if f.labels:
+                ok &= rec[f.name] < len(f.labels)
         if not ok.all():
             rec = rec[ok]
             sized[np.flatnonzero(sized)[~ok]] = False
         return rec, sized
+
+
+def _runs(places: list[tuple[int, int]]) -> list[tuple[int, int]]:   # (offset, doubles)
+    runs: list[tuple[int, int]] = []
+    for at, k in places:
+        if runs and runs[-1][0] + 8 * runs[-1][1] == at:
+            at, k = runs[-1][0], runs.pop()[1] + k
+        runs.append((at, k))
+    return runs
 
 
 class WindowLayout:
@@ -212,12 +224,10 @@ class WindowLayout:
         type refuses"""
         d = self.parse(data)
         for f in self.fields:
-            if f.seq:
-                if not np.isfinite(d[f.name]).all():
-                    raise ValueError(f"{self.name}.{f.name}: a value that is not finite")
-                d[f.name] = d[f.name].tolist()
-            elif f.kind == "double" and not np.isfinite(d[f.name]).all():
+            if f.kind == "double" and not np.isfinite(d[f.name]).all():
                 raise ValueError(f"{self.name}.{f.name}: a value that is not finite")
+            if f.seq:
+                d[f.name] = d[f.name].tolist()
         try:
             return msgspec.convert(d, self.type)
         except msgspec.ValidationError as err:
@@ -366,8 +376,8 @@ _SEQUENCE = re.compile(r"^\s*sequence\s*<\s*rpoemu::V(\d+)\s*,\s*(\d+)\s*>\s+(\w
 
 def parse_idl(text: str, name: str) -> Layout | WindowLayout:
     """The layout a log's stored IDL gives ``name`` (``rpoemu::BaseState`` or
-    ``rpoemu.BaseState``): the IDL this
-    module writes, so a log of another version reads by its own schema.
+    ``rpoemu.BaseState``): the IDL this module writes, so a log of another version reads by
+    its own schema.
     :raises ValueError: not such an IDL"""
     short = re.split(r"::|\.", name)[-1]
     body = next((m.group(2) for m in _STRUCT.finditer(text) if m.group(1) == short), None)

@@ -95,15 +95,16 @@ def metadata(path: Path) -> dict[str, str]:
 
 def rewrite(src: Path, dst: Path, edit: Callable[[str, dict], dict | None] = lambda s, m: m,
             schema_of: Callable[[str, bytes], bytes] | None = None,
-            last: Callable[[str], bool] = lambda name: False) -> int:
+            last: Callable[[str], bool] = lambda name: False,
+            meta_edit: Callable[[dict], dict] = lambda meta: meta) -> int:
     """A copy of ``src`` where ``edit(schema, message dict)`` may change a message (None drops
     it); returns the number of messages written. CDR stays CDR, unless ``schema_of(name,
     data)`` gives the JSON Schema stored for a type: then every message is written as JSON,
     as the versions before CDR wrote them (``data`` the type's JSON Schema then). Messages
     of the schemas ``last`` names are written after all the others (in the file's order:
-    their log times stay theirs)."""
+    their log times stay theirs). ``meta_edit`` may change the run's metadata record."""
     n = 0
-    meta = metadata(src)
+    meta = meta_edit(dict(metadata(src)))
     offset = int(meta.get(LOG_TIME_OFFSET, 0))          # log_time = the real date
     with dst.open("wb") as f:
         w = McapWriter(f, CHUNK_BYTES)

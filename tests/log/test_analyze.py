@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from rpoemu.cli import main
+from rpoemu.errors import ConfigError
 from rpoemu.log.metrics import analyze
+from rpoemu.session_config import parse_session
 from tests.conftest import REPO
 from tests.log.rewrite import decoded, messages, rewrite
 
@@ -139,6 +141,30 @@ def test_a_log_of_another_version_reads_through_its_own_schema(session_log, tmp_
     assert r["effort"]["wheels"]["electrical_energy_J"] is None
     assert "effort.wheels.electrical_energy_J" in r["non_finite_metrics"]
     json.loads(json.dumps(r, allow_nan=False))              # valid JSON: no NaN
+
+
+def test_a_log_naming_a_controller_not_installed_here_is_still_analysed(session_log,
+                                                                       tmp_path):
+    """A run of a lab's plugin controller, analysed on a machine without the plugin: the
+    session text still reads (its lab mapping gives the orbital frame), nothing is lost."""
+    def plugin_law(meta):
+        text = meta["session_toml"]
+        assert "[control]" not in text              # the default controllers, unnamed
+        return {**meta, "session_toml": text + '\n[control]\nbase = "lab_only_law"\n'}
+
+    edited = tmp_path / "plugin.mcap"
+    rewrite(session_log, edited, meta_edit=plugin_law)
+    r, ref = analyze(edited), analyze(session_log)
+    assert r["provenance"]["problems"] == [] and "orbit" in r["fidelity"]
+    assert r["fidelity"]["orbit"]["position_m"] == ref["fidelity"]["orbit"]["position_m"]
+    with pytest.raises(ConfigError, match="lab_only_law.*no such controller"):   # a run: yes
+        parse_session(edited_session(edited), "s.toml")
+
+
+def edited_session(path) -> str:
+    from rpoemu.runtime.mcap_log import metadata_of
+
+    return metadata_of(path)["session_toml"]
 
 
 def test_the_same_log_as_json_analyses_as_its_cdr(session_log, tmp_path):

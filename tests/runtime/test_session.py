@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import threading
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -35,11 +37,19 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
     meta = metadata_of(r.mcap)
     assert len(meta["trajectory_sha256"]) == 64 and "[base.geometry]" in meta["rig_toml"]
     assert "[split]" in meta["session_toml"] and meta["rpoemu_version"] and meta["git_commit"]
-    ref_stamps, base_of = [], {}
+    ref_stamps, base_of, counts = [], {}, Counter()
+    refs: dict[str, dict[int, list[float]]] = {"BaseReference": {}, "PlatformReference": {}}
+    states: dict[str, list] = {"BaseState": [], "PlatformState": []}
     for topic, schema, _, _, msg in read_log(r.mcap):   # CRC-validated, decoded by schema
+        counts[schema] += 1
         if topic in VIEWERS:                            # Foxglove's (tests/viz)
             continue
         assert msg is not None and schema == f"rpoemu.{type(msg).__name__}"
+        name = type(msg).__name__
+        if name in refs:
+            refs[name].update((msg.stamp_of(i), p) for i, p in enumerate(msg.pose_m_rad))
+        if name in states:
+            states[name].append((msg.stamp_ns, msg.pose_m_rad))
         if schema == "rpoemu.BaseReference":
             assert msg.stamp_ns % (WINDOW_PERIODS * setup.period_ns) == 0
             ref_stamps += [msg.stamp_of(i) for i in range(len(msg.pose_m_rad))]
@@ -52,6 +62,19 @@ def test_a_session_runs_and_its_log_reads_back(make_setup):
     # the base's motion in PlatformState (the Stewart controller's only input) is BaseState's
     assert len(base_of) == n + 1 and all(len(v) == 2 and v[0] == v[1] for v in base_of.values())
     assert len({tuple(v[0][0]) for v in base_of.values()}) > n // 2      # and it moves
+    # the summary (one batched pass of rpoemu.log) against these messages one by one
+    assert s["messages_by_type"] == dict(counts)
+    for part, (ref, state, n_pos, i_yaw) in {
+            "base": ("BaseReference", "BaseState", 2, 2),
+            "stewart": ("PlatformReference", "PlatformState", 3, 5)}.items():
+        pairs = [(refs[ref][t], p) for t, p in states[state]]
+        e = [math.dist(a[:n_pos], b[:n_pos]) for a, b in pairs]
+        yaw = max(abs(math.remainder(a[i_yaw] - b[i_yaw], math.tau)) for a, b in pairs)
+        assert s[f"{part}_samples"] == len(pairs) == n + 1
+        assert s[f"{part}_pos_err_rms_m"] == pytest.approx(
+            math.sqrt(sum(x * x for x in e) / len(e)), rel=1e-6)     # kept as float32
+        assert s[f"{part}_pos_err_max_m"] == pytest.approx(max(e), rel=1e-6) and max(e) > 0
+        assert s[f"{part}_yaw_err_max_rad"] == pytest.approx(yaw, rel=1e-6, abs=1e-300)
     # the file-order reader (the summary's) gives the same messages, decoded the same way
     ordered = [(t, sc, lt, d, m) for t, sc, lt, d, m in read_log(r.mcap)]
     in_file = list(read_log(r.mcap, log_time_order=False))
