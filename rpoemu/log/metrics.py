@@ -24,6 +24,8 @@ FIELDS = {
                              "leg_speeds_m_s"),
     "rpoemu.BaseReference": ("period_ns", "pose_m_rad", "velocity_m_s_rad_s"),
     "rpoemu.PlatformReference": ("period_ns", "pose_m_rad", "velocity_m_s_rad_s"),
+    "rpoemu.WheelCommand": ("values",),      # decoded to count the malformed ones
+    "rpoemu.LegCommand": ("values",),
     "rpoemu.Heartbeat": ("node", "wall_ns"),
     "rpoemu.SessionEvent": ("node", "kind", "text"),
     "rpoemu.SessionStatus": ("state", "reason"),
@@ -108,6 +110,8 @@ class Analysis:
                                         "seq_lost": 0, "first_ns": int(batch.session_ns[0]),
                                         "last_ns": 0, "_last_seq": None}
         c["count"] += len(seq)
+        if topic.endswith("#malformed"):      # what the recorder could not read a stamp of
+            self.malformed += len(seq)
         c["first_ns"] = min(c["first_ns"], int(batch.session_ns.min()))
         c["last_ns"] = max(c["last_ns"], int(batch.session_ns.max()))
         full = seq if c["_last_seq"] is None else np.concatenate([[c["_last_seq"]], seq])

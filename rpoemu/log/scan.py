@@ -1,12 +1,17 @@
-"""One pass over an MCAP log, chunk by chunk, in bounded memory: the records' heads are read
-with ``struct``, each chunk decompressed once (on a second thread, one chunk ahead: zstd
-releases the GIL) and its CRC checked, its messages handed on grouped by channel (log times
-and sequence numbers as arrays, payloads as bytes), found through the chunk's message
-indexes with numpy rather than record by record. mcap's own reader builds a record object
-per message; this reads the demo log about 3x faster (docs/benchmarks.md).
+"""One pass over an MCAP log in bounded memory, a round of chunks at a time: the records'
+heads are read with ``struct``; each chunk is inflated (on a second thread: zstd and the CRC
+release the GIL) straight into its round's buffer (about ROUND_BYTES) and its CRC checked;
+then every message of the round is found through the chunks' message indexes and its log
+time, sequence number and payload span gathered with numpy, once per round, and handed on
+as one batch per channel. mcap's own reader builds a record object per message; this reads
+the demo log several times faster (docs/benchmarks.md). The next round inflates while one
+is handed on.
 
-A file cut anywhere (a killed recorder, a full disk) is read up to its last complete record
-and flagged ``truncated``; a CRC that does not match is a RecordingError.
+A file whose footer and closing magic are there is whole; any other is read up to its last
+complete record and flagged ``truncated`` (a killed recorder, a full disk). A chunk that does
+not inflate, whose CRC does not match or whose index points at no message is a
+RecordingError; another writer's file (channels inside chunks, no message indexes, messages
+outside chunks, lz4 or uncompressed chunks) reads as well.
 """
 
 from __future__ import annotations
@@ -334,7 +339,7 @@ class LogScan:
                 continue
             known = self.header.channels
             if any(_U16.unpack_from(body, 0)[0] not in known for body in indexes):
-                self._record_by_record(bytes(buf[at:at + size]))   # its channels inside it
+                self._record_by_record(bytes(buf[at:at + size]), messages=False)
             for body in indexes:
                 cids.append(_U16.unpack_from(body, 0)[0])
                 parts.append(np.frombuffer(body, "<u8", offset=6)[1::2])
@@ -365,9 +370,10 @@ class LogScan:
                              spans=((buf, starts[a:b], ends[a:b]),)))
         return out
 
-    def _record_by_record(self, data: bytes) -> list[Batch]:
+    def _record_by_record(self, data: bytes, messages: bool = True) -> list[Batch]:
         """Records one by one (another writer's chunk without message indexes, or its
-        messages outside chunks)."""
+        messages outside chunks); without ``messages``, only its schemas and channels (an
+        indexed chunk that holds the channels its messages need: mcap's own writer's)."""
         groups: dict[int, tuple[list, list, list]] = {}
         pos, end = 0, len(data)
         while pos + 9 <= end:
@@ -375,7 +381,7 @@ class LogScan:
             pos += 9
             if pos + length > end:
                 raise RecordingError(f"{self.path}: a record runs past the end of its chunk")
-            if op == OP_MESSAGE:
+            if op == OP_MESSAGE and messages:
                 cid, seq, _, publish = _MSG.unpack_from(data, pos)
                 g = groups.setdefault(cid, ([], [], []))
                 g[0].append(publish)

@@ -14,10 +14,6 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
-from mcap.exceptions import EndOfFile
-from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
-
 from rpoemu.errors import RecordingError
 from rpoemu.runtime.codec import Decoder, encoding_of
 from rpoemu.runtime.mcap_writer import McapWriter
@@ -123,6 +119,8 @@ def read_log(path: str | Path, log_time_order: bool = True
     message's stamp; its log_time is the real date a viewer shows: ``LOG_TIME_OFFSET``)."""
     decoders = {(schema_name(t), enc): Decoder(t, enc) for t in MESSAGE_TYPES.values()
                  for enc in ("json", "cdr") if enc == "json" or encoding_of(t) == "cdr"}
+    from mcap.reader import make_reader  # imported here: rpoemu.log's scan does without it
+
     with Path(path).open("rb") as f:
         if log_time_order:
             messages = make_reader(f, validate_crcs=True).iter_messages(log_time_order=True)
@@ -195,6 +193,8 @@ def complete_prefix(f) -> tuple[int, bool]:
 
 def _records(f, validate_crcs: bool) -> tuple[Iterator, bool]:
     """The complete records of a file, and whether it is whole."""
+    from mcap.stream_reader import StreamReader
+
     limit, whole = complete_prefix(f)
     if limit < len(MAGIC):
         return iter(()), whole
@@ -207,6 +207,7 @@ def _in_file_order(f, path) -> Iterator[tuple]:
     time. (mcap's own reader, asked for file order, reads every chunk before it yields the
     first message: 531 MB for the demo's 74 MB log.) A file that ends early (its writer died
     or its disk failed) yields every complete chunk, then raises RecordingError."""
+    from mcap.exceptions import EndOfFile
     from mcap.records import Channel, Schema
     from mcap.records import Message as McapMessage
 
@@ -231,6 +232,8 @@ def _in_file_order(f, path) -> Iterator[tuple]:
 
 
 def metadata_of(path: str | Path) -> dict[str, str]:
+    from mcap.reader import make_reader
+
     with Path(path).open("rb") as f:
         for m in make_reader(f, validate_crcs=True).iter_metadata():
             if m.name == "rpoemu":
@@ -241,6 +244,7 @@ def metadata_of(path: str | Path) -> dict[str, str]:
 def recover(src: str | Path, dst: str | Path) -> int:
     """Copy every message of every complete chunk of a truncated log into a readable one.
     Returns the number of messages recovered."""
+    from mcap.exceptions import EndOfFile
     from mcap.records import Channel, Metadata, Schema
     from mcap.records import Message as McapMessage
 

@@ -96,13 +96,16 @@ def metadata(path: Path) -> dict[str, str]:
 def rewrite(src: Path, dst: Path, edit: Callable[[str, dict], dict | None] = lambda s, m: m,
             schema_of: Callable[[str, bytes], bytes] | None = None,
             last: Callable[[str], bool] = lambda name: False,
-            meta_edit: Callable[[dict], dict] = lambda meta: meta) -> int:
+            meta_edit: Callable[[dict], dict] = lambda meta: meta,
+            raw: tuple[tuple[str, int, bytes], ...] = ()) -> int:
     """A copy of ``src`` where ``edit(schema, message dict)`` may change a message (None drops
     it); returns the number of messages written. CDR stays CDR, unless ``schema_of(name,
     data)`` gives the JSON Schema stored for a type: then every message is written as JSON,
     as the versions before CDR wrote them (``data`` the type's JSON Schema then). Messages
     of the schemas ``last`` names are written after all the others (in the file's order:
-    their log times stay theirs). ``meta_edit`` may change the run's metadata record."""
+    their log times stay theirs). ``meta_edit`` may change the run's metadata record; ``raw``
+    (topic, session time, bytes) are added at the end on schemaless channels, as the recorder
+    writes what it cannot read a stamp of."""
     n = 0
     meta = meta_edit(dict(metadata(src)))
     offset = int(meta.get(LOG_TIME_OFFSET, 0))          # log_time = the real date
@@ -133,6 +136,11 @@ def rewrite(src: Path, dst: Path, edit: Callable[[str, dict], dict | None] = lam
             w.add_message(channels[topic], seq, session_ns + offset, session_ns,
                           to_cdr(data, name, msg) if cdr else
                           json.dumps(msg, separators=(",", ":")).encode())
+            n += 1
+        for topic, session_ns, payload in raw:
+            if topic not in channels:
+                channels[topic] = w.add_channel(topic, "application/octet-stream", 0)
+            w.add_message(channels[topic], n, session_ns + offset, session_ns, payload)
             n += 1
         w.finish()
     return n

@@ -216,6 +216,27 @@ def _records_of(path):
     return _records(path)
 
 
+def test_malformed_messages_are_counted_whatever_their_channel(session_log, tmp_path):
+    """A command with a NaN (recorded on its channel, refused by its reader) and bytes with no
+    readable stamp (the recorder's raw ``#malformed`` channel): both are malformed, in the
+    analysis and in the summary ``rpoemu run`` prints."""
+    from rpoemu.runtime.analysis import summarize
+
+    seen = []
+
+    def one_nan(schema, m):
+        if schema == "rpoemu.WheelCommand" and not seen:
+            seen.append(m["stamp_ns"])
+            return {**m, "values": [math.nan, *m["values"][1:]]}
+        return m
+
+    edited = tmp_path / "bad.mcap"
+    cmd = next(t for t, name, *_ in messages(session_log) if name == "rpoemu.WheelCommand")
+    rewrite(session_log, edited, one_nan, raw=((cmd + "#malformed", 5, b"\x00garbage"),))
+    assert seen and analyze(session_log)["malformed"] == summarize(session_log)["malformed"] == 0
+    assert analyze(edited)["malformed"] == summarize(edited)["malformed"] == 2
+
+
 def test_a_log_without_states_says_so_and_exits_1(session_log, tmp_path, capsys):
     edited = tmp_path / "empty.mcap"
     rewrite(session_log, edited, lambda s, m: None if s.endswith("State") else m)
