@@ -24,8 +24,8 @@ FIELDS = {
                              "leg_speeds_m_s"),
     "rpoemu.BaseReference": ("period_ns", "pose_m_rad", "velocity_m_s_rad_s"),
     "rpoemu.PlatformReference": ("period_ns", "pose_m_rad", "velocity_m_s_rad_s"),
-    "rpoemu.WheelCommand": ("values",),      # decoded to count the malformed ones
-    "rpoemu.LegCommand": ("values",),
+    "rpoemu.WheelCommand": (),      # no field: checked only, to count the malformed ones
+    "rpoemu.LegCommand": (),
     "rpoemu.Heartbeat": ("node", "wall_ns"),
     "rpoemu.SessionEvent": ("node", "kind", "text"),
     "rpoemu.SessionStatus": ("state", "reason"),

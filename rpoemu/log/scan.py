@@ -138,6 +138,8 @@ def _gather(data: bytes, at: np.ndarray, dtype: str) -> np.ndarray:
     return at_every_byte(data, dtype)[at]
 
 
+LOOSE = 32768
+"""Messages outside chunks handed on together (another writer's unchunked file)."""
 MAX_CHUNK_BYTES = 1 << 30
 """A chunk said to inflate to more is corrupt (mcap's writers default to 1 MB, ours 256 KB)."""
 BLOCK = 4 << 20
@@ -232,6 +234,9 @@ class LogScan:
                 filling = None
                 if op == OP_MESSAGE:
                     loose.append(body)
+                    if len(loose) >= LOOSE:            # a file of them: bounded memory too
+                        yield from self._drain(closed, None, loose)
+                        loose = []
                     continue
                 loose = []
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):

@@ -70,7 +70,8 @@ def _foreign(path, **options) -> list[tuple[str, int, int, bytes]]:
 @pytest.mark.parametrize("options", [
     {}, {"compression": CompressionType.NONE}, {"compression": CompressionType.LZ4},
     {"index_types": IndexType.NONE}, {"use_chunking": False}])
-def test_a_log_of_mcap_s_own_writer_reads_as_written(tmp_path, options):
+def test_a_log_of_mcap_s_own_writer_reads_as_written(tmp_path, monkeypatch, options):
+    monkeypatch.setattr(scan, "LOOSE", 100)            # unchunked: several groups
     path = tmp_path / "foreign.mcap"
     sent = _foreign(path, **options)
     got = _by_topic_scan(path)
