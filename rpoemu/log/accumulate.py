@@ -11,10 +11,12 @@ import numpy as np
 
 
 def wrapped(rad: np.ndarray) -> np.ndarray:
-    """Angle differences into [-pi, pi], as IEEE remainder by 2 pi (math.remainder): exact
-    for a small difference (adding pi first, then taking it off, rounds one below pi's
-    spacing, 4e-16 rad, to zero)."""
-    return rad - np.round(rad / math.tau) * math.tau
+    """Angle differences into [-pi, pi] exactly, as ``math.remainder(x, 2 pi)`` (but for the
+    sign at an exact tie): ``fmod`` is exact, and so is taking 2 pi off what is past pi
+    (Sterbenz). Adding pi first and taking it off after rounded any difference below pi's
+    spacing (4e-16 rad) to 0; ``x - round(x / 2 pi) 2 pi`` loses bits past a turn."""
+    r = np.fmod(rad, math.tau)
+    return r - np.where(r > math.pi, math.tau, np.where(r < -math.pi, -math.tau, 0.0))
 
 
 def stats(values: np.ndarray, stamps_ns: np.ndarray) -> dict:

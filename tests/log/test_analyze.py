@@ -56,6 +56,26 @@ def test_the_errors_are_the_log_s_own_computed_independently(session_log):
         np.sqrt(np.mean(np.sum((bs - bref)[:, :2] ** 2, 1))), rel=1e-6)
 
 
+@pytest.mark.parametrize("rad", [1e-17, -1.19e-16, 3e-16, 1e-10, -2.5, 3.0, math.pi - 1e-12,
+                                 -math.pi + 1e-12, 3.5, -7.0, 20.0, 1e6])
+def test_an_angle_difference_wraps_as_ieee_remainder(rad):
+    """As ``math.remainder(x, 2 pi)``, to the last bit: a difference far below pi's spacing
+    (4e-16) stays itself (adding pi and taking it off rounded it to 0), and one of many turns
+    keeps its bits."""
+    from rpoemu.log.accumulate import wrapped
+
+    assert float(wrapped(np.array([rad]))[0]) == math.remainder(rad, math.tau)
+
+
+def test_angle_differences_of_every_size_wrap_as_ieee_remainder():
+    from rpoemu.log.accumulate import wrapped
+
+    rng = np.random.default_rng(18)
+    x = np.concatenate([rng.uniform(-50, 50, 20_000), rng.normal(0, 1e-15, 2000),
+                        rng.uniform(-1e5, 1e5, 2000)])
+    assert wrapped(x).tolist() == [math.remainder(v, math.tau) for v in x.tolist()]
+
+
 OFFSET_X_M, OFFSET_YAW_RAD = 1e-3, 0.01
 
 
