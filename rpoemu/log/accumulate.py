@@ -117,12 +117,12 @@ class Effort:
         a = np.abs(i)
         self.n += len(i)
         self.abs_i += a.sum(0)
-        self.sq_i += (i * i).sum(0)
-        self.at_limit += (a >= 0.999 * limit).sum(0)
+        self.sq_i += np.einsum("ij,ij->j", i, i)          # (no temporary: half the time)
+        self.at_limit += np.count_nonzero(a >= 0.999 * limit, axis=0)
         self.max_i = np.maximum(self.max_i, a.max(0))
         if v is not None:
-            self.sq_v += (v * v).sum(0)
-            self.power += float((v * i).sum())
+            self.sq_v += np.einsum("ij,ij->j", v, v)
+            self.power += float(np.einsum("ij,ij->", v, i))
 
     def report(self, dt: float, rating: float, what: str, unit: str) -> dict:
         if not self.n:
@@ -159,6 +159,13 @@ class Series:
         """(n, 1 + width): session time (s), then the values."""
         parts = self.columns.get(name)
         return np.concatenate(parts) if parts else np.zeros((0, 1))
+
+
+class NoSeries(Series):
+    """What an analysis without figures keeps for them: nothing."""
+
+    def add(self, name: str, stamps: np.ndarray, values: np.ndarray) -> None:
+        return
 
 
 MAX_POINTS = 20_000

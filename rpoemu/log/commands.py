@@ -115,7 +115,7 @@ def cmd_analyze(args) -> int:
     from rpoemu.log.requirements import check, load_requirements
 
     reqs = load_requirements(args.require) if args.require else None   # before reading
-    result, analysis = run_analysis(_existing(args.log), args.window)
+    result, analysis = run_analysis(_existing(args.log), args.window, figures=bool(args.report))
     if reqs is not None:
         result["requirements"] = {"file": args.require, "name": reqs.meta.name,
                                   "rows": check(result, reqs)}

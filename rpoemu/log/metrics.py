@@ -12,7 +12,15 @@ import math
 
 import numpy as np
 
-from rpoemu.log.accumulate import Effort, Errors, Series, Windows, stats, wrapped
+from rpoemu.log.accumulate import (
+    Effort,
+    Errors,
+    NoSeries,
+    Series,
+    Windows,
+    stats,
+    wrapped,
+)
 from rpoemu.log.can_side import analyze_can
 from rpoemu.log.frames import LabMap, attitude_error
 from rpoemu.log.model import Log
@@ -45,7 +53,8 @@ approach (the docking verdict's instant)."""
 class Analysis:
     """Fed batch by batch (``feed``), then ``report``; ``series`` for the figures."""
 
-    def __init__(self, log: Log, window_s: tuple[float, float] | None = None) -> None:
+    def __init__(self, log: Log, window_s: tuple[float, float] | None = None,
+                 figures: bool = True) -> None:
         self.prov = log.provenance
         self.window_ns = None if window_s is None else (round(window_s[0] * 1e9),
                                                         round(window_s[1] * 1e9))
@@ -70,7 +79,7 @@ class Analysis:
         self.pending: dict[str, list] = {"BaseReference": [], "PlatformReference": []}
         """States whose reference window has not come yet (tried again when one comes)."""
         self.unmatched = 0
-        self.series = Series()
+        self.series = Series() if figures else NoSeries()
 
     # -- one batch
     def feed(self, batch, cols) -> None:
@@ -345,11 +354,12 @@ def _heartbeat_lag(beats: dict[str, list[tuple[int, int]]]) -> dict:
     return out
 
 
-def run_analysis(path, window_s: tuple[float, float] | None = None) -> tuple[dict, Analysis]:
+def run_analysis(path, window_s: tuple[float, float] | None = None, figures: bool = True
+                 ) -> tuple[dict, Analysis]:
     """The analysis of one log (a truncated one as far as it goes): its report, and the
-    Analysis itself (its ``series`` for figures)."""
+    Analysis itself (its ``series`` for figures, kept when ``figures``)."""
     log = Log(path)
-    a = Analysis(log, window_s)
+    a = Analysis(log, window_s, figures)
     for batch, cols in log.batches(FIELDS):
         a.feed(batch, cols)
     result = a.report(log)

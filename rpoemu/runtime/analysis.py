@@ -23,7 +23,7 @@ def summarize(path: str | Path) -> dict:
     from rpoemu.log.model import Log
 
     log = Log(path)
-    a = Analysis(log)
+    a = Analysis(log, figures=False)
     lost = ""
     try:
         for batch, cols in log.batches(FIELDS):
