@@ -254,12 +254,22 @@ class Analysis:
                 out["legs"] = legs
         return out
 
-    def _timing(self, dt: float) -> dict:
-        ends = [e for e in self.events if e["kind"] in ("finished", "stopped")]
+    def backend_stats(self) -> dict:
+        """What the backend said of its run when it ended (its last ``finished`` or
+        ``stopped`` event's JSON: steps, deadline misses, jitter ...), {} if it did not."""
+        ends = [e for e in self.ordered_events() if e["kind"] in ("finished", "stopped")]
         try:
-            backend = json.loads(ends[-1]["text"]) if ends else {}
+            return json.loads(ends[-1]["text"]) if ends else {}
         except ValueError:
-            backend = {}
+            return {}
+
+    def ordered_events(self) -> list[dict]:
+        """The events in log order (a log's log time is its session stamp plus one offset:
+        a stable sort by stamp is that order)."""
+        return sorted(self.events, key=lambda e: e["t_s"])
+
+    def _timing(self, dt: float) -> dict:
+        backend = self.backend_stats()
         last_ns = max((c["last_ns"] for c in self.channels.values()), default=0)
         first_ns = min((c["first_ns"] for c in self.channels.values()), default=0)
         span_s = (last_ns - first_ns) * 1e-9

@@ -342,11 +342,11 @@ class LogScan:
             if not indexes:                          # another writer's chunk
                 out += self._record_by_record(bytes(buf[at:at + size]))
                 continue
-            known = self.header.channels
-            if any(_U16.unpack_from(body, 0)[0] not in known for body in indexes):
+            ids = [_U16.unpack_from(body, 0)[0] for body in indexes]
+            if not self.header.channels.keys() >= set(ids):
                 self._record_by_record(bytes(buf[at:at + size]), messages=False)
+            cids += ids
             for body in indexes:
-                cids.append(_U16.unpack_from(body, 0)[0])
                 parts.append(np.frombuffer(body, "<u8", offset=6)[1::2])
                 bases.append(at)
                 ends_of.append(at + size)

@@ -4,7 +4,6 @@ events and how the backend ended."""
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from pathlib import Path
 
@@ -34,13 +33,7 @@ def summarize(path: str | Path) -> dict:
     counts: Counter = Counter()
     for topic, c in a.channels.items():
         counts[c["schema"] or topic] += c["count"]
-    # log time is the session stamp plus one offset: a stable sort by stamp is log order
-    events = sorted(a.events, key=lambda e: e["t_s"])
-    ends = [e["text"] for e in events if e["kind"] in ("finished", "stopped")]
-    try:
-        stats = json.loads(ends[-1]) if ends else {}
-    except ValueError:
-        stats = {}
+    events = a.ordered_events()
     last_state_ns = max((c["last_ns"] for c in a.channels.values()
                          if c["schema"] in ("rpoemu.BaseState", "rpoemu.PlatformState")),
                         default=0)
@@ -48,7 +41,8 @@ def summarize(path: str | Path) -> dict:
             "session_s": last_state_ns * 1e-9, "malformed": a.malformed,
             "events": [{"node": e["node"], "kind": e["kind"], "text": e["text"]}
                        for e in events],
-            **stats, **({"log_truncated": f"the log is truncated: {lost}"} if lost else {}),
+            **a.backend_stats(),
+            **({"log_truncated": f"the log is truncated: {lost}"} if lost else {}),
             **_tracking("base", a.base.report({"position_m": (0, 1)}), "yaw_rad"),
             **_tracking("stewart", a.plate.report({"position_m": (0, 1, 2)}), "yaw_rad")}
 
