@@ -18,9 +18,14 @@ A NAME is a dotted path, ``[i]`` for a list's element: ``a.P``, ``b.P``, ``logK.
 second, K-th log's analysis number P); ``delta.P`` = b - a; ``rel.P`` = (b - a) / |a|;
 ``min.P``, ``median.P``, ``max.P``, ``spread.P`` over all logs; ``state.plate.x_m.max`` (the
 state difference: its largest over the pairs); ``physics.differing``,
-``physics.first_divergence_s`` (inf when identical); ``physics_identical``, ``comparable``
-(1 or 0). A bare number is true when non-zero. A name the comparison does not have is exit 2;
-a cross-log name (delta, rel, state, physics) on logs that are not comparable is exit 1."""
+``physics.first_divergence_s`` (inf when identical); ``physics_identical``,
+``unexpected_divergence``, ``comparable`` (1 or 0). A bare number is true when non-zero. A
+name the comparison does not have is exit 2; a cross-log name (delta, rel, state, physics)
+on logs that are not comparable is exit 1.
+
+Exit: with ``--fail-if``, 1 when any expression holds (the expressions decide, as a CI gate
+says what fails it); without, 1 when the physics diverge where they were expected identical;
+else 0."""
 
 from __future__ import annotations
 
@@ -46,7 +51,8 @@ def add_command(sub) -> None:
     cp.add_argument("--report", metavar="DIR", help="write an HTML report and figures")
     cp.add_argument("--fail-if", metavar="EXPR", action="append",
                     help="exit 1 if this holds, e.g. 'delta.fidelity.lab.position_m.max > 1e-6'"
-                    " (repeatable)")
+                    " (repeatable; given, these decide the exit; without, an unexpected "
+                    "divergence of the physics exits 1)")
     cp.set_defaults(func=cmd_compare)
 
 
@@ -57,8 +63,10 @@ def compare(paths: list[str | Path]) -> dict:
     ``values``, ``delta``, ``relative``; with more than two logs ``min``, ``median``, ``max``,
     ``min_log``, ``max_log``), ``pairs`` (each log against the first: ``physics``,
     ``state_difference``), ``physics_identical``, ``physics_expected_identical`` (lockstep
-    runs of the same inputs), and ``series`` (each pair's thinned state difference for
-    figures: :class:`~rpoemu.log.accumulate.Series`, not JSON).
+    runs of the same inputs, rig, session and backend, every log whole and ended alike),
+    ``unexpected_divergence`` (expected identical and not: without ``--fail-if``, exit 1),
+    and ``series`` (each pair's thinned state difference for figures:
+    :class:`~rpoemu.log.accumulate.Series`, not JSON).
     :raises InputError: fewer than two logs, or a missing file"""
     from rpoemu.log.sidebyside import side_by_side
 
@@ -86,9 +94,12 @@ def compare(paths: list[str | Path]) -> dict:
         out["pairs"].append({"a": 0, "b": i, **r})
     out["physics_identical"] = all(p["physics"]["identical"] for p in out["pairs"])
     lockstep = {log.provenance.metadata.get("clock") for log in logs} == {"lockstep"}
-    out["physics_expected_identical"] = lockstep and out["comparable"] and not any(
-        k.startswith(("rig", "session", "plant_rate_Hz", "backend", "can_", "options.duration"))
-        for k in prov["differs"])
+    ends = {(r["complete"], r["end"]["state"]) for r in reports}   # a cut or faulted run
+    out["physics_expected_identical"] = lockstep and out["comparable"] and len(ends) == 1 \
+        and not any(k.startswith(("rig", "session", "plant_rate_Hz", "backend", "can_",
+                                  "options.duration")) for k in prov["differs"])
+    out["unexpected_divergence"] = out["physics_expected_identical"] and \
+        not out["physics_identical"]
     out["series"] = [pair.series for pair in pairs]         # for the figure; not printed
     return out
 
@@ -98,6 +109,7 @@ def names(result: dict) -> dict[str, float]:
     """The numbers ``--fail-if`` can name (see the module's doc)."""
     m = result["metrics"]
     ns: dict[str, float] = {"physics_identical": float(result["physics_identical"]),
+                            "unexpected_divergence": float(result["unexpected_divergence"]),
                             "comparable": float(result["comparable"])}
     for path, row in m.items():
         for i, v in enumerate(row["values"]):
@@ -232,8 +244,8 @@ def cmd_compare(args) -> int:
     rows = fail_if(result, exprs, trees)
     result["fail_if"] = rows
     unknown = [r for r in rows if r["holds"] is None]
-    result["exit"] = EXIT_BAD_INPUT if unknown else \
-        EXIT_CHECK_FAILED if any(r["holds"] for r in rows) else EXIT_OK
+    failed = any(r["holds"] for r in rows) if rows else result["unexpected_divergence"]
+    result["exit"] = EXIT_BAD_INPUT if unknown else EXIT_CHECK_FAILED if failed else EXIT_OK
     if args.report:
         result["report"] = str(write_report(result, series, Path(args.report)))
     if args.json:

@@ -115,12 +115,20 @@ class Log:
         per thousands of messages, not per tens); a batch's messages are in file order, and
         references are handed on before the states of the same round. Sets ``truncated``.
         :raises RecordingError: a corrupt chunk"""
+        for batches in self.rounds(fields):
+            yield from batches
+
+    def rounds(self, fields: dict[str, tuple[str, ...]]
+               ) -> Iterator[Iterator[tuple[Batch, Columns]]]:
+        """What :meth:`batches` gives, a round of the scan at a time: once a round's
+        iterator is spent, every message of the file up to the round's end has been given
+        (what a reader of several logs side by side relies on)."""
         scan = LogScan(self.path)
         for batches in scan.rounds():
             held: dict[int, list[Batch]] = {}
             for batch in batches:
                 held.setdefault(batch.channel.id, []).append(batch)
-            yield from self._flush(held, fields)
+            yield self._flush(held, fields)
         self.truncated = scan.header.truncated
         if self._metadata is None:
             self._metadata = scan.header.metadata.get("rpoemu", {})

@@ -5,10 +5,15 @@ control-loop message's bytes at every log time, as ``tests/runtime/conftest.py::
 physics_messages`` compares them) and the state difference (plate and base pose, B - A, at
 equal stamps).
 
-The logs advance by session time: the one furthest behind is read next. What one log holds
-of a channel waits until the other has passed the same times; what is below both logs'
-horizons is compared and dropped, so memory is about one coalesced batch per log however
-long the sessions are."""
+Alignment: a channel's messages are in its log in the order of their stamps (one publisher
+per key, written as they arrive; a message behind its channel is counted ``out_of_order``).
+So when both logs have passed stamp t on a channel, neither has more of it before t: those
+are compared and dropped. Each log's *clock* is the newest state it has given (the
+backend's, which every other channel follows within :data:`LAG_NS`; the reference windows
+published ahead run in front of it and do not move it); the log furthest behind by that
+clock is read next, so memory is about one round of the scan per log however long the
+sessions are. A channel one log lacks (a divergence) is settled by the other log's clock
+less LAG_NS, so it does not pile up either."""
 
 from __future__ import annotations
 
@@ -33,8 +38,12 @@ PHYSICS = ("rpoemu.BaseReference", "rpoemu.PlatformReference", "rpoemu.BaseState
 """The control-loop messages, in the order a period makes them (ties of a divergence's stamp
 go to the earliest): in lockstep their bytes must not depend on wall-clock timing."""
 LAG_NS = 5_000_000_000
-"""A channel's message of log time t is in the file before the file reaches t + LAG_NS (the
-recorder writes what arrives): past that, what one log has and the other has not differs."""
+"""A message stamped t is in its log before the log's clock (its newest state) passes
+t + LAG_NS: the recorder writes what arrives, and the nodes publish within a few periods of
+the backend's state. It bounds only how long a channel that one log lacks is waited for; a
+channel both logs have settles by its own stamps, whatever this is."""
+CLOCK = ("rpoemu.BaseState", "rpoemu.PlatformState")
+"""Whose stamps are a log's clock (:data:`LAG_NS`)."""
 BODIES = {"rpoemu.PlatformState": ("plate", PLATE_LAB_AXES, 3),
           "rpoemu.BaseState": ("base", BASE_AXES, 2)}
 """Schema -> (body, axes of its pose, index of its first angle)."""
@@ -114,12 +123,14 @@ class Pair:
             self.states.setdefault(ch.schema, _Pending()).add(
                 side, cols.data["stamp_ns"], cols.data["pose_m_rad"])
 
-    def settle(self, progress: tuple[float, float]) -> None:
-        """Compares what is below both sides' horizons (``progress``: the log time each
-        side's reading has reached, INF once it has ended)."""
+    def settle(self, clock: tuple[float, float]) -> None:
+        """Compares what is below both sides' horizons on each channel (``clock``: each
+        side's clock, see the module's doc; INF once its reading has ended, so that
+        everything left is compared). A side has given every message of a channel stamped
+        before the newest it gave of it, and of any channel before its clock - LAG_NS."""
         for key, pending, compare in [*((k, p, self._bytes) for k, p in self.raw.items()),
                                       *((k, p, self._poses) for k, p in self.states.items())]:
-            horizon = min(max(pending.last[s], progress[s] - LAG_NS) for s in (0, 1))
+            horizon = min(max(pending.last[s], clock[s] - LAG_NS) for s in (0, 1))
             got = pending.take(horizon)
             if got is not None:
                 compare(key, *got)
@@ -130,8 +141,8 @@ class Pair:
         topic = self.topics[key]
         c = self.channels.setdefault(topic, {"schema": self.schemas[key], "compared": 0,
                                              "differing": 0, "first": None})
-        c["compared"] += max(len(pa), len(pb))
         if np.array_equal(ta, tb) and not (np.diff(ta) == 0).any():
+            c["compared"] += len(pa)
             if pa == pb:
                 return
             bad = [i for i, (x, y) in enumerate(zip(pa, pb, strict=True)) if x != y]
@@ -145,8 +156,9 @@ class Pair:
         for times, items, by in ((ta, pa, by_a), (tb, pb, by_b)):
             for t, p in zip(times.tolist(), items, strict=True):
                 by.setdefault(t, []).append(p)
-        for t in sorted(by_a.keys() | by_b.keys()):
+        for t in sorted(by_a.keys() | by_b.keys()):     # a stamp's messages: its larger side
             x, y = sorted(by_a.get(t, [])), sorted(by_b.get(t, []))
+            c["compared"] += max(len(x), len(y))
             if x != y:
                 c["differing"] += max(len(x), len(y))
                 if c["first"] is None:
@@ -258,25 +270,28 @@ def side_by_side(paths: Sequence[str | Path]) -> tuple[list[Log], list[Analysis]
     logs = [open_log(p) for p in paths]
     analyses = [Analysis(log) for log in logs]
     pairs = [Pair() for _ in logs[1:]]
-    readers = [iter(log.batches(FIELDS)) for log in logs]
-    progress = [-INF] * len(logs)
+    readers = [iter(log.rounds(FIELDS)) for log in logs]
+    clock = [-INF] * len(logs)          # each log's newest state, of the rounds it has given
     live = set(range(len(logs)))
     while live:
-        i = min(live, key=progress.__getitem__)
+        i = min(live, key=clock.__getitem__)
         got = next(readers[i], None)
         if got is None:
             live.discard(i)
-            progress[i] = INF
+            clock[i] = INF
         else:
-            batch, cols = got
-            analyses[i].feed(batch, cols)
-            progress[i] = max(progress[i], int(batch.session_ns.max()))
-            for j, pair in enumerate(pairs):
-                if i in (0, j + 1):
-                    pair.add(0 if i == 0 else 1, batch, cols)
+            newest = clock[i]
+            for batch, cols in got:
+                analyses[i].feed(batch, cols)
+                if batch.channel.schema in CLOCK and len(batch):
+                    newest = max(newest, int(batch.session_ns.max()))
+                for j, pair in enumerate(pairs):
+                    if i in (0, j + 1):
+                        pair.add(0 if i == 0 else 1, batch, cols)
+            clock[i] = newest                   # the whole round is in: the clock may move
         for j, pair in enumerate(pairs):
             if i in (0, j + 1):
-                pair.settle((progress[0], progress[j + 1]))
+                pair.settle((clock[0], clock[j + 1]))
     for pair in pairs:
         pair.settle((INF, INF))
     return logs, analyses, pairs

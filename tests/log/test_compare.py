@@ -132,20 +132,28 @@ def test_three_logs_give_distributions(logs, capsys):
     assert "physics A vs C: IDENTICAL" in capsys.readouterr().out
 
 
+@pytest.mark.timeout(300)
 def test_sim_against_can_is_a_consistency_check(tmp_path, capsys):
     """The same trajectory on the sim and on the CAN backend (virtual buses, simulated
-    drives): comparable, labelled as software- against hardware-in-the-loop, and close."""
+    drives): comparable, labelled as software- against hardware-in-the-loop, and close; 6 s,
+    longer than the side-by-side reading's lag bound, and no count above what was compared."""
     outs = [tmp_path / "sim.mcap", tmp_path / "can.mcap"]
     for out, backend in zip(outs, ("sim", "can"), strict=True):
         assert main(["run", str(REPO / "examples" / "flyaround.csv"), "--session",
-                     str(REPO / "examples" / "session_can.toml"), "--duration", "1.0",
+                     str(REPO / "examples" / "session_can.toml"), "--duration", "6.0",
                      "--out", str(out), "--no-progress", "--backend", backend]) == 0
     r = compare(outs)
     assert r["comparable"] and r["provenance"]["differs"]["backend"] == ["sim", "can"]
     assert not r["physics_expected_identical"] and not r["physics_identical"]
     st = r["pairs"][0]["state_difference"]
     assert st["label"] == "software- vs hardware-in-the-loop consistency (sim against can)"
-    assert st["samples"] == {"plate": 501, "base": 501} and st["unmatched"] == 0
+    assert st["samples"] == {"plate": 3001, "base": 3001} and st["unmatched"] == 0
+    ph = r["pairs"][0]["physics"]
+    assert 0 < ph["differing"] <= ph["compared"]
+    assert all(c["differing"] <= c["compared"] for c in ph["channels"].values())
+    walks = [_walk(p) for p in outs]          # each stamp's messages: the larger side's
+    assert ph["compared"] == sum(max(len(walks[0].get(k, [])), len(walks[1].get(k, [])))
+                                 for k in walks[0].keys() | walks[1].keys())
     assert 0 < st["base"]["position_m"]["max"] < 1e-5                 # 10 um over the run
     capsys.readouterr()
     assert main(["compare", *map(str, outs), "--fail-if", "state.base.position_m.max > 1e-5",
