@@ -212,7 +212,8 @@ def test_logs_that_are_not_comparable():
     assert other["differs"]["rig.base.geometry.R_m"] == [0.35, 0.36]
     assert any("trajectories differ" in w for w in other["warnings"])
     assert any("rig geometry" in w for w in other["warnings"])
-    result = {"comparable": False, "physics_identical": False, "pairs": [],
+    result = {"comparable": False, "physics_identical": False, "unexpected_divergence": False,
+              "pairs": [],
               "metrics": {"m": {"values": [1.0, 2.0], "delta": 1.0, "relative": 1.0}}}
     rows = fail_if(result, ["a.m > 5", "delta.m > 5"], [parse("a.m > 5"), parse("delta.m > 5")])
     assert rows[0]["holds"] is False                   # one log's number: comparability aside
