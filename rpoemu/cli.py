@@ -138,13 +138,17 @@ def _cmd_gen(args: argparse.Namespace) -> int:
 
 
 def _cmd_can_budget(args: argparse.Namespace) -> int:
-    from rpoemu.drivers.can_config import budgets
+    from rpoemu.drivers.can_config import budgets, with_wheel_modes
+    from rpoemu.runtime.controllers import base_controller_class, base_controllers
 
     rig = load_rig(args.rig)
     if rig.can is None:
         raise InputError(args.rig, "has no [can] section", key="can")
+    if args.base_controller not in base_controllers():
+        raise InputError("--base-controller", f"{args.base_controller!r}: no such controller; "
+                         f"known: {', '.join(base_controllers())}")
     cfg = rig.can if args.rate is None else msgspec.structs.replace(rig.can, rate_Hz=args.rate)
-    results = budgets(cfg)
+    results = budgets(with_wheel_modes(cfg, base_controller_class(args.base_controller).commands))
     for b in results:
         print(b.explain())
     return EXIT_OK if all(b.fits for b in results) else EXIT_CHECK_FAILED
@@ -245,6 +249,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         can.add_argument("--rig", default=str(default_rig_path()), help="rig TOML with [can]")
         can.add_argument("--rate", type=POSITIVE_HZ, default=None, help="cycle rate to check "
                          "(default [can] rate_Hz)")
+        can.add_argument("--base-controller", default="dynamic", metavar="NAME",
+                         help="the wheel drives that name no mode run in this controller's "
+                         "(default dynamic: profile_torque; kinematic: profile_velocity)")
         can.set_defaults(func=_cmd_can_budget)
     if wants("schema"):
         sch = sub.add_parser("schema", help="write the JSON Schema of every bus message, and "

@@ -5,6 +5,7 @@
     RpoemuError
      +-- InputError           bad input: a file (file, key or field, line) or an --option
      |    +-- ConfigError      a rig or session file is malformed (file, key, line, reason)
+     |    |    +-- ConflictError  values of several files and options that do not fit together
      |    +-- TrajectoryError  a trajectory file is malformed (file, line, field, reason)
      +-- ModelError           a model cannot be evaluated (singular mass matrix, bad state)
      |    +-- NonFiniteError   a state or command with NaN or infinities (never sent)
@@ -61,6 +62,26 @@ class InputError(RpoemuError):
 
 class ConfigError(InputError):
     """A rig or session configuration file is malformed or non-physical."""
+
+
+class ConflictError(ConfigError):
+    """Values that do not fit together (a rig's, a session's, an option's): every one named at
+    once with its file and line, and a set that fits, so a fix is one edit, not one error
+    at a time.
+
+    :param what: what does not fit, in words
+    :param problems: each value's error (its file, key, line and reason)
+    :param fix: a consistent set, in words (the keys to change and to what)
+    """
+
+    def __init__(self, what: str, problems: list[InputError], fix: str = "") -> None:
+        self.what, self.problems, self.fix = what, list(problems), fix
+        first = self.problems[0]
+        super().__init__(first.path, first.reason, key=first.key, line=first.line)
+
+    def __str__(self) -> str:
+        lines = [f"{self.what}:", *(f"  {p}" for p in self.problems)]
+        return "\n".join([*lines, *([f"  a set that fits: {self.fix}"] if self.fix else [])])
 
 
 class TrajectoryError(InputError):

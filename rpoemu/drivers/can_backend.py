@@ -28,7 +28,13 @@ from pathlib import Path
 import can
 import numpy as np
 
-from rpoemu.drivers.can_config import WHEEL_MODE_OF, eds_path, is_virtual, with_interface
+from rpoemu.drivers.can_config import (
+    WHEEL_MODE_OF,
+    eds_path,
+    is_virtual,
+    with_interface,
+    with_wheel_modes,
+)
 from rpoemu.drivers.canopen_master import CanopenMaster, DriveSpec, HeartbeatLostError
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec, smartmotor_units
 from rpoemu.drivers.metrology import METROLOGY, EncoderMetrology, Metrology, PlantMetrology
@@ -62,6 +68,7 @@ class CanBackend(Backend):
         if rig.can is None or rig.platform is None:
             raise ConfigError("rig", "the CAN backend needs [can] and [platform]", key="can")
         cfg = with_interface(rig.can, interface) if interface else rig.can
+        cfg = with_wheel_modes(cfg)       # a session resolved them (can_rates); else dynamic's
         if control_rate_Hz is not None and abs(control_rate_Hz - cfg.rate_Hz) > 1e-6:
             raise ConfigError("session", f"control rate {control_rate_Hz:g} Hz, but the rig's "
                               f"can.rate_Hz is {cfg.rate_Hz:g} Hz: the CAN backend runs one SYNC "

@@ -36,9 +36,13 @@ class CanDrive(Strict):
     kind: Literal["smartmotor", "leg"]
     eds: str
     """A path, or the name of a file in rpoemu/drivers/eds/."""
-    mode: Literal["profile_torque", "profile_velocity", "interpolated_position", "cyclic_torque"]
     index: Annotated[int, msgspec.Meta(ge=0, le=5)]
     """Which wheel motor (0..5, the model's order) or leg (0..5) this drive is."""
+    mode: Literal["profile_torque", "profile_velocity", "interpolated_position",
+                  "cyclic_torque"] | None = None
+    """A leg drive names its own. A wheel (smartmotor) drive may leave it out: it then runs
+    in the mode of what the session's base controller commands (:data:`DEFAULT_WHEEL_MODE`),
+    so switching the controller needs no edit; given, it must be one of those."""
 
 
 class CanConfig(Strict):
@@ -73,13 +77,35 @@ WHEEL_MODE_OF = {"profile_torque": WheelMode.VOLTAGE, "profile_velocity": WheelM
 streams the commanded wheel speeds as set points (integrated once per period)."""
 
 
+DEFAULT_WHEEL_MODE = {WheelMode.VOLTAGE: "profile_torque",
+                      WheelMode.VELOCITY: "profile_velocity"}
+"""The mode a wheel drive that names none runs in, by what the base controller commands."""
+
+
+def with_wheel_modes(cfg: CanConfig, commands: WheelMode = WheelMode.VOLTAGE) -> CanConfig:
+    """Every wheel drive that names no mode in the one for ``commands`` (the base
+    controller's: the default, dynamic, commands voltage); the others as they are."""
+    rep = msgspec.structs.replace
+    return rep(cfg, drive=[rep(d, mode=DEFAULT_WHEEL_MODE[commands])
+                           if d.kind == "smartmotor" and d.mode is None else d
+                           for d in cfg.drive])
+
+
+def wheel_mode_of(cfg: CanConfig) -> str:
+    """The wheel drives' mode ("" if the rig leaves it to the controller)."""
+    return next((d.mode or "" for d in cfg.drive if d.kind == "smartmotor"), "")
+
+
 def budgets(cfg: CanConfig, rate_Hz: float | None = None) -> list[BusBudget]:
-    """One budget per bus at ``rate_Hz`` (default: the configured cycle rate)."""
+    """One budget per bus at ``rate_Hz`` (default: the configured cycle rate); the wheel
+    drives' mode must be resolved (:func:`with_wheel_modes`)."""
     out = []
     for b in cfg.bus:
         drives = []
         for d in cfg.drive:
             if d.bus == b.name:
+                if d.mode is None:
+                    raise ValueError(f"drive {d.name}: its mode is not resolved")
                 lay = LAYOUTS[(d.kind, d.mode)]
                 drives.append(DriveTraffic(d.name, (lay.rpdo_struct.size,),
                                            (lay.tpdo_struct.size,)))
@@ -102,13 +128,16 @@ def problems(cfg: CanConfig) -> list[tuple[str, str]]:
         if (d.kind, d.index) in roles:
             out.append((f"{key}.index", f"{d.kind} {d.index} has two drives"))
         roles.add((d.kind, d.index))
-        if (d.kind, d.mode) not in LAYOUTS:
+        if d.mode is None and d.kind != "smartmotor":
+            out.append((f"{key}.mode", f"a {d.kind} drive needs its mode (only a wheel drive's "
+                                       "follows the base controller)"))
+        elif d.mode is not None and (d.kind, d.mode) not in LAYOUTS:
             offered = sorted(m for k, m in LAYOUTS if k == d.kind)
             out.append((f"{key}.mode", f"a {d.kind} drive has no mode {d.mode!r}; it offers "
                                        f"{', '.join(offered)}"))
         if not eds_path(d.eds).is_file():
             out.append((f"{key}.eds", f"no EDS file {d.eds!r} (nor in {EDS_DIR})"))
-    wheel_modes = {d.mode for d in cfg.drive if d.kind == "smartmotor"}
+    wheel_modes = {d.mode or "(the controller's)" for d in cfg.drive if d.kind == "smartmotor"}
     if len(wheel_modes) > 1:
         out.append(("can.drive", f"the wheel drives mix modes {sorted(wheel_modes)}"))
     return out

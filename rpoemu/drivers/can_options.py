@@ -1,7 +1,7 @@
 """The CAN backend's own options and checks (``--can-interface``, ``--arm``, ``--metrology``,
 ``--can-fault``): a real interface runs in realtime only, with no plant and no drills, and
 moves only after ``--arm`` and the rig's name typed back; one SYNC per control period; the
-wheel drives' mode must be what the base controller commands; the bus budget must fit.
+wheel drives' mode follows the base controller; the rates and the bus budget must fit together.
 Light: the drivers are imported only by the checks that need them."""
 
 from __future__ import annotations
@@ -9,7 +9,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from rpoemu.cli_args import DRILL
-from rpoemu.config_io import find_line
 from rpoemu.errors import ConfigError, InputError, NotArmedError
 from rpoemu.runtime.backend_options import BackendOptions, Option
 
@@ -66,32 +65,24 @@ class CanOptions(BackendOptions):
             raise InputError("--metrology", "'plant' needs the simulated plant of virtual "
                              f"buses; on {real} use encoders")
 
+    def resolve(self, request, rig, session):
+        """The wheel drives' mode from the base controller, and every rate checked against the
+        others at once (:mod:`rpoemu.drivers.can_rates`)."""
+        from rpoemu.drivers.can_rates import resolve
+
+        return resolve(request, rig, session)
+
     def control_rate(self, rig) -> tuple[float, str]:
         return rig.can.rate_Hz, "can.rate_Hz"           # one SYNC per control period
 
     def setup_options(self, request, setup) -> dict:
-        """The wheel drives' mode checked against what the base controller commands, and the
-        drills against the rig and the plan; ``armed`` is set by :meth:`arm`, last."""
-        from rpoemu.drivers.can_config import WHEEL_MODE_OF
-        from rpoemu.runtime.controllers import base_controller_class
+        """The drills checked against the rig and the plan (the modes and rates were, by
+        :meth:`resolve`); ``armed`` is set by :meth:`arm`, last. The log records the wheel
+        drives' mode the session resolved."""
+        from rpoemu.drivers.can_config import wheel_mode_of
 
-        rig, session = setup.rig, setup.session
-        rate = session.split.control_rate_Hz
-        if abs(rate - rig.can.rate_Hz) > 1e-6:
-            raise ConfigError(request.session, f"control rate {rate:g} Hz, but the rig's "
-                              f"can.rate_Hz is {rig.can.rate_Hz:g} Hz: the CAN backend runs one "
-                              "SYNC per control period; make them equal",
-                              key="split.control_rate_Hz",
-                              line=find_line(Path(request.session).read_text(),
-                                             "split.control_rate_Hz"))
-        modes = sorted({d.mode for d in rig.can.drive if d.kind == "smartmotor"})
-        law = session.control.base
-        wants = base_controller_class(law).commands
-        if [WHEEL_MODE_OF[m] for m in modes] != [wants]:
-            fits = [m for m, w in WHEEL_MODE_OF.items() if w == wants]
-            raise ConfigError(request.rig, f"the {law} base controller commands "
-                              f"{wants.name.lower()} (drive mode {' or '.join(fits)}); the wheel "
-                              f"drives are in {', '.join(modes)}", key="can.drive.mode")
+        rig = setup.rig
+        setup.metadata["can_wheel_mode"] = wheel_mode_of(rig.can)
         args = request.backend_args
         drills = tuple(args.get("can_fault") or ())
         session_s = setup.steps * setup.period_ns * 1e-9

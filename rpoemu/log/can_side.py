@@ -148,9 +148,11 @@ def _emcy(f: dict, i: int, sync: np.ndarray, t: np.ndarray, rate_Hz: float,
             "wall_s": float(t[i])}
 
 
-def analyze_can(log_path: Path, rig, clock: str) -> dict:
+def analyze_can(log_path: Path, rig, clock: str, wheel_mode: str = "") -> dict:
     """Every bus with a candump file beside ``log_path``; {} when there is none. ``rig``:
-    the log's own (its ``[can]`` gives the bitrates, the rate and the drives)."""
+    the log's own (its ``[can]`` gives the bitrates, the rate and the drives);
+    ``wheel_mode``: the wheel drives' mode the session ran them in (its metadata's
+    ``can_wheel_mode``), for a rig that leaves it to the base controller."""
     files = can_logs(log_path)
     if not files:
         return {}
@@ -158,9 +160,15 @@ def analyze_can(log_path: Path, rig, clock: str) -> dict:
     if cfg is None:
         return {bus: {"file": str(p), "problem": "the log's rig has no [can] section"}
                 for bus, p in files.items()}
-    from rpoemu.drivers.can_config import budgets
+    import msgspec
 
-    predicted = {b.bus: b for b in budgets(cfg)}
+    from rpoemu.drivers.can_config import budgets, with_wheel_modes
+
+    if wheel_mode:
+        cfg = msgspec.structs.replace(cfg, drive=[
+            msgspec.structs.replace(d, mode=wheel_mode) if d.kind == "smartmotor" else d
+            for d in cfg.drive])
+    predicted = {b.bus: b for b in budgets(with_wheel_modes(cfg))}
     out = {}
     for bus, path in files.items():
         spec = next((b for b in cfg.bus if b.name == bus), None)

@@ -373,7 +373,9 @@ def run_analysis(path, window_s: tuple[float, float] | None = None, figures: boo
     for batch, cols in log.batches(FIELDS):
         a.feed(batch, cols)
     result = a.report(log)
-    can = analyze_can(log.path, log.provenance.rig, log.provenance.metadata.get("clock", ""))
+    meta = log.provenance.metadata
+    can = analyze_can(log.path, log.provenance.rig, meta.get("clock", ""),
+                      meta.get("can_wheel_mode", ""))
     if can:
         result["can"] = can
     return result, a

@@ -98,6 +98,12 @@ class BackendOptions:
     def check(self, request: RunRequest, rig: RigConfig) -> None:
         """Refuse what cannot apply to this rig (e.g. lockstep on real hardware)."""
 
+    def resolve(self, request: RunRequest, rig: RigConfig, session) -> RigConfig:
+        """The rig as this session runs it (the CAN backend's wheel drives in the mode of
+        the session's base controller), every value of the files and options that does not
+        fit the others named at once (:class:`~rpoemu.errors.ConflictError`)."""
+        return rig
+
     def control_rate(self, rig: RigConfig) -> tuple[float, str]:
         """The control rate this backend runs at unless the session says otherwise, and
         where it comes from (a rig key)."""

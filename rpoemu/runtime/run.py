@@ -86,12 +86,14 @@ def build_setup(request: RunRequest):
     opts = backend_options(request.backend)
     full_rig = load_rig(request.rig)
     opts.check(request, full_rig)
-    rate, key = opts.control_rate(full_rig)
-    session = with_control_rate(load_session(request.session), rate, request.session,
-                                f"the rig's {key} ({request.rig})")
+    session = load_session(request.session)
     if request.base_controller:
         session = msgspec.structs.replace(session, control=msgspec.structs.replace(
             session.control, base=request.base_controller))
+    full_rig = opts.resolve(request, full_rig, session)
+    rate, key = opts.control_rate(full_rig)
+    session = with_control_rate(session, rate, request.session,
+                                f"the rig's {key} ({request.rig})")
     plant_rate = check_plant_rate(request, session)
     rig = at_control_rate(full_rig, session.split.control_rate_Hz)
     traj = load_trajectory(request.trajectory, attitude=request.attitude,

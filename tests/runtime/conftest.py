@@ -23,6 +23,15 @@ def session_args(out: Path, duration: float = 1.5, **kw):
     return RunRequest.of(REPO / "examples" / "flyaround.csv", **base)
 
 
+def rig_with_wheel_mode(mode: str) -> str:
+    """The example rig's text with every wheel drive pinned to ``mode`` (the example leaves
+    it to the base controller)."""
+    text = (REPO / "examples" / "rig.toml").read_text()
+    out = text.replace('kind = "smartmotor"\n', f'kind = "smartmotor"\nmode = "{mode}"\n')
+    assert out.count(f'mode = "{mode}"') >= 6
+    return out
+
+
 def node_cli_args(duration: float, backend: str = "sim", *extra) -> list[str]:
     """``rpoemu node GROUP`` arguments after the group's name, for every process of one
     session (the fly-around, the example rig; the sim plant at 1 kHz)."""

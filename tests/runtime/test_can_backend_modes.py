@@ -7,7 +7,7 @@ import pytest
 
 from rpoemu.runtime.backend import backend_class
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
-from tests.runtime.conftest import REPO
+from tests.runtime.conftest import REPO, rig_with_wheel_mode
 
 TOL_IP = 2e-5         # set points quantised to whole encoder counts
 
@@ -19,8 +19,7 @@ def test_wheel_speeds_over_can_move_the_base_like_the_sim_backend(tmp_path, make
     """Profile velocity sends the speeds (0x60FF, VT units); interpolated position streams
     their integral as set points (0x60C1:01, counts) that the drive reaches each period."""
     rig = tmp_path / "pv.toml"
-    rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
-        'mode = "profile_torque"', f'mode = "{mode}"'))
+    rig.write_text(rig_with_wheel_mode(mode))
     session = str(REPO / "examples" / "session_can.toml")
     wheel = WheelCommand(WheelMode.VELOCITY, np.array([0.8, 0.8, -0.4, -0.4, 0.2, 0.2]))
     runs = {}

@@ -5,6 +5,7 @@ from the candump log, and under every injected fault."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -14,7 +15,8 @@ import pytest
 
 from rpoemu.cli import main
 from rpoemu.runtime.mcap_log import read_log
-from tests.runtime.conftest import PHYSICS, REPO
+from tests.log.rewrite import decoded, metadata
+from tests.runtime.conftest import PHYSICS, REPO, rig_with_wheel_mode
 
 SESSION_CAN = REPO / "examples" / "session_can.toml"
 RATE_HZ = 500
@@ -181,25 +183,69 @@ def test_the_backend_itself_refuses_an_unarmed_real_interface(rig):
 
 def test_the_bus_budget_refuses_a_rate_that_does_not_fit_before_anything_moves(tmp_path):
     rig = tmp_path / "rig.toml"
-    rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
-        "[can]\nrate_Hz = 500.0", "[can]\nrate_Hz = 1000.0", 1))
+    text = (REPO / "examples" / "rig.toml").read_text()
+    rig.write_text(text.replace("[can]\nrate_Hz = 500.0", "[can]\nrate_Hz = 1000.0", 1))
     out = tmp_path / "b.mcap"
     r = _cli("run", REPO / "examples" / "flyaround.csv", "--rig", rig, "--backend", "can",
              "--duration", 0.1, "--out", out, "--no-progress")
-    assert r.returncode == 1
-    assert "load 132% at 1000 Hz (limit 70%): too much. Highest rate that fits: 532 Hz" in r.stdout
-    assert "nothing moved" in r.stdout and not out.exists()
+    line = text.splitlines().index("[can]") + 2                     # its rate_Hz
+    assert r.returncode == 2 and not out.exists()
+    assert f"rig.toml:{line}: `can.rate_Hz` CAN bus base:" in r.stderr
+    assert "load 132% at 1000 Hz (limit 70%): too much. Highest rate that fits: 532 Hz" in \
+        r.stderr
+    # the highest multiple of the replan rate (100 Hz) below 532 Hz; the plant keeps its two
+    # steps per period (session.toml's 1 kHz at the rig's 500 Hz)
+    assert "a set that fits: [can] rate_Hz = 500" in r.stderr
+    assert "[sim] plant_rate_Hz = 1000" not in r.stderr
 
 
 def test_a_session_refuses_wheel_drives_in_a_mode_its_controller_does_not_command(tmp_path):
     rig = tmp_path / "pv.toml"
-    rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
-        'mode = "profile_torque"', 'mode = "profile_velocity"'))
+    text = rig_with_wheel_mode("profile_velocity")
+    rig.write_text(text)
     r = _cli("run", REPO / "examples" / "flyaround.csv", "--rig", rig, "--backend", "can",
              "--session", SESSION_CAN, "--duration", 0.1, "--out", tmp_path / "pv.mcap")
-    assert r.returncode == 2 and "`can.drive.mode`" in r.stderr
+    line = text.splitlines().index('mode = "profile_velocity"') + 1    # wheel1's
+    assert r.returncode == 2 and f"pv.toml:{line}: `can.drive[0].mode`" in r.stderr
     assert "the dynamic base controller commands voltage (drive mode profile_torque)" in \
         r.stderr and not (tmp_path / "pv.mcap").exists()
+    assert "a set that fits: the wheel drives' mode profile_torque, or none" in r.stderr
+
+
+@pytest.mark.timeout(300)
+def test_switching_the_base_controller_on_can_names_every_rate_that_must_move(tmp_path):
+    """The kinematic controller on the example files: the wheel drives follow it into profile
+    velocity, whose layout no longer fits the base bus at 500 Hz. One error names the bus, the
+    rate and a set that fits (the rig's SYNC rate, the session's control and plant rates);
+    made as it says, the session runs in velocity mode."""
+    budget = _cli("can-budget", "--base-controller", "kinematic")
+    bits = int(budget.stdout.split("CAN bus base: ")[1].split()[0])
+    assert budget.returncode == 1 and bits > 1400          # 6 x (RPDO 4 B + TPDO 8 B) + SYNC
+    fits = math.floor(0.70 * 1e6 / bits / 100) * 100       # 70 % of 1 Mbit/s, 100 Hz replans
+    r = _cli("run", REPO / "examples" / "flyaround.csv", "--backend", "can", "--session",
+             SESSION_CAN, "--base-controller", "kinematic", "--duration", 0.5,
+             "--out", tmp_path / "k.mcap")
+    assert r.returncode == 2 and "`can.rate_Hz` CAN bus base:" in r.stderr
+    fix = r.stderr.split("a set that fits: ")[1]
+    for part in (f"[can] rate_Hz = {fits}", f"[split] control_rate_Hz = {fits}",
+                 f"[sim] plant_rate_Hz = {fits}"):
+        assert part in fix, fix
+    rig, session = tmp_path / "rig.toml", tmp_path / "session.toml"
+    rig.write_text((REPO / "examples" / "rig.toml").read_text().replace(
+        "[can]\nrate_Hz = 500.0", f"[can]\nrate_Hz = {fits}.0", 1))
+    session.write_text(SESSION_CAN.read_text().replace(
+        "control_rate_Hz = 500.0", f"control_rate_Hz = {fits}.0").replace(
+        "plant_rate_Hz = 500.0", f"plant_rate_Hz = {fits}.0"))
+    out = tmp_path / "k.mcap"
+    r = _cli("run", REPO / "examples" / "flyaround.csv", "--backend", "can", "--rig", rig,
+             "--session", session, "--base-controller", "kinematic", "--duration", 0.5,
+             "--out", out, "--no-progress")
+    assert r.returncode == 0, r.stderr
+    meta = metadata(out)
+    assert meta["can_wheel_mode"] == "profile_velocity"
+    assert meta["control_rate_Hz"] == str(fits)
+    modes = {m["mode"] for t, _, _, _, m in decoded(out) if t.endswith("/base/cmd")}
+    assert modes == {"velocity"}
 
 
 def test_a_session_s_own_rate_must_agree_with_the_can_rate(tmp_path):

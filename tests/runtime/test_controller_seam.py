@@ -101,8 +101,7 @@ def test_the_kinematic_controller_runs_over_can_in_profile_velocity(tmp_path):
     """SmartMotors in profile velocity: the velocity layout needs 1435 bit times a cycle
     (rpoemu can-budget), 72 % at 500 Hz, so this rig cycles at 400 Hz (57 %)."""
     rig = tmp_path / "pv.toml"
-    rig.write_text((REPO / "examples" / "rig.toml").read_text()
-                   .replace('mode = "profile_torque"', 'mode = "profile_velocity"')
+    rig.write_text((REPO / "examples" / "rig.toml").read_text()         # the controller's
                    .replace("[can]\nrate_Hz = 500.0", "[can]\nrate_Hz = 400.0"))
     out = tmp_path / "pv.mcap"
     assert main(["run", str(FLY), "--rig", str(rig), "--backend", "can", "--can-interface",
