@@ -19,8 +19,12 @@ class Interrupts:
     """``with Interrupts() as stop:`` installs the handlers in the main thread and restores
     the previous ones on leaving; ``reason`` is "" until a signal came."""
 
-    def __init__(self) -> None:
+    STOP = "stopping the session (braking, then quick stop)"
+
+    def __init__(self, doing: str = STOP) -> None:
+        """``doing``: what the signal does, said on stderr (a listener's differs)."""
         self.signum: int | None = None
+        self.doing = doing
         self._saved: dict[int, object] = {}
 
     def __enter__(self) -> Interrupts:
@@ -36,10 +40,9 @@ class Interrupts:
         name = signal.Signals(signum).name
         if self.signum is None:
             self.signum = signum
-            _say(f"\nrpoemu: {name}: stopping the session (braking, then quick stop)\n")
+            _say(f"\nrpoemu: {name}: {self.doing}\n")
         else:
-            _say(f"\nrpoemu: {name} again: the stop is under way (braking, then quick stop); "
-                 "it ends by itself\n")
+            _say(f"\nrpoemu: {name} again: already {self.doing}; it ends by itself\n")
 
     @property
     def reason(self) -> str:

@@ -2,8 +2,10 @@
 Zenoh client on the bus that only listens (no session node: the supervisor neither waits for
 it nor knows it, the control loop is untouched). It plans the session's files itself for the
 paths and the ghost, subscribes to the states and the status, and serves the scene of
-:mod:`rpoemu.viz.recording` as ``rpoemu run --live`` does. It ends with the session (exit 0
-for ``done``, 1 otherwise) or on SIGINT/SIGTERM (128 + N)."""
+:mod:`rpoemu.viz.recording` as ``rpoemu run --live`` does. It ends with the session: its last
+status (exit 0 for ``done``, 1 otherwise), or the supervisor's liveliness token gone without
+one (its process died: exit 1, :data:`LOST_GRACE_S` after, in case the status is on its
+way); or on SIGINT/SIGTERM (128 + N), which end the view only: the session goes on."""
 
 from __future__ import annotations
 
@@ -14,6 +16,10 @@ from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, Interrupted
 from rpoemu.runtime.clock import monotonic_ns, wall_ns
 
 POLL_S = 0.1
+LOST_GRACE_S = 2.0
+"""After the supervisor's token went, how long a last status may still come (the two arrive
+on separate Zenoh threads, in either order)."""
+LEAVING = "leaving the view (it only listens: the session goes on)"
 
 
 def run_view(args) -> int:
@@ -35,7 +41,9 @@ def run_view(args) -> int:
     live = LiveServer(8765 if args.live_port is None else args.live_port)
     ended = threading.Event()
     outcome: list[str] = []
-    with Interrupts() as interrupts:
+    lost: list[int] = []               # when the supervisor's token went, once it had been up
+    seen = threading.Event()
+    with Interrupts(LEAVING) as interrupts:
         try:
             bus = Bus.open(node_config(None, [], connect), abort=lambda: interrupts.reason)
         except BusError as err:
@@ -57,17 +65,31 @@ def run_view(args) -> int:
                 if isinstance(msg, SessionStatus) and msg.state in ENDED:
                     outcome.append(f"{msg.state}: {msg.reason}")
                     ended.set()
+            def token(key: str, alive: bool) -> None:
+                if alive:
+                    seen.set()
+                elif seen.is_set() and not lost:
+                    lost.append(monotonic_ns())
             keys = setup.keys
             for key, t in ((keys.base_state, BaseState), (keys.platform_state, PlatformState),
                            (keys.status, SessionStatus)):
                 bus.subscribe(key, t, feed)
+            bus.watch_liveliness(keys.alive("supervisor"), token)
             print(f"rpoemu view: the scene of rig {setup.rig.rig.name!r} on {live.url}, "
                   f"linked to {', '.join(connect)}", flush=True)
             deadline = monotonic_ns() + round(args.timeout * 1e9) if args.timeout else None
+            announced = False
             while not ended.wait(POLL_S):
+                if seen.is_set() and not announced:
+                    announced = True
+                    print("rpoemu view: the session's supervisor is up", flush=True)
                 if interrupts.reason:
                     print(f"rpoemu view: {interrupts.reason}", file=sys.stderr)
                     return 128 + interrupts.signum
+                if lost and monotonic_ns() - lost[0] > LOST_GRACE_S * 1e9:
+                    outcome.append("without an end status: the session's supervisor is gone "
+                                   "(its liveliness token)")
+                    break
                 if deadline is not None and monotonic_ns() > deadline:
                     print(f"rpoemu view: no end of the session within {args.timeout:g} s",
                           file=sys.stderr)

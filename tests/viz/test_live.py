@@ -93,3 +93,45 @@ def test_view_serves_a_multiprocess_session_without_being_part_of_it(tmp_path):
     finally:
         stop_all(procs)
     _check(got, log, least=100)
+
+
+@pytest.mark.timeout(400)
+def test_view_ends_with_a_session_that_dies_and_leaves_alone_on_a_signal(tmp_path):
+    """Two views beside a lockstep multi-process session. SIGTERM to one ends that view only
+    (143, and it says it leaves, not that it stops the session); SIGKILL to the session's
+    process (no last status ever comes) ends the other within a few seconds, exit 1, naming
+    the supervisor's lost token: it does not wait for its --timeout."""
+    import signal
+
+    router, endpoint = start_router()
+    procs = {"router": router}
+    try:
+        views = {}
+        for name in ("kept", "left"):
+            views[name] = procs[name] = Proc(subprocess.Popen(
+                cli("view", FLY, "--rig", REPO / "examples/rig.toml", "--session",
+                    REPO / "examples/session.toml", "--connect", endpoint, "--live-port", "0",
+                    "--timeout", "300"),
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        for v in views.values():
+            v.wait_line("rpoemu view: the scene", 120)
+        group = "supervisor,recorder,reference,base_controller,stewart_controller,backend"
+        session = procs["session"] = Proc(subprocess.Popen(
+            cli("node", group, *node_cli_args(300.0, "sim", "--out", tmp_path / "s.mcap",
+                                              "--connect", endpoint)),
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        for v in views.values():
+            v.wait_line("the session's supervisor is up", 120)
+        views["left"].signal(signal.SIGTERM)
+        assert views["left"].wait(30) == 143
+        said = "".join(views["left"].lines)
+        assert "leaving the view" in said and "stopping the session" not in said
+        assert session.popen.poll() is None          # the session goes on
+        time.sleep(1.0)
+        session.popen.kill()
+        t0 = time.monotonic()
+        assert views["kept"].wait(30) == 1, views["kept"].lines[-10:]
+        assert time.monotonic() - t0 < 20
+        assert any("supervisor is gone" in line for line in views["kept"].lines)
+    finally:
+        stop_all(procs)
