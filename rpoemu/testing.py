@@ -73,6 +73,8 @@ class SessionRun:
     log: Path
     events: list[dict] = field(default_factory=list)
     ended_s: float | None = None
+    root: Path | None = None
+    """The pytest rootdir, whence relative paths (a requirements file) are taken."""
 
     @cached_property
     def analysis(self) -> dict:
@@ -89,9 +91,21 @@ class SessionRunner:
     the backend (``can_interface="virtual"``, ``can_fault=["emcy:wheel1@0.5"]``).
     :raises AssertionError: the plan is infeasible or the backend's preflight refuses"""
 
-    def __init__(self, rig: Path, session: Path | None, where: Path) -> None:
+    PATHS = ("rig", "session", "attitude", "target")
+    """The keywords that are files: a relative one is taken from the rootdir, as the ini's."""
+
+    def __init__(self, rig: Path, session: Path | None, where: Path,
+                 root: Path | None = None) -> None:
         self.rig, self.session, self.where = rig, session, where
+        self.root = root
         self.count = 0
+
+    def rooted(self, path):
+        """A relative path from the rootdir, so that a test reads the same files whatever
+        directory pytest was started from."""
+        if path is None or self.root is None or Path(path).is_absolute():
+            return path
+        return self.root / path
 
     def __call__(self, trajectory, **kw) -> SessionRun:
         from rpoemu.runtime.backend import backend_options
@@ -100,6 +114,8 @@ class SessionRunner:
         from rpoemu.runtime.session import run_embedded
 
         self.count += 1
+        trajectory = self.rooted(trajectory)
+        kw.update({k: self.rooted(kw[k]) for k in self.PATHS if k in kw})
         kw.setdefault("out", self.where / f"session{self.count}.mcap")
         kw.setdefault("rig", self.rig)
         kw.setdefault("session", self.session)
@@ -111,7 +127,8 @@ class SessionRunner:
         setup.backend_options["armed"] = backend_options(request.backend).arm(
             request, setup.rig, ask=_never)
         r = run_embedded(setup, progress=False)
-        return SessionRun(r.state, r.reason, r.exit_code, r.mcap, r.events, r.ended_s)
+        return SessionRun(r.state, r.reason, r.exit_code, r.mcap, r.events, r.ended_s,
+                          self.root)
 
 
 def _never(prompt: str) -> str:
@@ -120,8 +137,9 @@ def _never(prompt: str) -> str:
 
 
 @pytest.fixture
-def rpoemu_run(rpoemu_rig_path, rpoemu_session_path, tmp_path) -> SessionRunner:
-    return SessionRunner(rpoemu_rig_path, rpoemu_session_path, tmp_path)
+def rpoemu_run(rpoemu_rig_path, rpoemu_session_path, tmp_path, pytestconfig) -> SessionRunner:
+    return SessionRunner(rpoemu_rig_path, rpoemu_session_path, tmp_path,
+                         Path(pytestconfig.rootpath))
 
 
 @pytest.fixture
@@ -183,19 +201,27 @@ def assert_metrics(run: SessionRun, limits: dict[str, float | tuple]) -> None:
 
 
 def assert_requirements(run: SessionRun, path: str | Path) -> None:
-    """A requirements TOML of ``rpoemu analyze --require`` (examples/requirements/)."""
+    """A requirements TOML of ``rpoemu analyze --require`` (examples/requirements/); a
+    relative path from the rootdir."""
     from rpoemu.log.requirements import load_requirements
 
+    if run.root is not None and not Path(path).is_absolute():
+        path = run.root / path
     _assert_met(run, load_requirements(path))
 
 
 def _assert_met(run: SessionRun, reqs) -> None:
     from rpoemu.log.requirements import check
 
-    missed = [r for r in check(run.analysis, reqs) if not r["met"]]
-    if missed:
-        raise AssertionError("requirements not met:\n" + "\n".join(
-            f"  {r['metric']}: {r['problem']}" for r in missed))
+    rows = check(run.analysis, reqs)
+    names = [r for r in rows if r.get("unknown")]
+    missed = [r for r in rows if not r["met"] and not r.get("unknown")]
+    parts = [*(["unknown metrics (a typo?):", *(f"  {r['problem']}" for r in names)]
+               if names else []),
+             *(["requirements not met:", *(f"  {r['metric']}: {r['problem']}"
+                                           for r in missed)] if missed else [])]
+    if parts:
+        raise AssertionError("\n".join(parts))
 
 
 def can_frames(source, bus: str) -> list:

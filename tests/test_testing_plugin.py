@@ -49,8 +49,17 @@ def test_the_assertions_name_what_failed(rpoemu_run):
     with pytest.raises(AssertionError, match=r"base_tracking.position_m.max: .* above the "
                        r"maximum 1e-12"):
         assert_metrics(run, {"base_tracking.position_m.max": 1e-12})
-    with pytest.raises(AssertionError, match="no_such.metric: the analysis has no such"):
+    with pytest.raises(AssertionError, match=r"unknown metrics \(a typo\?\):\n  unknown "
+                       r"metric 'no_such.metric' \(this log's analysis has no 'no_such'\)"):
         assert_metrics(run, {"no_such.metric": 1.0})
+    with pytest.raises(AssertionError) as typo:        # a typo: the close names, not "not met"
+        assert_metrics(run, {"base_tracking.positon_m.max": 1.0,
+                             "base_tracking.position_m.max": 1e-12})
+    text = str(typo.value)
+    assert "unknown metric 'base_tracking.positon_m.max'; did you mean " \
+        "'base_tracking.position_m.max'" in text
+    assert text.index("unknown metrics") < text.index("requirements not met:\n  "
+                                                      "base_tracking.position_m.max")
     with pytest.raises(AssertionError, match=r"timing.session_s: 0.5 below the minimum 0.6"):
         assert_metrics(run, {"timing.session_s": (0.6, 1.0)})
     assert_metrics(run, {"timing.session_s": (0.49, 0.51)})
@@ -70,3 +79,25 @@ def test_a_session_runner_never_arms_real_interfaces(rpoemu_run, tmp_path):
             rpoemu_run(FLY, rig=rig, session=session, backend="can", realtime=True,
                        duration=0.5, **extra)
     assert not list(tmp_path.glob("*.mcap"))
+
+
+def test_a_project_s_relative_paths_are_from_its_rootdir_wherever_pytest_starts(tmp_path):
+    """A lab's tests name their trajectory and requirements relative to the project (its
+    rootdir, as the ini's rig): started from the parent directory they read the same files."""
+    proj = tmp_path / "lab"
+    proj.mkdir()
+    (proj / "traj.csv").write_text(FLY.read_text())
+    (proj / "limits.toml").write_text('[[require]]\nmetric = "timing.session_s"\n'
+                                      'min = 0.49\nmax = 0.51\n')
+    (proj / "pyproject.toml").write_text("[tool.pytest.ini_options]\n")
+    (proj / "test_paths.py").write_text(
+        "from rpoemu.testing import assert_completed, assert_requirements\n\n"
+        "def test_paths(rpoemu_run):\n"
+        "    run = rpoemu_run('traj.csv', duration=0.5, plant_rate=1000.0)\n"
+        "    assert_completed(run)\n"
+        "    assert_requirements(run, 'limits.toml')\n")
+    for cwd, args in ((proj, []), (tmp_path, ["lab"])):
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                            *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, (cwd, r.stdout[-2000:] + r.stderr[-2000:])
+        assert "1 passed" in r.stdout

@@ -83,16 +83,52 @@ def lookup(analysis: dict, path: str) -> list[tuple[str, object]]:
     return found
 
 
+def metric_paths(analysis: dict) -> list[str]:
+    """Every dotted path to a number of the analysis (``[i]`` for a list's element)."""
+    out: list[str] = []
+
+    def walk(v, where: str) -> None:
+        if isinstance(v, dict):
+            for k, x in v.items():
+                walk(x, f"{where}.{k}" if where else str(k))
+        elif isinstance(v, list):
+            for i, x in enumerate(v):
+                walk(x, f"{where}[{i}]")
+        elif isinstance(v, int | float) and not isinstance(v, bool):
+            out.append(where)
+    walk(analysis, "")
+    return out
+
+
+def unknown(metric: str, analysis: dict) -> str:
+    """Why a path finds nothing: an unknown metric, with the closest ones the analysis has
+    (a typo), or a part of the analysis this log does not have (no platform, say)."""
+    import difflib
+
+    paths = metric_paths(analysis)
+    general = re.sub(r"\[\d+\]", "[*]", metric)
+    close = difflib.get_close_matches(metric, paths, n=3, cutoff=0.75) or \
+        difflib.get_close_matches(general, sorted({re.sub(r"\[\d+\]", "[*]", p)
+                                                   for p in paths}), n=3, cutoff=0.75)
+    if close:
+        return f"unknown metric {metric!r}; did you mean {' or '.join(map(repr, close))}?"
+    head = _PART.match(metric).group(0)
+    if head in analysis:
+        return f"unknown metric {metric!r} (this log's analysis has {head!r}, but not that)"
+    return f"unknown metric {metric!r} (this log's analysis has no {head!r})"
+
+
 def check(analysis: dict, reqs: Requirements) -> list[dict]:
     """One row per requirement and value: met or not, and why not (a metric the analysis
-    does not have, or one that is not a finite number, is not met)."""
+    does not have, ``unknown`` with close matches, or one that is not a finite number, is
+    not met)."""
     rows = []
     for r in reqs.require:
         values = lookup(analysis, r.metric)
         if not values:
             rows.append({"metric": r.metric, "value": None, "min": r.min, "max": r.max,
-                         "met": False, "why": r.why,
-                         "problem": "the analysis has no such metric (is it in the log?)"})
+                         "met": False, "why": r.why, "unknown": True,
+                         "problem": unknown(r.metric, analysis)})
             continue
         for where, v in values:
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
