@@ -36,9 +36,11 @@ def main(path: str) -> None:
     print(f"  {track.num_rows} aligned plate samples ({unmatched['states_without_reference']} "
           f"without a reference); |z error| max {err.max() * 1e6:.3g} um")
     d = r.get("docking")
-    if d:
-        print(f"  at the end of the approach: closing {d['closing_rate_m_s']:.4g} m/s, lateral "
+    if d and d["contact"]:
+        print(f"  {d['verdict']}: closing {d['closing_rate_m_s']:.4g} m/s, lateral "
               f"misalignment {d['lateral_misalignment_m'] * 1e3:.3g} mm")
+    elif d:
+        print(f"  {d['verdict']}")             # no contact (closest approach X m at t = T s)
     print(f"  session {r['end']['state']}: {r['end']['reason']}")
 
 

@@ -1,5 +1,6 @@
-"""Session configuration (TOML, next to the rig file): how a trajectory maps into the lab and
-how it is split between base and platform. Validated like the rig file (file, key, line)."""
+"""Session configuration (TOML, next to the rig file): how a trajectory maps into the lab, how
+it is split between base and platform, and the docking geometry the analysis judges.
+Validated like the rig file (file, key, line)."""
 
 from __future__ import annotations
 
@@ -70,11 +71,46 @@ class Control(Strict):
     platform: str = "computed_torque"
 
 
+Vector3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+
+
+def _zero() -> list[float]:
+    return [0.0, 0.0, 0.0]
+
+
+class Docking(Strict):
+    """The docking geometry the analysis' verdict judges at first contact
+    (``rpoemu/log/docking.py``), in orbit metres. The target frame is RTN centred on the
+    target point (the lab's ``origin_m``; the target holds its attitude in RTN); the chaser
+    frame is its body (the plate's axes, as the trajectory's attitude gives them). An axis is
+    the port's outward normal, ``up`` its roll reference (perpendicular to it)."""
+
+    contact_distance_m: Positive = 0.15
+    """The ports are in contact from this distance on (centre to centre). Above the IDSS
+    lateral misalignment limit (0.10 m) with margin, so that an approach up to 0.15 m off
+    the axis still makes contact and is judged on its misalignment instead of reading
+    "no contact"; small enough that contact comes within 1.5-3 s of the ports meeting at
+    IDSS closing rates (0.05-0.10 m/s)."""
+    target_port_m: Vector3 = msgspec.field(default_factory=_zero)
+    target_port_axis: Vector3 | None = None
+    """Omitted: the signed RTN axis nearest the direction from the target port to the
+    chaser's port at the first state analysed (the port faces the approaching chaser: -T for
+    ``rpoemu gen vbar``, -R for ``gen rbar``)."""
+    target_port_up: Vector3 | None = None
+    """Omitted: +N (+R when the axis is along N); given, it needs target_port_axis."""
+    chaser_port_m: Vector3 = msgspec.field(default_factory=_zero)
+    chaser_port_axis: Vector3 = msgspec.field(default_factory=lambda: [0.0, 1.0, 0.0])
+    """Body +y: the docking axis ``rpoemu gen`` points at the target."""
+    chaser_port_up: Vector3 = msgspec.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    """Body +z: along the orbit normal, as ``rpoemu gen`` points it."""
+
+
 class SessionConfig(Strict):
     lab: Lab
     split: Split
     sim: Sim | None = None
     control: Control = msgspec.field(default_factory=Control)
+    docking: Docking = msgspec.field(default_factory=Docking)
 
 
 def parse_session(text: str, path: str | Path = "<string>", *,
@@ -102,6 +138,7 @@ def parse_session(text: str, path: str | Path = "<string>", *,
                               line=find_line(text, f"lab.{key}"))
     if cfg.split.control_rate_Hz is not None:
         _check_replan(cfg, path, text, "control_rate_Hz")
+    _check_docking(cfg.docking, path, text)
     if not controllers_known:
         return cfg
     from rpoemu.runtime.controllers import base_controllers, platform_controllers
@@ -112,6 +149,36 @@ def parse_session(text: str, path: str | Path = "<string>", *,
                               f"known: {', '.join(known)}", key=f"control.{key}",
                               line=find_line(text, f"control.{key}"))
     return cfg
+
+
+PERPENDICULAR_COS = 1e-6
+"""A port's up and axis whose angle's cosine is at most this are perpendicular."""
+
+
+def _check_docking(d: Docking, path: str, text: str) -> None:
+    import numpy as np
+
+    def fail(key: str, reason: str) -> None:
+        raise ConfigError(path, reason, key=f"docking.{key}",
+                          line=find_line(text, f"docking.{key}"))
+
+    for key in ("contact_distance_m", "target_port_m", "target_port_axis", "target_port_up",
+                "chaser_port_m", "chaser_port_axis", "chaser_port_up"):
+        v = getattr(d, key)
+        if v is not None and not np.all(np.isfinite(v)):
+            fail(key, "must be finite")
+        if v is not None and key.endswith(("axis", "up")) and not np.any(v):
+            fail(key, "must not be zero (a direction)")
+    if d.target_port_up is not None and d.target_port_axis is None:
+        fail("target_port_up", "needs target_port_axis (the axis it is perpendicular to)")
+    for side in ("target", "chaser"):
+        axis, up = getattr(d, f"{side}_port_axis"), getattr(d, f"{side}_port_up")
+        if axis is None or up is None:
+            continue
+        cos = float(np.dot(axis, up) / np.linalg.norm(axis) / np.linalg.norm(up))
+        if abs(cos) > PERPENDICULAR_COS:
+            fail(f"{side}_port_up", f"must be perpendicular to {side}_port_axis (they make "
+                 f"{np.degrees(np.arccos(np.clip(cos, -1, 1))):.6g} deg)")
 
 
 def _check_replan(cfg: SessionConfig, path: str, text: str, whose: str) -> None:

@@ -131,6 +131,8 @@ CROSS = [
     (_gen("drift", "--step-s", "1e-5", "--duration-s", "600"), "--step-s: 1e-05 s over 600 s"),
     (_gen("vbar", "--schedule", "10:0"), "--schedule: 10:0: ranges must be >= 0 and speeds > 0"),
     (_gen("vbar", "--holds", "3:-5"), "--holds: 3:-5: ranges must be >= 0 and hold times >= 0"),
+    (_gen("vbar", "--end-m", "0", "--holds", "3:10,0:5"),
+     "--holds: 0: a contact approach (--end-m 0) does not stop at the port"),
     (_gen("drift", "--state", "0,0,0,0,nan,0"), "--state: expected six finite numbers"),
 ]
 

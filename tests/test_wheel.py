@@ -19,12 +19,13 @@ import pytest
 from tests.conftest import REPO
 
 
-def _run(cmd: list, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+def _run(cmd: list, cwd: Path, timeout: float = 600, code: int = 0
+         ) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items()
            if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH", "VIRTUAL_ENV")}
     r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True,
                        text=True, timeout=timeout)
-    assert r.returncode == 0, (cmd, r.stdout[-2000:], r.stderr[-2000:])
+    assert r.returncode == code, (cmd, r.stdout[-2000:], r.stderr[-2000:])
     return r
 
 
@@ -55,7 +56,8 @@ def test_the_wheel_holds_the_package_data(installed):
                    "rpoemu/data/schemas/rpoemu.BaseState.idl",
                    "rpoemu/drivers/eds/smartmotor.eds", "rpoemu/drivers/eds/leg_actuator.eds",
                    "rpoemu/data/foxglove/SceneUpdate.json",
-                   "rpoemu/data/foxglove/FrameTransforms.json"):
+                   "rpoemu/data/foxglove/FrameTransforms.json",
+                   "rpoemu/data/requirements/idss.toml"):
         assert needed in names, needed
 
 
@@ -80,6 +82,8 @@ def test_the_installed_rpoemu_runs_its_defaults_outside_the_repository(installed
     assert "foxglove.FrameTransforms" in r.stdout and "foxglove.SceneUpdate" in r.stdout
     r = _run([rpoemu, "analyze", "sim.mcap"], cwd=work)
     assert "session done" in r.stdout
+    r = _run([rpoemu, "analyze", "sim.mcap", "--require", "idss"], cwd=work, code=1)
+    assert "NOT MET: no contact (closest approach" in r.stdout      # the wheel's idss.toml
     assert not any(work.rglob("*.nbi"))                     # numba's cache is the package's
 
 

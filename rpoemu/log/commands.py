@@ -55,7 +55,8 @@ def _add_analyze(sub) -> None:
     an.add_argument("--window", type=window, metavar="START:END",
                     help="only states between these session times (s)")
     an.add_argument("--require", metavar="FILE.toml", help="thresholds on the analysis' "
-                    "numbers (examples/requirements/idss.toml): exit 1 naming each missed")
+                    "numbers (a file, or 'idss': the IDSS contact envelope rpoemu ships): "
+                    "exit 1 naming each missed")
     an.add_argument("--report", metavar="DIR", help="write one self-contained HTML file and "
                     "its figures (PNG) into DIR")
     an.set_defaults(func=cmd_analyze)
@@ -112,12 +113,13 @@ def _add_replay(sub) -> None:
 
 def cmd_analyze(args) -> int:
     from rpoemu.log.metrics import run_analysis
-    from rpoemu.log.requirements import check, load_requirements
+    from rpoemu.log.requirements import check, load_requirements, requirements_path
 
     reqs = load_requirements(args.require) if args.require else None   # before reading
     result, analysis = run_analysis(_existing(args.log), args.window, figures=bool(args.report))
     if reqs is not None:
-        result["requirements"] = {"file": args.require, "name": reqs.meta.name,
+        result["requirements"] = {"file": str(requirements_path(args.require)),
+                                  "name": reqs.meta.name,
                                   "rows": check(result, reqs)}
     failed = [r for r in result.get("requirements", {}).get("rows", []) if not r["met"]]
     no_states = result["states"] == 0
@@ -146,6 +148,8 @@ def _fmt(v: float, unit: str) -> str:
 
 
 def print_analysis(r: dict) -> None:
+    from rpoemu.log.docking import docking_line
+
     p = r["provenance"]
     print(f"{r['log']}: {'complete' if r['complete'] else 'TRUNCATED'}; rig {p['rig']!r}, "
           f"{p['clock']} on {p['backend']}, rpoemu {p['rpoemu_version']}")
@@ -187,13 +191,8 @@ def print_analysis(r: dict) -> None:
     for e in r["events"]:
         if e["kind"] not in ("finished", "stopped"):
             print(f"  event t = {e['t_s']:.3f} s {e['node']}: {e['kind']}: {e['text']}")
-    d = r.get("docking")
-    if d:
-        print(f"docking at t = {d['at_s']:.3f} s (range {d['range_m']:.4g} m): closing "
-              f"{d['closing_rate_m_s']:.4g} m/s, lateral {d['lateral_rate_m_s']:.3g} m/s, "
-              f"misalignment {d['lateral_misalignment_m']:.3g} m, pitch/yaw "
-              f"{d['pitch_yaw_misalignment_deg']:.3g} deg, roll "
-              f"{d['roll_misalignment_deg']:.3g} deg")
+    if r.get("docking"):
+        print(docking_line(r["docking"]))
     for bus, c in r.get("can", {}).items():
         if "problem" in c:
             print(f"CAN bus {bus}: {c['problem']}")

@@ -1,9 +1,9 @@
 """The analysis of one log in one pass (bounded memory: per-sample errors are kept as float32,
 everything else is summed as it streams): emulation fidelity (the plate against its planned
 pose, per axis, in the lab and in the target's orbital frame), base and Stewart tracking with
-phases, control effort, timing health, events and the end, and the docking verdict at the end
-of the approach. ``analyze(path)`` returns a plain dict (what ``rpoemu analyze --json``
-prints); ``rpoemu.log.requirements`` checks any of its numbers."""
+phases, control effort, timing health, events and the end, and the docking verdict at first
+contact (``rpoemu.log.docking``). ``analyze(path)`` returns a plain dict (what ``rpoemu
+analyze --json`` prints); ``rpoemu.log.requirements`` checks any of its numbers."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from rpoemu.log.accumulate import (
     wrapped,
 )
 from rpoemu.log.can_side import analyze_can
+from rpoemu.log.docking import ContactWatch
 from rpoemu.log.frames import LabMap, attitude_error
 from rpoemu.log.model import Log
 
@@ -46,8 +47,7 @@ BASE_AXES = ("x_m", "y_m", "yaw_rad")
 MIN_HOLD_S = 1.0
 """A planned stop shorter than this is not a hold of its own."""
 HOLD_SPEED_M_S = 1e-5
-"""A planned plate speed below this (lab) is a hold; the last sample above it ends the
-approach (the docking verdict's instant)."""
+"""A planned plate speed below this (lab) is a hold."""
 
 
 class Analysis:
@@ -72,7 +72,7 @@ class Analysis:
         self.events: list[dict] = []
         self.statuses: list[dict] = []
         self.beats: dict[str, list[tuple[int, int]]] = {}
-        self.last_plate: tuple | None = None      # the last moving matched state and its ref
+        self.contact = ContactWatch(self.lab, p.session.docking) if self.lab else None
         self.states = 0
         self.non_finite = 0
         self.malformed = 0
@@ -150,6 +150,8 @@ class Analysis:
             self.legs.add(forces, None, self._leg_limit())
             self.leg_work_J += float(np.abs(forces * d["leg_speeds_m_s"]).sum()) * \
                 self.period_ns * 1e-9
+            if self.contact is not None:
+                self.contact.add(d["stamp_ns"], d["pose_m_rad"], d["velocity_m_s_rad_s"])
         self._track(name, d)
 
     def _track(self, name: str, d: dict) -> None:
@@ -182,11 +184,6 @@ class Analysis:
             orbit = np.column_stack([self.lab.vector(e[:, :3]), rot])
             self.orbit.add(t[idx], orbit, moving)
             self.series.add("plate_error_orbit", t[idx], orbit)
-        if moving.any():
-            k = int(np.flatnonzero(moving)[-1])
-            if self.last_plate is None or t[idx][k] > self.last_plate[0]:
-                self.last_plate = (int(t[idx][k]), pose[k], d["velocity_m_s_rad_s"][idx][k],
-                                   rp[k], ref["velocity_m_s_rad_s"][k])
 
     def _wheel_limit(self) -> float:
         return self.prov.rig.base.motor.peak_current_A if self.prov.rig else math.inf
@@ -197,8 +194,6 @@ class Analysis:
 
     # -- the report
     def report(self, log: Log) -> dict:
-        from rpoemu.log.docking import docking_verdict
-
         dt = self.period_ns * 1e-9
         rig = self.prov.rig
         out: dict = {"log": str(log.path), "provenance": self.prov.to_dict(),
@@ -225,8 +220,9 @@ class Analysis:
         out["events"] = [{**e, "text": e["text"].split("\n", 1)[0]} for e in self.events]
         out["end"] = self.statuses[-1] if self.statuses else {"state": "unknown",
                                                               "reason": "no status logged"}
-        if self.last_plate is not None and self.lab is not None:
-            out["docking"] = docking_verdict(self.last_plate, self.lab)
+        docking = self.contact.report() if self.contact is not None else None
+        if docking is not None:
+            out["docking"] = docking
         out["malformed"] = self.malformed
         bad: list[str] = []
         out = _finite(out, "", bad)

@@ -1,6 +1,7 @@
 """Requirements on an analysis: a TOML file of thresholds on any of its numbers, by dotted
 path (``docking.closing_rate_m_s``, ``fidelity.orbit.position_m.max``, an index for a list:
-``effort.wheels.current_rms_A[2]``, or ``[*]`` for every element).
+``effort.wheels.current_rms_A[2]``, or ``[*]`` for every element). A bare name is one of
+rpoemu's own files (package data, ``rpoemu/data/requirements/``): ``idss``.
 
 ::
 
@@ -47,8 +48,31 @@ class Requirements(Strict):
     meta: Meta = Meta()
 
 
+BUILT_IN = Path(__file__).resolve().parents[1] / "data" / "requirements"
+
+
+def requirements_path(name: str | Path) -> Path:
+    """The file a ``--require`` names: a path as it is; a bare name (no folder, no suffix)
+    that is no file here is rpoemu's own of that name (``idss``)."""
+    p = Path(name)
+    if p.is_file() or not _bare(p):
+        return p
+    own = BUILT_IN / f"{p}.toml"
+    return own if own.is_file() else p
+
+
+def _bare(p: Path) -> bool:
+    return not p.suffix and len(p.parts) == 1
+
+
 def load_requirements(path: str | Path) -> Requirements:
-    """:raises ConfigError: file, line and key of what is wrong"""
+    """``path``: a file, or a bare name of rpoemu's own (:func:`requirements_path`).
+    :raises ConfigError: file, line and key of what is wrong"""
+    resolved = requirements_path(path)
+    if not resolved.is_file() and _bare(resolved):
+        own = ", ".join(sorted(f.stem for f in BUILT_IN.glob("*.toml")))
+        raise ConfigError(str(path), f"no such file, nor one of rpoemu's own ({own})")
+    path = resolved
     text = read_config_text(path)
     reqs = convert_toml(text, str(path), Requirements)
     for i, r in enumerate(reqs.require):
@@ -91,8 +115,7 @@ def check(analysis: dict, reqs: Requirements) -> list[dict]:
         values = lookup(analysis, r.metric)
         if not values:
             rows.append({"metric": r.metric, "value": None, "min": r.min, "max": r.max,
-                         "met": False, "why": r.why,
-                         "problem": "the analysis has no such metric (is it in the log?)"})
+                         "met": False, "why": r.why, "problem": _missing(analysis, r.metric)})
             continue
         for where, v in values:
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -104,3 +127,14 @@ def check(analysis: dict, reqs: Requirements) -> list[dict]:
             rows.append({"metric": where, "value": v if ok else None, "min": r.min,
                          "max": r.max, "met": not problem, "why": r.why, "problem": problem})
     return rows
+
+
+def _missing(analysis: dict, path: str) -> str:
+    """Why a metric is not there: a part of the analysis that says it has none (the docking
+    verdict without contact: "no contact (closest approach ...)"), or that it is unknown."""
+    parts = path.split(".")
+    for i in range(len(parts) - 1, 0, -1):
+        for _, v in lookup(analysis, ".".join(parts[:i])):
+            if isinstance(v, dict) and v.get("contact") is False and v.get("verdict"):
+                return str(v["verdict"])
+    return "the analysis has no such metric (is it in the log?)"

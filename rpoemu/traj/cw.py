@@ -74,33 +74,42 @@ def free_drift(n: float, X0: np.ndarray, duration_s: float, step_s: float) -> Ap
 
 
 def range_profile(schedule: list[tuple[float, float]], holds: dict[float, float],
-                  start_m: float, end_m: float, accel_m_s2: float, step_s: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  start_m: float, end_m: float, accel_m_s2: float, step_s: float,
+                  contact: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Range s(t) closing from start_m to end_m: speed schedule[(range_above, speed)], stops
-    of holds[range] seconds, speed changes at +-accel_m_s2. Returns (t, s) on step_s."""
+    of holds[range] seconds, speed changes at +-accel_m_s2. Returns (t, s) on step_s.
+
+    ``contact``: no braking for end_m (the port): the schedule's speed is held to it and the
+    profile ends there, on a sample (the start waits the fraction of a step that takes)."""
     h = min(step_s, 0.05)
     stops = sorted((r for r in holds if end_m < r < start_m), reverse=True) + [end_m]
     s, v, t = start_m, 0.0, 0.0
     ts, ss = [0.0], [s]
     for stop in stops:
+        brakes = not (contact and stop == end_m)
         while s > stop + 1e-9:
             target = next((sp for above, sp in sorted(schedule, reverse=True) if s > above),
                           schedule[-1][1])
-            brake = math.sqrt(2 * accel_m_s2 * max(s - stop, 0.0))
-            target = min(target, brake)
+            if brakes:
+                target = min(target, math.sqrt(2 * accel_m_s2 * max(s - stop, 0.0)))
             v = min(v + accel_m_s2 * h, target) if v < target else max(v - accel_m_s2 * h,
                                                                          target)
             v = max(v, 1e-4)
+            t += h if brakes or s - v * h > stop else (s - stop) / v    # to the port exactly
             s = max(s - v * h, stop)
-            t += h
             ts.append(t)
             ss.append(s)
-        v = 0.0
-        t += holds.get(stop, 0.0)
-        ts.append(t)
-        ss.append(s)
+        if brakes:
+            v = 0.0
+            t += holds.get(stop, 0.0)
+            ts.append(t)
+            ss.append(s)
     tt, sv = np.array(ts), np.array(ss)
-    grid = np.arange(0.0, math.ceil(tt[-1] / step_s - 1e-9) * step_s + 0.5 * step_s, step_s)
+    end_s = math.ceil(tt[-1] / step_s - 1e-9) * step_s
+    if contact:
+        tt = np.concatenate([[0.0], tt + (end_s - tt[-1])])
+        sv = np.concatenate([[start_m], sv])
+    grid = np.arange(0.0, end_s + 0.5 * step_s, step_s)
     return grid, np.interp(grid, tt, sv)          # past the end: the final range, at rest
 
 
@@ -108,7 +117,7 @@ def straight_line(n: float, axis: str, t: np.ndarray, s: np.ndarray) -> Approach
     """Forced approach along -V-bar (axis "vbar": chaser at y = -s) or -R-bar ("rbar":
     x = -s, below the target)."""
     r = np.zeros((t.size, 3))
-    r[:, 1 if axis == "vbar" else 0] = -s
+    r[:, 1 if axis == "vbar" else 0] = 0.0 - s          # not -0.0 at the port
     v = np.gradient(r, t, axis=0)
     return _finish(n, t, r, v)
 
@@ -137,7 +146,13 @@ def target_pointing(r: np.ndarray) -> np.ndarray:
     """q_LB with body +y toward the target (-r), body +z along the orbit normal."""
     from rpoemu.traj.rotations import matrix_to_quat
 
-    y = -r / np.maximum(np.linalg.norm(r, axis=1, keepdims=True), 1e-12)
+    norm = np.linalg.norm(r, axis=1)
+    seen = np.flatnonzero(norm > 1e-12)
+    if seen.size == 0:                  # never away from the target: body axes = RTN's
+        return np.tile([1.0, 0.0, 0.0, 0.0], (r.shape[0], 1))
+    # at the target itself (a contact approach's end) the nearest earlier direction holds
+    k = np.maximum.accumulate(np.where(norm > 1e-12, np.arange(norm.size), seen[0]))
+    y = -r[k] / norm[k, None]
     z = np.tile([0.0, 0.0, 1.0], (r.shape[0], 1))
     z -= np.sum(z * y, axis=1, keepdims=True) * y
     z /= np.linalg.norm(z, axis=1, keepdims=True)

@@ -48,8 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        help="target mean motion n")
     p.add_argument("--start-m", type=_POSITIVE_M, help=f"start range (vbar, rbar; default "
                    f"{d['start_m']:g})")
-    p.add_argument("--end-m", type=_POSITIVE_M, help=f"final range (vbar, rbar; default "
-                   f"{d['end_m']:g})")
+    p.add_argument("--end-m", type=Number(float, ge=0, unit="m"), help="final range (vbar, "
+                   f"rbar; default {d['end_m']:g}, at rest); 0: a contact approach, the "
+                   "schedule's last speed held to the port (no braking), the file ending at "
+                   "contact")
     p.add_argument("--schedule", help="closing speed by range: 'above_m:speed_m_s,...' (vbar, "
                    f"rbar; default {d['schedule']})")
     p.add_argument("--holds", help=f"hold points 'range_m:seconds,...' (default {d['holds']})")
@@ -110,17 +112,20 @@ def generate(args: argparse.Namespace) -> list[str]:
     _check_options(args)
     n = args.mean_motion_rad_s or cw.mean_motion((args.altitude_km or 400.0) * 1e3)
     if args.profile in ("vbar", "rbar"):
-        if not args.start_m > args.end_m > 0:
-            raise InputError("--start-m", "needs start > end > 0")
+        if not args.start_m > args.end_m >= 0:
+            raise InputError("--start-m", "needs start > end >= 0")
         schedule = _pairs(args.schedule, "schedule", positive_second=True)
         holds = dict(_pairs(args.holds, "holds", positive_second=False))
+        if args.end_m == 0 and holds.get(0.0):
+            raise InputError("--holds", "0: a contact approach (--end-m 0) does not stop at "
+                             "the port")
         slowest = min(v for _, v in schedule) if schedule else 0.0
         if not schedule or slowest <= 0:
             raise InputError("--schedule", "needs at least one range:speed")
         _check_samples((args.start_m - args.end_m) / slowest + sum(holds.values())
                        + 2 * max(v for _, v in schedule) / args.accel_m_s2, args.step_s)
         t, s = cw.range_profile(schedule, holds, args.start_m, args.end_m, args.accel_m_s2,
-                                args.step_s)
+                                args.step_s, contact=args.end_m == 0)
         ap = cw.straight_line(n, args.profile, t, s)
     elif args.profile == "flyaround":
         _check_samples(args.duration_s, args.step_s)

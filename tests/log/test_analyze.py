@@ -1,8 +1,7 @@
 """``rpoemu analyze`` against values computed independently: the errors from the log read by
 the ``mcap`` package and ``json``, a reference offset by a known amount (and what that is in
 the orbital frame, from the session's mapping by hand), a known gap, a truncated log, a log
-of another version's schema, and the docking verdict on hand-worked cases around every
-threshold of the IDSS envelope."""
+of another version's schema (the docking verdict: tests/log/test_docking.py)."""
 
 from __future__ import annotations
 
@@ -18,8 +17,6 @@ from rpoemu.log.metrics import analyze
 from rpoemu.session_config import parse_session
 from tests.conftest import REPO
 from tests.log.rewrite import decoded, messages, rewrite
-
-IDSS = REPO / "examples" / "requirements" / "idss.toml"
 
 
 def _pairs(path, state: str, ref: str, width: int):
@@ -264,66 +261,6 @@ def test_a_log_without_states_says_so_and_exits_1(session_log, tmp_path, capsys)
     assert "the log holds no states" in capsys.readouterr().out
 
 
-# -- the docking verdict, hand-worked: the chaser 0.5 m out along -T (V-bar), lab axes
-# ["+T", "+R", "-N"], distance scale 0.2, time scale 1 (examples/session.toml)
-
-def _verdict(v_orbit, r_offset_orbit=(0.0, 0.0, 0.0), rot_body=(0.0, 0.0, 0.0),
-             rate_body=(0.0, 0.0, 0.0)):
-    from rpoemu.log.docking import docking_verdict
-    from rpoemu.log.frames import LabMap
-    from rpoemu.traj.lab_map import axis_matrix
-    from rpoemu.traj.rotations import euler_zyx_to_matrix, matrix_to_euler_zyx
-
-    A = axis_matrix(["+T", "+R", "-N"])
-    lab = LabMap(A, np.array([1.0, 2.0, 0.7]), 0.2, 1.0, 0.3)
-
-    def pose(r_orbit, R_LB):
-        p = lab.origin_m + 0.2 * A @ np.asarray(r_orbit) + np.array([0, 0, 0.3])
-        return np.concatenate([p, matrix_to_euler_zyx((A @ R_LB @ A.T)[None])[0]])
-
-    planned = np.array([0.0, -0.5, 0.0])
-    R0 = np.eye(3)
-    rx, ry, rz = rot_body
-    R = euler_zyx_to_matrix(rx, ry, rz)[0]                  # small: ~ the rotation vector
-    p = pose(planned + np.asarray(r_offset_orbit), R)
-    rate = np.zeros(6)
-    rate[:3] = 0.2 * A @ np.asarray(v_orbit)                # lab m/s (time scale 1)
-    rate[3:] = A @ np.asarray(rate_body)       # at zero attitude, Euler rates = plate rates
-    return docking_verdict((99, p, rate, pose(planned, R0), np.zeros(6)), lab)
-
-
-@pytest.mark.parametrize(("case", "metric", "value", "met"), [
-    ({"v_orbit": (0, 0.049, 0)}, "closing_rate_m_s", 0.049, False),
-    ({"v_orbit": (0, 0.051, 0)}, "closing_rate_m_s", 0.051, True),
-    ({"v_orbit": (0, 0.101, 0)}, "closing_rate_m_s", 0.101, False),
-    ({"v_orbit": (0.039, 0.07, 0)}, "lateral_rate_m_s", 0.039, True),
-    ({"v_orbit": (0.041, 0.07, 0)}, "lateral_rate_m_s", 0.041, False),
-    ({"v_orbit": (0, 0.07, 0), "r_offset_orbit": (0.0, 0, 0.099)}, "lateral_misalignment_m",
-     0.099, True),
-    ({"v_orbit": (0, 0.07, 0), "r_offset_orbit": (0.101, 0, 0.0)}, "lateral_misalignment_m",
-     0.101, False),
-    ({"v_orbit": (0, 0.07, 0), "rot_body": (math.radians(3.9), 0, 0)},
-     "pitch_yaw_misalignment_deg", 3.9, True),
-    ({"v_orbit": (0, 0.07, 0), "rot_body": (0, 0, math.radians(4.1))},
-     "pitch_yaw_misalignment_deg", 4.1, False),
-    ({"v_orbit": (0, 0.07, 0), "rot_body": (0, math.radians(4.1), 0)},
-     "roll_misalignment_deg", 4.1, False),
-    ({"v_orbit": (0, 0.07, 0), "rate_body": (math.radians(0.19), 0, 0)},
-     "pitch_yaw_rate_deg_s", 0.19, True),
-    ({"v_orbit": (0, 0.07, 0), "rate_body": (0, math.radians(0.21), 0)},
-     "roll_rate_deg_s", 0.21, False),
-])
-def test_the_docking_verdict_on_each_side_of_the_idss_envelope(case, metric, value, met):
-    """The chaser closes along +T (toward the target at the origin from -T): closing rate
-    is its T velocity; lateral is across T; body +y is the docking axis (roll)."""
-    from rpoemu.log.requirements import check, load_requirements
-
-    d = _verdict(**case)
-    assert d[metric] == pytest.approx(value, rel=1e-6)
-    rows = {r["metric"]: r for r in check({"docking": d}, load_requirements(IDSS))}
-    assert rows[f"docking.{metric}"]["met"] is met
-
-
 def test_analyze_with_requirements_exits_1_naming_each_missed(session_log, tmp_path, capsys):
     req = tmp_path / "req.toml"
     req.write_text('[[require]]\nmetric = "fidelity.lab.position_m.max"\nmax = 1e-12\n\n'
@@ -369,3 +306,4 @@ def test_the_example_script_reads_a_log_through_the_api(session_log):
     assert r.returncode == 0, r.stderr
     assert "3001 plate states over 3.0 s" in r.stdout and "session done" in r.stdout
     assert "3001 aligned plate samples (0 without a reference)" in r.stdout
+    assert "  no contact (closest approach " in r.stdout        # a fly-around: never docks

@@ -65,3 +65,39 @@ def test_target_pointing_attitude_looks_at_the_target():
     R = quat_to_matrix(cw.target_pointing(r))
     assert np.allclose(R[:, :, 1], -r / np.linalg.norm(r, axis=1, keepdims=True))
     assert np.allclose(np.linalg.det(R), 1.0)
+
+
+def test_a_contact_profile_holds_its_speed_to_the_port_and_ends_there_on_a_sample():
+    """end 0 with contact: no braking; from rest at 2 m, +0.01 m/s^2 to 0.08 m/s (8 s,
+    0.32 m), then 0.08 m/s for the 1.68 m left: 29 s in all, the port on the last sample."""
+    t, s = cw.range_profile([(0, 0.08)], {}, 2.0, 0.0, 0.01, 1.0, contact=True)
+    assert s[0] == 2.0 and s[-1] == 0.0 and t[-1] == 29.0
+    assert np.allclose(np.diff(t), 1.0)
+    steps = -np.diff(s)
+    assert np.all(steps > 0)                                       # never stops, never backs
+    assert np.allclose(steps[-20:], 0.08, rtol=0, atol=1e-9)       # held to contact
+    assert np.all(np.diff(steps) >= -1e-9)                         # no braking anywhere
+    assert steps.max() <= 0.08 + 1e-9
+
+
+def test_gen_end_0_writes_an_approach_ending_at_the_port_at_speed(tmp_path):
+    """Read back by rpoemu's own reader: the last state at the target, moving at the closing
+    speed; the attitude there the approach's (body +y at the target), not a NaN."""
+    from rpoemu.cli import main
+    from rpoemu.traj.load import load_trajectory
+    from rpoemu.traj.rotations import quat_to_matrix
+
+    for profile, axis in (("vbar", 1), ("rbar", 0)):
+        oem = tmp_path / f"{profile}.oem"
+        assert main(["gen", profile, "--start-m", "1", "--end-m", "0", "--schedule", "0:0.07",
+                     "--accel-m-s2", "0.02", "--out", str(oem)]) == 0
+        traj = load_trajectory(oem, oem.with_suffix(".aem"))
+        r, v = traj.states.r_CT_L_m, traj.states.v_CT_L_m_s
+        assert np.array_equal(r[-1], [0.0, 0.0, 0.0])
+        want = np.zeros(3)
+        want[axis] = 0.07
+        assert np.allclose(v[-1], want, atol=1e-9)
+        R = quat_to_matrix(traj.attitude.q_LB)
+        assert np.all(np.isfinite(R))
+        assert np.allclose(R[:, :, 1], want / 0.07, atol=1e-12)       # at the target all along
+
