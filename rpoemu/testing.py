@@ -201,12 +201,12 @@ def assert_metrics(run: SessionRun, limits: dict[str, float | tuple]) -> None:
 
 
 def assert_requirements(run: SessionRun, path: str | Path) -> None:
-    """A requirements TOML of ``rpoemu analyze --require`` (examples/requirements/); a
-    relative path from the rootdir."""
+    """A requirements TOML of ``rpoemu analyze --require``: a relative path from the
+    rootdir, or the name of one rpoemu ships (``idss``)."""
     from rpoemu.log.requirements import load_requirements
 
-    if run.root is not None and not Path(path).is_absolute():
-        path = run.root / path
+    if run.root is not None and (run.root / path).is_file():
+        path = run.root / path                  # else a name rpoemu ships ("idss") or an error
     _assert_met(run, load_requirements(path))
 
 
