@@ -136,7 +136,7 @@ def _progress(setup: SessionSetup, sup, t0: int):
         sim = sup.sim_progress_ns * 1e-9
         wall = (last - t0) * 1e-9
         bar = "#" * int(30 * sim / total) if total else ""
-        line = (f"[{bar:30s}] sim {sim:8.2f}/{total:.2f} s  RTF "
+        line = (f"[{bar:30s}] {setup.backend}: t {sim:8.2f}/{total:.2f} s  RTF "
                 f"{sim / wall if wall else 0:5.2f}x  base error "
                 f"{sup.reported_base_error_m * 1e3:7.3f} mm")
         _write_err(f"\r{line}" if tty else f"{line}\n")

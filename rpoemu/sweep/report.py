@@ -26,6 +26,11 @@ def _metric_names(rows: list[dict], names: list[str]) -> list[str]:
     return sorted({k for r in rows for k in r if k not in skip and not k.startswith("meets:")})
 
 
+MIN_RANK_SAMPLES = 10
+"""Below this many completed samples a rank correlation says little (with 4 samples a rho of
++1 happens by chance one time in 24): the report shows it with that caveat and its p-value."""
+
+
 def summarize(rows: list[dict], names: list[str]) -> dict:
     from scipy.stats import spearmanr
 
@@ -43,13 +48,16 @@ def summarize(rows: list[dict], names: list[str]) -> dict:
         d = {"n": int(x.size), "mean": float(x.mean()), "std": float(x.std()),
              "min": float(x.min()), "p5": float(np.percentile(x, 5)),
              "p50": float(np.percentile(x, 50)), "p95": float(np.percentile(x, 95)),
-             "max": float(x.max()), "sensitivity": {}}
+             "max": float(x.max()), "sensitivity": {}, "sensitivity_p": {},
+             "sensitivity_trusted": bool(x.size >= MIN_RANK_SAMPLES)}
         for p in names:
             pairs = [(r[p], r[m]) for r in done if isinstance(r.get(m), (int, float))]
             a, b = np.array(pairs, float).T if pairs else (np.array([]), np.array([]))
             if a.size >= 3 and np.ptp(a) > 0 and np.ptp(b) > 0:
-                rho = float(spearmanr(a, b).statistic)
+                got = spearmanr(a, b)
+                rho, pvalue = float(got.statistic), float(got.pvalue)
                 d["sensitivity"][p] = rho if math.isfinite(rho) else None
+                d["sensitivity_p"][p] = pvalue if math.isfinite(pvalue) else None
         out["metrics"][m] = d
     for req in sorted({k for r in rows for k in r if k.startswith("meets:")}):
         met = sum(bool(r.get(req)) for r in rows)
@@ -74,7 +82,9 @@ def write_report(rows: list[dict], names: list[str], out: Path) -> dict:
     for m, d in s["metrics"].items():
         sens = sorted(((abs(v), k, v) for k, v in d["sensitivity"].items() if v is not None),
                       reverse=True)
-        top = f"{sens[0][1]} ({sens[0][2]:+.2f})" if sens else "-"
+        pv = d["sensitivity_p"].get(sens[0][1]) if sens else None
+        top = f"{sens[0][1]} ({sens[0][2]:+.2f}, p {pv:.2g})" if sens and pv is not None \
+            else f"{sens[0][1]} ({sens[0][2]:+.2f})" if sens else "-"
         lines.append(f"| {m} | {d['mean']:.4g} | {d['std']:.3g} | {d['p5']:.4g} | "
                      f"{d['p50']:.4g} | {d['p95']:.4g} | {d['max']:.4g} | {top} |")
         x = [r[m] for r in rows if r.get("state") == "done" and isinstance(r.get(m), float)]
@@ -86,6 +96,12 @@ def write_report(rows: list[dict], names: list[str], out: Path) -> dict:
         fig.tight_layout()
         fig.savefig(out / f"hist_{m.replace('.', '_')}.png")
         plt.close(fig)
+    few = sorted({d["n"] for d in s["metrics"].values() if not d["sensitivity_trusted"]})
+    if few:
+        lines += ["", f"Caveat: the sensitivities come from {', '.join(map(str, few))} "
+                  f"completed sample(s), fewer than {MIN_RANK_SAMPLES}: a rank correlation "
+                  "that few says little (see its p-value); run more samples to rank the "
+                  "parameters."]
     if s["requirements"]:
         lines += ["", "| requirement | met | share |", "|---|---|---|"]
         lines += [f"| {k} | {v['met']} | {100 * v['share']:.0f} % |"

@@ -23,6 +23,7 @@ the metrics and requirements to report. Paths in it are relative to the file.
 from __future__ import annotations
 
 import math
+import os
 import re
 from pathlib import Path
 from typing import Annotated, Literal
@@ -95,8 +96,14 @@ def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     for name in ("trajectory", "attitude", "target", "rig", "session", "requirements"):
         f = getattr(spec.sweep, name)
         if f is not None and not (path.parent / f).is_file():
-            raise ConfigError(str(path), f"{f}: no such file (relative to the spec)",
-                              key=f"sweep.{name}", line=find_line(text, f"sweep.{name}"))
+            looked = (path.parent / f).resolve()
+            hint = ""
+            if Path(f).is_file():           # as from here: a spec copied elsewhere, say
+                rel = os.path.relpath(Path(f).resolve(), path.parent.resolve())
+                hint = f"; a path is relative to the spec's folder: {rel!r} names {f}"
+            raise ConfigError(str(path), f"{f}: no such file (relative to the spec, that is "
+                              f"{looked}){hint}", key=f"sweep.{name}",
+                              line=find_line(text, f"sweep.{name}"))
     return spec, path.parent
 
 

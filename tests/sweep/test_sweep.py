@@ -165,3 +165,46 @@ def test_ctrl_c_keeps_the_rows_and_says_how_to_go_on(sweeps, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert pq.read_table(out / "results.parquet").to_pylist() == \
         pq.read_table(sweeps / "a" / "results.parquet").to_pylist()
+
+
+def test_a_copied_spec_says_where_its_relative_paths_point(tmp_path, monkeypatch, capsys):
+    """examples/sweep/demo.toml copied elsewhere: its "../vbar_demo.oem" is relative to the
+    spec's folder, so it names nothing there; the error says where it looked and, since the
+    file is there as seen from the current directory, what the spec should say instead."""
+    demo = REPO / "examples" / "sweep" / "demo.toml"
+    (tmp_path / "copy.toml").write_text(demo.read_text())
+    monkeypatch.chdir(demo.parent)
+    assert main(["sweep", str(tmp_path / "copy.toml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    line = demo.read_text().splitlines().index('trajectory = "../vbar_demo.oem"') + 1
+    assert f"copy.toml:{line}: `sweep.trajectory` ../vbar_demo.oem: no such file" in err
+    assert str((tmp_path / "../vbar_demo.oem").resolve()) in err
+    suggested = err.split("a path is relative to the spec's folder: '")[1].split("'")[0]
+    assert (tmp_path / suggested).resolve() == (REPO / "examples" / "vbar_demo.oem").resolve()
+    assert not (tmp_path / "o").exists()
+
+
+def test_sensitivities_from_few_samples_carry_a_caveat_and_their_p_values(tmp_path):
+    from scipy import stats
+
+    from rpoemu.sweep.report import MIN_RANK_SAMPLES, write_report
+
+    rng = np.random.default_rng(5)
+    for n in (4, 40):
+        x = rng.normal(size=n)
+        rows = [{"sample": i, "state": "done", "p": float(x[i]),
+                 "m": float(2 * x[i] + rng.normal(scale=0.5))} for i in range(n)]
+        out = tmp_path / str(n)
+        out.mkdir()
+        s = write_report(rows, ["p"], out)["metrics"]["m"]
+        # the rank correlation and its two-sided p-value, computed here from their definition:
+        # Pearson's r of the ranks, and Student's t with n - 2 degrees of freedom
+        ra, rb = stats.rankdata([r["p"] for r in rows]), stats.rankdata([r["m"] for r in rows])
+        rho = float(np.corrcoef(ra, rb)[0, 1])
+        t = rho * np.sqrt((n - 2) / max(1 - rho * rho, 1e-300))
+        assert s["sensitivity"]["p"] == pytest.approx(rho)
+        assert s["sensitivity_p"]["p"] == pytest.approx(2 * stats.t.sf(abs(t), n - 2), abs=1e-12)
+        md = (out / "report.md").read_text()
+        assert s["sensitivity_trusted"] == (n >= MIN_RANK_SAMPLES)
+        assert ("Caveat: the sensitivities come from 4 completed sample(s)" in md) == (n == 4)
+        assert f"p ({rho:+.2f}, p " in md
