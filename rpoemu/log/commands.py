@@ -171,7 +171,8 @@ def print_analysis(r: dict) -> None:
         for axis, s in block.items():
             if isinstance(s, dict) and "rms" in s:
                 unit = "rad" if axis.endswith("_rad") else "m"
-                print(f"  {axis:14s} {_fmt(s['rms'], unit)} {_fmt(s['p99'], unit)} "
+                name = axis.removesuffix(f"_{unit}")        # shown in mm or mrad, not in m
+                print(f"  {name:14s} {_fmt(s['rms'], unit)} {_fmt(s['p99'], unit)} "
                       f"{_fmt(s['max'], unit)} (t = {s['t_max_s']:.3f} s)")
     for ph in r.get("phases", []):
         s = ph["plate_position_m"]
