@@ -338,7 +338,9 @@ def _phases(base: Errors, plate: Errors) -> list[dict]:
 
 def _heartbeat_lag(beats: dict[str, list[tuple[int, int]]]) -> dict:
     """Per node: how far its session clock trails the backend's at the same wall time
-    (its heartbeats' stamps against the backend's, interpolated), median and max in s."""
+    (its heartbeats' stamps against the backend's, interpolated), median and max in s; a node
+    whose clock runs ahead (the reference node publishes its windows ahead of the states)
+    says how far ahead instead (``ahead_median``, ``ahead_max``): never a negative lag."""
     ref = sorted(beats.get("backend", []), key=lambda b: b[1])
     if len(ref) < 2:
         return {}
@@ -356,7 +358,10 @@ def _heartbeat_lag(beats: dict[str, list[tuple[int, int]]]) -> dict:
         if not inside.any():
             continue
         lag = (np.interp(w[inside], wall, stamp) - s[inside]) * 1e-9
-        out[node] = {"median": float(np.median(lag)), "max": float(lag.max())}
+        if np.median(lag) < 0:         # it runs ahead (the reference node's windows): a lead
+            out[node] = {"ahead_median": float(np.median(-lag)), "ahead_max": float((-lag).max())}
+        else:
+            out[node] = {"median": float(np.median(lag)), "max": float(lag.max())}
     return out
 
 

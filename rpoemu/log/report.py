@@ -298,9 +298,12 @@ def _timing(t: dict) -> str:
     out.append(_table(("channel", "schema", "messages", "rate", "sequence gaps", "lost"), rows))
     lag = t.get("heartbeat_lag_s", {})
     if lag:
-        out.append("<h3>heartbeat lag behind the backend's clock</h3>" + _table(
-            ("node", "median", "max"), [(n, quantity(v["median"], "s"), quantity(v["max"], "s"))
-                                        for n, v in lag.items()]))
+        rows = [(n, "ahead", quantity(v["ahead_median"], "s"), quantity(v["ahead_max"], "s"))
+                if "ahead_median" in v else
+                (n, "behind", quantity(v["median"], "s"), quantity(v["max"], "s"))
+                for n, v in lag.items()]
+        out.append("<h3>each node's clock against the backend's (by their heartbeats)</h3>" +
+                   _table(("node", "behind or ahead", "median", "max"), rows))
     return "\n".join(out)
 
 

@@ -307,3 +307,15 @@ def test_the_example_script_reads_a_log_through_the_api(session_log):
     assert "3001 plate states over 3.0 s" in r.stdout and "session done" in r.stdout
     assert "3001 aligned plate samples (0 without a reference)" in r.stdout
     assert "  no contact (closest approach " in r.stdout        # a fly-around: never docks
+
+
+def test_no_node_lags_the_backend_by_a_negative_time(session_log):
+    """The controllers trail the backend's clock (they answer its states); the reference node
+    publishes its windows ahead of them, which is a lead, not a negative lag."""
+    from rpoemu.log import analyze
+
+    lag = analyze(session_log)["timing"]["heartbeat_lag_s"]
+    assert {"base_controller", "stewart_controller"} <= lag.keys()
+    for node, v in lag.items():
+        assert all(x >= 0 for x in v.values()), (node, v)
+    assert "ahead_median" in lag["reference"] and lag["reference"]["ahead_median"] > 0
