@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 import tomllib
 from pathlib import Path
+from typing import Annotated
 
 import msgspec
 
@@ -14,6 +15,22 @@ from rpoemu.errors import ConfigError
 
 class Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """Base for config tables: unknown keys are errors."""
+
+
+def plausible(lo: float, hi: float) -> msgspec.Meta:
+    """A physical field's plausible range, both ends included: wide (orders of magnitude
+    around what a lab could use) but narrow enough to refuse a typo of several orders (a
+    value 1000 times the example's, or 1e300). The reasons stand beside each field."""
+    return msgspec.Meta(ge=lo, le=hi)
+
+
+ControlRate = Annotated[float, plausible(1.0, 20_000.0)]
+"""A control rate (the rig's controllers, the session's, a CAN cycle): ex. 1000 Hz (the
+paper's), 500 Hz on CAN; a lab's from 1 Hz to 20 kHz."""
+PlantRate = Annotated[float, plausible(1.0, 500_000.0)]
+"""A simulated plant's integration rate: ex. 8000 Hz (the rig's), 1000 Hz (the session's)."""
+
+_BOUND_RE = re.compile(r"^Expected `(float|int)` (>=|>|<=|<) ")
 
 
 _AT_RE = re.compile(r"^(?P<reason>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
@@ -92,7 +109,37 @@ def convert_toml(text: str, path: str, schema: type):
             if found:
                 key = f"{key}.{found.group(1)}" if key else found.group(1)
                 reason = word
+        if _BOUND_RE.match(reason):
+            reason = _range_reason(schema, raw, key) or reason
         raise ConfigError(path, reason, key=key or None, line=find_line(text, key)) from err
+
+
+def _range_reason(schema: type, raw: dict, key: str) -> str | None:
+    """``1e+300 is outside the plausible range [1, 2000]`` for the value at ``key`` (dotted,
+    with indexes) and the bounds its field declares; None if either cannot be found."""
+    info, value = msgspec.inspect.type_info(schema), raw
+    for name, index in re.findall(r"([^.\[\]]+)|\[(\d+)\]", key):
+        while isinstance(info, msgspec.inspect.UnionType):    # an optional table: the table
+            info = next(t for t in info.types if not isinstance(t, msgspec.inspect.NoneType))
+        try:
+            if name:
+                info = next(f.type for f in info.fields if f.encode_name == name)
+                value = value[name]
+            else:
+                info, value = info.item_type, value[int(index)]
+        except (AttributeError, StopIteration, KeyError, IndexError, TypeError):
+            return None
+    while isinstance(info, msgspec.inspect.UnionType):
+        info = next(t for t in info.types if not isinstance(t, msgspec.inspect.NoneType))
+    lo = info.ge if getattr(info, "ge", None) is not None else getattr(info, "gt", None)
+    hi = info.le if getattr(info, "le", None) is not None else getattr(info, "lt", None)
+    if lo is None and hi is None:
+        return None
+    left = "(" if info.ge is None else "["
+    right = ")" if info.le is None else "]"
+    lo_text = "-inf" if lo is None else f"{lo:g}"
+    hi_text = "inf" if hi is None else f"{hi:g}"
+    return f"{value:g} is outside the plausible range {left}{lo_text}, {hi_text}{right}"
 
 
 def read_config_text(path: str | Path) -> str:

@@ -16,81 +16,97 @@ from typing import Annotated
 
 import msgspec
 
-from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
+from rpoemu.config_io import (
+    ControlRate,
+    PlantRate,
+    Strict,
+    convert_toml,
+    find_line,
+    plausible,
+    read_config_text,
+)
 from rpoemu.drivers.can_config import CanConfig
 from rpoemu.drivers.can_config import problems as can_problems
 from rpoemu.errors import ConfigError
 
-Positive = Annotated[float, msgspec.Meta(gt=0)]
-NonNegative = Annotated[float, msgspec.Meta(ge=0)]
-PositiveInt = Annotated[int, msgspec.Meta(gt=0)]
-Vec3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
-Gains3 = Annotated[list[Annotated[float, msgspec.Meta(ge=0)]], msgspec.Meta(min_length=3,
-                                                                            max_length=3)]
+
+def _vector(n: int, lo: float, hi: float):
+    """``n`` numbers, each in the plausible range [lo, hi]."""
+    return Annotated[list[Annotated[float, plausible(lo, hi)]],
+                     msgspec.Meta(min_length=n, max_length=n)]
 
 
+# Plausible ranges. Each physical field declares its range beside it (config_io.plausible):
+# the example rig's value (rpoemu/data/rig.toml, "ex.") and what a lab's rig could use, wide
+# by orders of magnitude, yet a value 1000 times the example's (a typo of several orders:
+# kg for g, mm for m) or 1e300 is refused with its file:line (tests/test_rig_config.py walks
+# every field). Masses and lengths: from a table-top base (a few kg, wheels of 5 mm) to a
+# vehicle-sized one (2 t, wheels of 0.5 m); electrical values: from hobby servo to industrial
+# drive (1-1000 V, 10 mA-1 kA); rates: 1 Hz to 20 kHz of control, the plant up to 500 kHz.
+# Inertias: m r^2 of those masses and sizes, capped so that 1000 x the example is out.
 class Geometry(Strict):
     """Base geometry in the paper's symbols (§2.1, Fig. 3)."""
 
-    R_m: Positive
+    R_m: Annotated[float, plausible(0.05, 5.0)]          # ex. 0.35; a base 10 cm-10 m across
     """Base centre of mass to pivot distance R (Eq. 1)."""
-    rho_m: Positive
+    rho_m: Annotated[float, plausible(0.005, 0.5)]       # ex. 0.05; castor offsets 5 mm-0.5 m
     """Pivot to wheel-axle centre along c1, rho (Eq. 6). Yu's d."""
-    d_m: Positive
+    d_m: Annotated[float, plausible(0.005, 0.5)]         # ex. 0.05; half-tracks 5 mm-0.5 m
     """Axle centre to each wheel along c2, d (Eqs. 7-8). Yu's b/2."""
-    R_w_m: Positive
+    R_w_m: Annotated[float, plausible(0.005, 0.5)]       # ex. 0.05; wheels 5 mm-0.5 m radius
     """Wheel radius R_w (Eqs. 13-14)."""
-    phi_deg: Vec3
+    phi_deg: _vector(3, -360.0, 360.0)                   # ex. 0, 120, 240; one turn either way
     """Pivot angles phi_i from b1 (Eq. 1)."""
 
 
 class Inertia(Strict):
     """Masses and inertias of the 16 bodies: base, 3 castors, 6 shafts, 6 wheels."""
 
-    base_mass_kg: Positive
-    base_yaw_inertia_kgm2: Positive
-    castor_mass_kg: Positive
-    castor_yaw_inertia_kgm2: Positive
-    castor_com_behind_pivot_m: NonNegative
+    base_mass_kg: Annotated[float, plausible(1.0, 2000.0)]           # ex. 150
+    base_yaw_inertia_kgm2: Annotated[float, plausible(1e-3, 5000.0)]  # ex. 12; 2 t of r 2.2 m
+    castor_mass_kg: Annotated[float, plausible(0.05, 200.0)]          # ex. 3; with its motors
+    castor_yaw_inertia_kgm2: Annotated[float, plausible(1e-6, 10.0)]  # ex. 0.02
+    castor_com_behind_pivot_m: Annotated[float, plausible(0.0, 0.5)]  # ex. 0.03; within a castor
     """Castor body centre of mass, measured from the pivot along -c1."""
-    shaft_mass_kg: Positive
-    shaft_spin_inertia_kgm2: Positive
-    shaft_transverse_inertia_kgm2: Positive
-    shaft_lateral_offset_m: NonNegative
+    shaft_mass_kg: Annotated[float, plausible(1e-3, 20.0)]            # ex. 0.2
+    shaft_spin_inertia_kgm2: Annotated[float, plausible(1e-9, 2e-3)]  # ex. 4e-6; 10 kg of r 2 cm
+    shaft_transverse_inertia_kgm2: Annotated[float, plausible(1e-8, 0.05)]  # ex. 6e-5
+    shaft_lateral_offset_m: Annotated[float, plausible(0.0, 0.5)]     # ex. 0.025; within d
     """Shaft centre of mass from the axle centre along +-c2."""
-    wheel_mass_kg: Positive
-    wheel_spin_inertia_kgm2: Positive
-    wheel_transverse_inertia_kgm2: Positive
+    wheel_mass_kg: Annotated[float, plausible(0.01, 50.0)]            # ex. 0.6
+    wheel_spin_inertia_kgm2: Annotated[float, plausible(1e-7, 0.5)]   # ex. 7.5e-4; 20 kg, r 0.2 m
+    wheel_transverse_inertia_kgm2: Annotated[float, plausible(1e-7, 0.3)]  # ex. 4e-4
 
 
 class VelocityPid(Strict):
-    """The SmartMotor's own servo (position-error PID, MV mode), in SI at the motor shaft."""
+    """The SmartMotor's own servo (position-error PID, MV mode), in SI at the motor shaft;
+    0 turns a term off; the upper ends saturate any supply on a milliradian's error."""
 
-    kp_V_per_rad: NonNegative
-    ki_V_per_rad_s: NonNegative
-    kd_V_s_per_rad: NonNegative
-    kv_ff_V_s_per_rad: NonNegative
+    kp_V_per_rad: Annotated[float, plausible(0.0, 1e4)]        # ex. 32
+    ki_V_per_rad_s: Annotated[float, plausible(0.0, 1e5)]      # ex. 380
+    kd_V_s_per_rad: Annotated[float, plausible(0.0, 100.0)]    # ex. 0.77
+    kv_ff_V_s_per_rad: Annotated[float, plausible(0.0, 10.0)]  # ex. 0.0877 (= Ke; Ke < 5)
     """Velocity feed-forward (KV)."""
-    integral_limit_V: NonNegative
+    integral_limit_V: Annotated[float, plausible(0.0, 1000.0)]  # ex. 10; at most a supply
     """Anti-windup clamp on the integral contribution (KL)."""
 
 
 class Motor(Strict):
     """Animatics SmartMotor SM2315DT with its gearhead."""
 
-    torque_constant_Nm_per_A: Positive
-    back_emf_V_s_per_rad: Positive
-    winding_resistance_ohm: Positive
-    continuous_current_A: Positive
-    peak_current_A: Positive
+    torque_constant_Nm_per_A: Annotated[float, plausible(1e-3, 5.0)]  # ex. 0.0877
+    back_emf_V_s_per_rad: Annotated[float, plausible(1e-3, 5.0)]      # ex. 0.0877 (= Kt in SI)
+    winding_resistance_ohm: Annotated[float, plausible(1e-3, 100.0)]  # ex. 1.2
+    continuous_current_A: Annotated[float, plausible(0.01, 500.0)]    # ex. 5.9
+    peak_current_A: Annotated[float, plausible(0.01, 1000.0)]         # ex. 9.5
     """Drive current limit (AMPS at its maximum)."""
-    supply_voltage_V: Positive
-    gear_ratio: Positive
+    supply_voltage_V: Annotated[float, plausible(1.0, 1000.0)]        # ex. 48
+    gear_ratio: Annotated[float, plausible(0.1, 2000.0)]              # ex. 10; direct drive is 1
     """Motor turns per wheel turn."""
-    rotor_inertia_kgm2: Positive
-    pwm_full_scale_counts: PositiveInt
+    rotor_inertia_kgm2: Annotated[float, plausible(1e-8, 0.01)]       # ex. 1.1e-5 (NEMA 23)
+    pwm_full_scale_counts: Annotated[int, plausible(10, 1_000_000)]  # ex. 32767 (15 bits)
     """MT command T = +-counts is +-100 % PWM of the supply: the voltage quantum is V/counts."""
-    servo_rate_Hz: Positive
+    servo_rate_Hz: Annotated[float, plausible(10.0, 100_000.0)]       # ex. 8000 (PID2)
     """Rate of the motor's own PID (PID2 = 8 kHz by default)."""
     velocity_pid: VelocityPid
 
@@ -99,13 +115,13 @@ class Friction(Strict):
     """Disturbances of §3.2: bearing friction Eq. 41 and scrubbing torque Eq. 42."""
 
     enabled: bool
-    wheel_bearing_c_f_Nms_per_rad: NonNegative
-    pivot_bearing_c_f_Nms_per_rad: NonNegative
-    scrub_k_Nm_per_m: float
+    wheel_bearing_c_f_Nms_per_rad: Annotated[float, plausible(0.0, 5.0)]   # ex. 0.01
+    pivot_bearing_c_f_Nms_per_rad: Annotated[float, plausible(0.0, 20.0)]  # ex. 0.05
+    scrub_k_Nm_per_m: Annotated[float, plausible(-1e4, 1e4)]               # ex. -40
     """Slope k of M_s = k r + b; usually negative (less scrubbing at a larger radius)."""
-    scrub_b_Nm: NonNegative
-    scrub_radius_cutoff_m: Positive
-    sign_smoothing_rad_s: Positive
+    scrub_b_Nm: Annotated[float, plausible(0.0, 1000.0)]            # ex. 2; mu N a of a 2 t base
+    scrub_radius_cutoff_m: Annotated[float, plausible(1e-4, 1.0)]   # ex. 0.05; a contact patch
+    sign_smoothing_rad_s: Annotated[float, plausible(1e-6, 5.0)]    # ex. 0.01
     """tanh(Omega/eps) replaces sign(Omega) so the model stays smooth near rest."""
 
 
@@ -119,61 +135,60 @@ class BaseParams(Strict):
 
 
 class DynamicGains(Strict):
-    """Eq. 25 gains, per output [x, y, psi]."""
+    """Eq. 25 gains, per output [x, y, psi]: poles from 0 up to a few hundred rad/s."""
 
-    K1_per_s2: Gains3
-    K2_per_s: Gains3
-    K3_per_s3: Gains3
+    K1_per_s2: _vector(3, 0.0, 5e4)    # ex. 100
+    K2_per_s: _vector(3, 0.0, 1e4)     # ex. 20
+    K3_per_s3: _vector(3, 0.0, 1e5)    # ex. 200
 
 
 class KinematicGains(Strict):
     """Kinematic law V_c = Ydot_r - K (Y - Y_r), per output [x, y, psi]."""
 
-    K_per_s: Gains3
+    K_per_s: _vector(3, 0.0, 1000.0)   # ex. 5
 
 
 class BaseController(Strict):
-    rate_Hz: Positive
+    rate_Hz: ControlRate
     dynamic: DynamicGains
     kinematic: KinematicGains
 
 
 class Simulation(Strict):
-    plant_rate_Hz: Positive
+    plant_rate_Hz: PlantRate
     """Integration rate of the plant (a multiple of the control rate)."""
-    baumgarte_alpha_per_s: NonNegative
+    baumgarte_alpha_per_s: Annotated[float, plausible(0.0, 5000.0)]    # ex. 10; alpha h << 1
     """Velocity-level constraint stabilisation of the full form (ref [11])."""
-    gravity_m_s2: Positive = 9.80665
+    gravity_m_s2: Annotated[float, plausible(9.7, 9.9)] = 9.80665
+    """A ground rig's: 9.78 m/s^2 at the equator to 9.83 at the poles."""
 
 
-Point3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+Point3 = _vector(3, -2.0, 2.0)          # joints within 2 m of the platform's frame origin
 Joints6 = Annotated[list[Point3], msgspec.Meta(min_length=6, max_length=6)]
-Gains6 = Annotated[list[Annotated[float, msgspec.Meta(ge=0)]], msgspec.Meta(min_length=6,
-                                                                            max_length=6)]
 
 
 class PlatformGeometry(Strict):
-    """Stewart platform joints and limits (paper §3.1)."""
+    """Stewart platform joints and limits (paper §3.1); ex. a 0.3 m / 0.2 m radius 6-6."""
 
     base_joints_m: Joints6
     """Base joints B_i in the platform base frame (fixed to the mobile base, z up)."""
     top_joints_m: Joints6
     """Top joints s_i in the top-plate frame, origin at the plate's centre of mass."""
-    mount_height_m: Positive
+    mount_height_m: Annotated[float, plausible(0.01, 3.0)]       # ex. 0.30
     """Platform base frame above the mobile base's centre of mass plane."""
-    nominal_height_m: Positive
+    nominal_height_m: Annotated[float, plausible(0.01, 3.0)]     # ex. 0.40
     """Top-plate centre of mass above the platform base frame at the home pose."""
-    leg_min_length_m: Positive
-    leg_max_length_m: Positive
-    max_base_joint_angle_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)]
-    max_top_joint_angle_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)]
-    min_singular_value: Positive
+    leg_min_length_m: Annotated[float, plausible(0.01, 3.0)]     # ex. 0.35
+    leg_max_length_m: Annotated[float, plausible(0.01, 3.0)]     # ex. 0.45
+    max_base_joint_angle_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)]   # ex. 45
+    max_top_joint_angle_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)]    # ex. 45
+    min_singular_value: Annotated[float, plausible(1e-6, 10.0)]  # ex. 0.05; home has ~0.26
     """Smallest singular value of the leg Jacobian still considered away from singularity."""
 
 
 class TopPlate(Strict):
-    mass_kg: Positive
-    principal_inertia_kgm2: Annotated[list[Positive], msgspec.Meta(min_length=3, max_length=3)]
+    mass_kg: Annotated[float, plausible(0.1, 2000.0)]            # ex. 20; a mock-up of 2 t
+    principal_inertia_kgm2: _vector(3, 1e-4, 500.0)             # ex. 0.6, 0.6, 1.0
     """About the centre of mass, along the plate axes (Ixx, Iyy, Izz)."""
 
 
@@ -181,29 +196,29 @@ class Leg(Strict):
     """Two bodies per leg. Spin convention: the leg does not spin about its own axis
     (omega_leg = n x n_dot), so only the transverse inertias enter."""
 
-    cylinder_mass_kg: Positive
-    cylinder_transverse_inertia_kgm2: Positive
-    cylinder_com_from_base_joint_m: NonNegative
-    piston_mass_kg: Positive
-    piston_transverse_inertia_kgm2: Positive
-    piston_com_from_top_joint_m: NonNegative
+    cylinder_mass_kg: Annotated[float, plausible(0.01, 100.0)]                   # ex. 1.5
+    cylinder_transverse_inertia_kgm2: Annotated[float, plausible(1e-6, 5.0)]     # ex. 0.012
+    cylinder_com_from_base_joint_m: Annotated[float, plausible(0.0, 3.0)]        # ex. 0.12
+    piston_mass_kg: Annotated[float, plausible(0.01, 100.0)]                     # ex. 0.5
+    piston_transverse_inertia_kgm2: Annotated[float, plausible(1e-6, 2.0)]       # ex. 0.004
+    piston_com_from_top_joint_m: Annotated[float, plausible(0.0, 3.0)]           # ex. 0.10
 
 
 class LegActuator(Strict):
     """Motor + gear + ball screw, current-controlled drive."""
 
-    torque_constant_Nm_per_A: Positive
-    back_emf_V_s_per_rad: Positive
-    winding_resistance_ohm: Positive
-    current_limit_A: Positive
-    supply_voltage_V: Positive
-    gear_ratio: Positive
-    screw_lead_m: Positive
+    torque_constant_Nm_per_A: Annotated[float, plausible(1e-3, 5.0)]   # ex. 0.1
+    back_emf_V_s_per_rad: Annotated[float, plausible(1e-3, 5.0)]       # ex. 0.1
+    winding_resistance_ohm: Annotated[float, plausible(1e-3, 100.0)]   # ex. 0.8
+    current_limit_A: Annotated[float, plausible(0.01, 1000.0)]         # ex. 20
+    supply_voltage_V: Annotated[float, plausible(1.0, 1000.0)]         # ex. 48
+    gear_ratio: Annotated[float, plausible(0.01, 500.0)]               # ex. 1 (screw on the shaft)
+    screw_lead_m: Annotated[float, plausible(1e-4, 0.2)]               # ex. 0.010; 1-50 mm usual
     """Leg travel per screw turn."""
-    rotor_inertia_kgm2: Positive
-    efficiency: Annotated[float, msgspec.Meta(gt=0, le=1)]
-    force_limit_N: Positive
-    speed_limit_m_s: Positive
+    rotor_inertia_kgm2: Annotated[float, plausible(1e-8, 0.01)]        # ex. 2e-5
+    efficiency: Annotated[float, plausible(0.05, 1.0)]                 # ex. 0.9; ball screws 0.9
+    force_limit_N: Annotated[float, plausible(1.0, 1e5)]               # ex. 1000
+    speed_limit_m_s: Annotated[float, plausible(1e-3, 10.0)]           # ex. 0.25
 
     @property
     def rad_per_m(self) -> float:
@@ -224,12 +239,13 @@ class PlatformParams(Strict):
 
 
 class PlatformController(Strict):
-    """Computed-torque tracking with an integral term, per q_m = [X, Y, Z, th1, th2, th3]."""
+    """Computed-torque tracking with an integral term, per q_m = [X, Y, Z, th1, th2, th3]:
+    omega_n up to ~2 pi 500 Hz."""
 
-    rate_Hz: Positive
-    Kp_per_s2: Gains6
-    Kd_per_s: Gains6
-    Ki_per_s3: Gains6
+    rate_Hz: ControlRate
+    Kp_per_s2: _vector(6, 0.0, 1e7)    # ex. 15800 (omega_n = 2 pi 20 Hz)
+    Kd_per_s: _vector(6, 0.0, 1e5)     # ex. 251
+    Ki_per_s3: _vector(6, 0.0, 1e8)    # ex. 2e5
 
 
 class RigInfo(Strict):
@@ -269,9 +285,6 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         tables.append(("base_model", cfg.base_model))
     for name, base in tables:
         phi = base.geometry.phi_deg
-        for i, a in enumerate(phi):
-            if not math.isfinite(a):
-                problems.append((f"{name}.geometry.phi_deg[{i}]", "must be finite"))
         if len({round(a % 360.0, 9) for a in phi}) < 3:
             problems.append((f"{name}.geometry.phi_deg", "pivot angles must be distinct"))
         m = base.motor

@@ -8,11 +8,20 @@ from typing import Annotated
 
 import msgspec
 
-from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
+from rpoemu.config_io import (
+    ControlRate,
+    PlantRate,
+    Strict,
+    convert_toml,
+    find_line,
+    plausible,
+    read_config_text,
+)
 from rpoemu.errors import ConfigError
 
-Positive = Annotated[float, msgspec.Meta(gt=0)]
-Pair = Annotated[list[float], msgspec.Meta(min_length=2, max_length=2)]
+LabLength = Annotated[float, plausible(-100.0, 100.0)]
+"""A place in the lab: within 100 m of its origin (ex. a 7 m x 10 m floor; a hangar's 50 m)."""
+Pair = Annotated[list[LabLength], msgspec.Meta(min_length=2, max_length=2)]
 AXIS = r"^[+-](R|T|N)$"
 
 
@@ -22,12 +31,14 @@ class Lab(Strict):
     distance_scale/time_scale^2, angles not at all, angular rates by 1/time_scale. Gravity on
     the platform is 1 g whatever the scales (the emulated spacecraft feel none)."""
 
-    distance_scale: Positive
-    time_scale: Positive
+    distance_scale: Annotated[float, plausible(1e-6, 10.0)]
+    """ex. 0.2; a 100 km approach in a 10 cm lab to a 10:1 close-up of a docking port."""
+    time_scale: Annotated[float, plausible(0.01, 100.0)]
+    """ex. 1 (real time); 100x slower to 100x faster."""
     axes: Annotated[list[Annotated[str, msgspec.Meta(pattern=AXIS)]],
                     msgspec.Meta(min_length=3, max_length=3)]
     """Lab x, y, z as signed RTN axes, e.g. ["+T", "+R", "-N"]; must be right-handed."""
-    origin_m: Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+    origin_m: Annotated[list[LabLength], msgspec.Meta(min_length=3, max_length=3)]
     """Lab position of the target point; z is the height above the platform base frame."""
     floor_x_m: Pair
     floor_y_m: Pair
@@ -35,28 +46,31 @@ class Lab(Strict):
 
 
 class Split(Strict):
-    replan_rate_Hz: Positive
+    """The base's limits: ex. 0.3 m/s, 0.3 m/s^2, 1 m/s^3 (yaw alike, in rad); a lab's from
+    a crawl (0.1 mm/s) to a vehicle's (10 m/s, 5 g, 500 m/s^3)."""
+
+    replan_rate_Hz: ControlRate                                        # ex. 100
     """ruckig replans the base path at this rate and is sampled at the control rate."""
-    lookahead_s: Positive
-    base_smoothing_s: Annotated[float, msgspec.Meta(ge=0)]
+    lookahead_s: Annotated[float, plausible(1e-3, 100.0)]              # ex. 0.5
+    base_smoothing_s: Annotated[float, plausible(0.0, 100.0)]          # ex. 1
     """Zero-phase moving-average width applied to the base's target (fast motion stays on
     the platform); 0 turns it off."""
-    base_max_velocity_m_s: Positive
-    base_max_acceleration_m_s2: Positive
-    base_max_jerk_m_s3: Positive
-    base_max_yaw_rate_rad_s: Positive
-    base_max_yaw_acceleration_rad_s2: Positive
-    base_max_yaw_jerk_rad_s3: Positive
-    singularity_check_every: Annotated[int, msgspec.Meta(ge=1)] = 10
+    base_max_velocity_m_s: Annotated[float, plausible(1e-4, 10.0)]
+    base_max_acceleration_m_s2: Annotated[float, plausible(1e-4, 50.0)]
+    base_max_jerk_m_s3: Annotated[float, plausible(1e-4, 500.0)]
+    base_max_yaw_rate_rad_s: Annotated[float, plausible(1e-4, 20.0)]
+    base_max_yaw_acceleration_rad_s2: Annotated[float, plausible(1e-4, 100.0)]
+    base_max_yaw_jerk_rad_s3: Annotated[float, plausible(1e-4, 500.0)]
+    singularity_check_every: Annotated[int, plausible(1, 1000)] = 10
     """The leg Jacobian's smallest singular value is checked on every n-th sample."""
-    control_rate_Hz: Positive | None = None
+    control_rate_Hz: ControlRate | None = None
     """Omitted: the rig's, what its hardware runs (``with_control_rate``: the CAN backend's
     [can] rate_Hz, the simulated plant's [base_controller] rate_Hz), so that the same files
     run on either backend; given, it must suit the backend (the CAN check says so)."""
 
 
 class Sim(Strict):
-    plant_rate_Hz: Positive
+    plant_rate_Hz: PlantRate
     """Integration rate of the simulated backend for this session (overrides the rig's). With
     the dynamic base controller (voltage held per period) the control rate is enough: the
     Eq. 39-40 run gives the same errors to 9 digits at 1 kHz and 8 kHz (docs/benchmarks.md)."""

@@ -9,7 +9,8 @@ import sys
 import pytest
 
 from rpoemu.errors import ConfigError
-from rpoemu.rig import load_rig, parse_rig
+from rpoemu.rig import RigConfig, load_rig, parse_rig
+from tests import config_walk
 from tests.conftest import EXAMPLE_RIG
 
 TEXT = EXAMPLE_RIG.read_text()
@@ -32,9 +33,16 @@ CASES = [
     ("missing value", _edit("wheel_mass_kg = 0.6", ""),
      "base.inertia.wheel_mass_kg", "missing value", "[base.inertia]"),
     ("negative mass", _edit("castor_mass_kg = 3.0", "castor_mass_kg = -3.0"),
-     "base.inertia.castor_mass_kg", "Expected `float` > 0.0", "castor_mass_kg = -3.0"),
+     "base.inertia.castor_mass_kg", "-3 is outside the plausible range [0.05, 200]",
+     "castor_mass_kg = -3.0"),
     ("inertia not positive", _edit("base_yaw_inertia_kgm2 = 12.0", "base_yaw_inertia_kgm2 = 0.0"),
-     "base.inertia.base_yaw_inertia_kgm2", "> 0.0", "base_yaw_inertia_kgm2 = 0.0"),
+     "base.inertia.base_yaw_inertia_kgm2", "0 is outside the plausible range [0.001, 5000]",
+     "base_yaw_inertia_kgm2 = 0.0"),
+    ("a mass in grams where kilograms are meant",
+     _edit("base_mass_kg = 150.0", "base_mass_kg = 150000.0"), "base.inertia.base_mass_kg",
+     "150000 is outside the plausible range [1, 2000]", "base_mass_kg = 150000.0"),
+    ("a wheel radius in mm where metres are meant", _edit("R_w_m = 0.05", "R_w_m = 50"),
+     "base.geometry.R_w_m", "50 is outside the plausible range [0.005, 0.5]", "R_w_m = 50"),
     ("integer where a float is meant is fine, a bool is not",
      _edit("enabled = true", "enabled = 1"), "base.friction.enabled", "Expected `bool`",
      "enabled = 1"),
@@ -67,7 +75,15 @@ CASES += [
            "rate_Hz = 3000.0"), "platform_controller.rate_Hz", "integer multiple",
      "rate_Hz = 3000.0"),
     ("efficiency above one", _edit("efficiency = 0.9", "efficiency = 1.2"),
-     "platform.actuator.efficiency", "<= 1", "efficiency = 1.2"),
+     "platform.actuator.efficiency", "1.2 is outside the plausible range [0.05, 1]",
+     "efficiency = 1.2"),
+    ("a joint angle limit of a right angle or more",
+     _edit("max_top_joint_angle_deg = 45.0", "max_top_joint_angle_deg = 90.0"),
+     "platform.geometry.max_top_joint_angle_deg", "90 is outside the plausible range (0, 90)",
+     "max_top_joint_angle_deg = 90.0"),
+    ("a CAN bit rate in kbit/s where bit/s are meant",
+     _edit("bitrate_bps = 1000000", "bitrate_bps = 1000"), "can.bus[0].bitrate_bps",
+     "1000 is outside the plausible range [10000, 8e+06]", "bitrate_bps = 1000"),
 ]
 
 
@@ -130,3 +146,36 @@ def test_example_rig_is_valid_from_the_cli():
     r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "rig", "check", str(EXAMPLE_RIG)],
                        capture_output=True, text=True)
     assert r.returncode == 0 and "tamu-asoc" in r.stdout
+
+
+# The contract: every number of every rig table has a plausible range, and a typo of several
+# orders of magnitude (1e300, -1e300, 1000 times the example's value) is refused naming its
+# key and its own line. The rig the walk edits is the example with every optional table
+# ([base_model], [platform_model]) and every defaulted key written out.
+
+def _full_rig_text() -> str:
+    base = TEXT[TEXT.index("[base.geometry]"):TEXT.index("[base_controller]")]
+    plat = TEXT[TEXT.index("[platform.geometry]"):TEXT.index("[platform_controller]")]
+    return (TEXT + "\n" + re.sub(r"^\[base\.", "[base_model.", base, flags=re.M) + "\n"
+            + re.sub(r"^\[platform\.", "[platform_model.", plat, flags=re.M))
+
+
+FULL = config_walk.with_defaults(RigConfig, _full_rig_text())
+LEAVES = config_walk.leaves(RigConfig, FULL)
+IDS = [config_walk.dotted(t, k, c) for t, k, c, _, _ in LEAVES]
+
+
+def test_the_walk_covers_every_table():
+    assert {t[0] for t, _, _, _, _ in LEAVES} == {
+        "base", "base_controller", "simulation", "base_model", "platform",
+        "platform_controller", "platform_model", "can"}
+    assert len(LEAVES) > 120
+    assert {"simulation.gravity_m_s2", "can.bus[1].load_limit",       # defaults
+            "can.drive[11].node_id", "platform.geometry.base_joints_m[0][0]"} <= set(IDS)
+    parse_rig(FULL)                                # the example, written out, is valid
+
+
+@pytest.mark.parametrize(("table", "key", "cell", "kind", "field"), LEAVES, ids=IDS)
+def test_every_number_of_the_rig_has_a_range_and_a_typo_is_refused_on_its_line(
+        table, key, cell, kind, field):
+    config_walk.typos_refused(parse_rig, FULL, table, key, cell, kind)

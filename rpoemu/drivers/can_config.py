@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from rpoemu.config_io import Strict
+from rpoemu.config_io import ControlRate, Strict, plausible
 from rpoemu.drivers.bus_budget import BusBudget, DriveTraffic, budget
 from rpoemu.drivers.pdo_layout import LAYOUTS
 from rpoemu.runtime.signals import WheelMode
@@ -25,31 +25,33 @@ class CanBus(Strict):
     interface: str
     """python-can interface: virtual, socketcan, pcan, kvaser, ..."""
     channel: str
-    bitrate_bps: Annotated[int, msgspec.Meta(gt=0)]
-    load_limit: Annotated[float, msgspec.Meta(gt=0, le=1)] = 0.70
+    bitrate_bps: Annotated[int, plausible(10_000, 8_000_000)]
+    """ex. 1 Mbit/s; classic CAN runs 10 kbit/s-1 Mbit/s, CAN FD's data phase up to 8."""
+    load_limit: Annotated[float, plausible(0.05, 1.0)] = 0.70
+    """Share of the bus time a cycle may take (ex. 0.70: headroom for retransmissions)."""
 
 
 class CanDrive(Strict):
     name: str
     bus: str
-    node_id: Annotated[int, msgspec.Meta(ge=1, le=127)]
+    node_id: Annotated[int, plausible(1, 127)]             # CANopen's node ids
     kind: Literal["smartmotor", "leg"]
     eds: str
     """A path, or the name of a file in rpoemu/drivers/eds/."""
     mode: Literal["profile_torque", "profile_velocity", "interpolated_position", "cyclic_torque"]
-    index: Annotated[int, msgspec.Meta(ge=0, le=5)]
+    index: Annotated[int, plausible(0, 5)]
     """Which wheel motor (0..5, the model's order) or leg (0..5) this drive is."""
 
 
 class CanConfig(Strict):
-    rate_Hz: Annotated[float, msgspec.Meta(gt=0)]
+    rate_Hz: ControlRate
     """Cycle (SYNC) rate of every bus; the session's control rate must equal it."""
     bus: list[CanBus]
     drive: list[CanDrive]
-    heartbeat_ms: Annotated[int, msgspec.Meta(ge=10, le=1000)] = 50
+    heartbeat_ms: Annotated[int, plausible(10, 1000)] = 50
     """Drive heartbeat period; three missed periods fault the session."""
-    encoder_counts_per_rev: Annotated[int, msgspec.Meta(gt=0)] = 4000
-    """SmartMotor encoder counts per motor turn (RES)."""
+    encoder_counts_per_rev: Annotated[int, plausible(1, 1_000_000)] = 4000
+    """SmartMotor encoder counts per motor turn (RES; ex. 4000, 20-bit encoders ~1 M)."""
 
 
 def eds_path(name: str) -> Path:
