@@ -65,6 +65,10 @@ def join_segments(path: Path, segments) -> tuple[np.ndarray, np.ndarray, list]:
         all_epochs.append(ep)
         all_values.append(vals)
         prev_last, prev_line, prev_step = ep[-1], lines[-1], step
+        if int(ep[-1]) - int(all_epochs[0][0]) > np.iinfo(np.int64).max:   # Python ints
+            raise TrajectoryError(p, "more than 292 years after the first epoch: the time "
+                                  "from it does not fit int64 nanoseconds", line=lines[-1],
+                                  key="epoch")
     return np.concatenate(all_epochs), np.vstack(all_values), parts
 
 

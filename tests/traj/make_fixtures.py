@@ -99,6 +99,20 @@ FIXTURES = {
         f"{t},{x},{y},0.0,1\n" for t, x, y in OK),
     "bad_epoch.oem": OEM_HEAD + meta() + rows().replace("2026-01-01T00:00:02",
                                                         "2026-13-01T00:00:02"),
+    # epochs int64 nanoseconds cannot hold (past 2262, before 1677), or 292 years apart
+    "epoch_past_2262.oem": OEM_HEAD + meta(start="2262-04-11T00:00:00",
+                                           stop="2262-04-11T00:00:07") + rows().replace(
+        "2026-01-01", "2262-04-11").replace("2262-04-11T00:00:05", "2263-04-11T00:00:05"),
+    "stop_past_2262.oem": OEM_HEAD + meta(stop="2300-01-01T00:00:00") + rows(),
+    "start_before_1677.aem": AEM_HEAD.replace("START_TIME = 2026-01-01T00:00:00",
+                                              "START_TIME = 1600-001T00:00:00").format(
+        extra="") + aem_rows(),
+    "epochs_292_years_apart.oem": OEM_HEAD + meta(start="1678-01-01T00:00:00",
+                                                  stop="2262-01-01T00:00:00",
+                                                  extra="INTERPOLATION = LINEAR\n").replace(
+        "INTERPOLATION = LAGRANGE\nINTERPOLATION_DEGREE = 3\n", "")
+    + "1678-01-01T00:00:00 0.0 -0.02 0.0 0.0 0.0001 0.0\n"
+    + "2262-01-01T00:00:00 0.0 -0.02 0.0 0.0 0.0001 0.0\n",
 }
 
 if __name__ == "__main__":

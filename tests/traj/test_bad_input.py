@@ -27,6 +27,12 @@ CASES = [  # file, line, words of the reason
     ("too_few_samples.oem", 5, "needs 4"),
     ("unknown_column.csv", 1, "unknown column"),
     ("bad_epoch.oem", 18, "month must be in 1..12"),
+    ("epoch_past_2262.oem", 21, "`epoch` 2263-04-11T00:00:05 is past the epochs that int64 "
+                                "nanoseconds since 1970 hold (1677-09-21T00:12:43 to "
+                                "2262-04-11T23:47:16)"),
+    ("stop_past_2262.oem", 12, "`STOP_TIME` 2300-01-01T00:00:00 is past the epochs"),
+    ("start_before_1677.aem", 10, "`START_TIME` 1600-001T00:00:00 is before the epochs"),
+    ("epochs_292_years_apart.oem", 16, "`epoch` more than 292 years after the first epoch"),
 ]
 
 
