@@ -17,6 +17,7 @@ from rpoemu.rig import RigConfig
 from rpoemu.session_config import SessionConfig
 from rpoemu.traj.lab_map import LabPoses, map_to_lab
 from rpoemu.traj.load import sample_attitude, sample_positions
+from rpoemu.traj.memory import PLAN_BYTES_PER_SAMPLE, count, refuse_above
 from rpoemu.traj.split import BasePath, base_targets, plan_base, platform_poses
 from rpoemu.traj.types import RelativeTrajectory
 
@@ -59,12 +60,34 @@ def settle_time_s(split) -> float:
     return split.lookahead_s + 2.0 * worst
 
 
+def plan_samples(traj: RelativeTrajectory, session: SessionConfig) -> tuple[float, float]:
+    """(samples of the trajectory, of the settling tail) at the control rate, as floats: a
+    duration of 1e300 s is counted, not converted."""
+    dt = 1.0 / session.split.control_rate_Hz
+    return (np.floor(traj.duration_s * session.lab.time_scale / dt + 1e-9) + 1,
+            np.ceil(settle_time_s(session.split) / dt))
+
+
+def check_plan_size(traj: RelativeTrajectory, session: SessionConfig) -> None:
+    """:raises TrajectoryError: the plan's arrays would take more memory than allowed
+    (:mod:`rpoemu.traj.memory`), said with the duration, the rate and the bytes"""
+    n, n_tail = plan_samples(traj, session)
+    lab_s = traj.duration_s * session.lab.time_scale
+    refuse_above(traj.states.source or "the trajectory",
+                 (n + n_tail) * PLAN_BYTES_PER_SAMPLE,
+                 f"the plan of {count(lab_s)} s (lab time) at "
+                 f"{session.split.control_rate_Hz:g} Hz ({count(n + n_tail)} samples with the "
+                 f"settling tail, {PLAN_BYTES_PER_SAMPLE} B each)",
+                 key="duration")
+
+
 def make_plan(traj: RelativeTrajectory, session: SessionConfig) -> Plan:
-    """Sample, map and split at the control rate; a settling tail holds the final pose."""
+    """Sample, map and split at the control rate; a settling tail holds the final pose. Its
+    size is checked first (:func:`check_plan_size`)."""
+    check_plan_size(traj, session)
     split, lab = session.split, session.lab
     dt = 1.0 / split.control_rate_Hz
-    n = int(np.floor(traj.duration_s * lab.time_scale / dt + 1e-9)) + 1
-    n_tail = int(np.ceil(settle_time_s(split) / dt))
+    n, n_tail = (int(x) for x in plan_samples(traj, session))
     t_lab = np.arange(n + n_tail) * dt
     t_orbit = traj.states.t_s[0] + np.minimum(t_lab, (n - 1) * dt) / lab.time_scale
     r = sample_positions(traj.states, t_orbit)

@@ -53,5 +53,16 @@ def reader_for(path: Path, fmt: str | None = None) -> TrajectoryReader:
 
 
 def read_file(path: str | Path, fmt: str | None = None) -> TrajectoryFile:
+    """:raises ~rpoemu.errors.TrajectoryError: also for a file whose reading would take more
+    memory than :mod:`rpoemu.traj.memory` allows (its lines counted first)"""
+    from rpoemu.traj.memory import READ_BYTES_PER_LINE, count_lines, refuse_above
+
     path = Path(path)
-    return reader_for(path, fmt).read(path)
+    reader = reader_for(path, fmt)
+    try:
+        lines = count_lines(path)
+    except OSError as err:
+        raise TrajectoryError(str(path), f"cannot read: {err.strerror or err}") from err
+    refuse_above(str(path), lines * READ_BYTES_PER_LINE,
+                 f"reading its {lines} lines ({READ_BYTES_PER_LINE} B a line)")
+    return reader.read(path)
