@@ -16,6 +16,8 @@ from rpoemu import __version__
 from rpoemu.cli_args import (
     CONNECT_ENDPOINT,
     LISTEN_ENDPOINT,
+    OUT_DIR,
+    OUT_FILE,
     PORT,
     POSITIVE_HZ,
     POSITIVE_S,
@@ -176,7 +178,7 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                    "control rate (default: the session's [sim] or the rig's)")
     p.add_argument("--duration", type=POSITIVE_S, default=None, metavar="S",
                    help="run only the first S seconds of the plan (at most its length)")
-    p.add_argument("--out", default="out/session.mcap", help="MCAP log (default "
+    p.add_argument("--out", default="out/session.mcap", type=OUT_FILE, help="MCAP log (default "
                    "out/session.mcap)")
     p.add_argument("--no-scene", action="store_true", help="leave the rig's frames and 3D "
                    "scene (for Foxglove, 50 Hz) out of the log")
@@ -249,7 +251,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     if wants("schema"):
         sch = sub.add_parser("schema", help="write the JSON Schema of every bus message, and "
                              "the OMG IDL of those that travel as CDR")
-        sch.add_argument("--out", default="schemas", help="directory (default schemas/)")
+        sch.add_argument("--out", default="schemas", type=OUT_DIR, help="directory (default "
+                         "schemas/)")
         sch.set_defaults(func=_cmd_schema)
     if wants("router"):
         _add_router(sub)

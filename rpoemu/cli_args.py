@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
+import tempfile
+from pathlib import Path
 
 
 class Number:
@@ -110,6 +113,57 @@ class Drill:
 
 
 DRILL = Drill()
+
+
+def output_problem(path: str | Path, directory: bool = False) -> str | None:
+    """Why a command could not write ``path`` (a file, or with ``directory`` a directory it
+    makes or fills), None if it can; nothing is left behind. A missing directory counts as
+    makeable when a probe directory can be made (and removed) in its nearest existing
+    ancestor: that also holds for root, where permission bits do not stop a write, and
+    catches read-only mounts and a path under a regular file."""
+    path = Path(path)
+    if path.exists():
+        if path.is_dir() != directory:
+            return (f"{path} is a file, not a directory" if directory else
+                    f"{path} is a directory; give a file name")
+        return None if os.access(path, os.W_OK) else f"{path} is not writable"
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        return f"cannot make {path.parent}: {ancestor} is a file, not a directory"
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".rpoemu-probe-", dir=ancestor))
+    except OSError as err:
+        where = f"make {path.parent}" if ancestor != path.parent else f"write in {ancestor}"
+        return f"cannot {where}: {err.strerror or err}"
+    return None
+
+
+class OutputPath:
+    """A file (or ``directory``) a command writes, checked where argparse parses it: a path
+    that cannot be written is a usage error naming the option before any work starts
+    (:func:`output_problem`). Every writing option takes one (tests/test_cli_bad_input.py)."""
+
+    def __init__(self, directory: bool = False) -> None:
+        self.directory = directory
+        self.__name__ = "output directory" if directory else "output file"
+
+    def __call__(self, text: str) -> str:
+        problem = output_problem(text, self.directory)
+        if problem is not None:
+            raise argparse.ArgumentTypeError(problem)
+        return text
+
+    def bad_examples(self) -> list[str]:
+        """Under a regular file (no one, root included, can make a directory there), and
+        an existing path of the other kind."""
+        here = Path(__file__).resolve()
+        return [str(here / "x" / "out"), str(here if self.directory else here.parent)]
+
+
+OUT_FILE = OutputPath()
+OUT_DIR = OutputPath(directory=True)
 
 
 def add_plan_arguments(p: argparse.ArgumentParser, what: str = "CSV or CCSDS OEM file"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 
@@ -93,8 +94,6 @@ CROSS = [
                                   "control rate 1000 Hz"),
     (_run("--plant-rate", "1500"), "--plant-rate: 1500 Hz is not an integer multiple"),
     (_run("--duration", "5000"), "--duration: 5000 s is longer than the plan"),
-    (["run", TRAJ, "--out", "/proc/nonexistent/r.mcap"], "--out: cannot make /proc/nonexistent"),
-    (["run", TRAJ, "--out", "{tmp}"], "is a directory; give the log's file name"),
     # options of a backend not chosen
     (_run("--can-fault", "emcy:wheel1"), "--can-fault: applies to --backend can only"),
     (_run("--can-interface", "virtual"), "--can-interface: applies to --backend can only"),
@@ -144,6 +143,98 @@ def test_an_option_that_does_not_fit_is_bad_input_and_nothing_opens(argv, said, 
     err = capsys.readouterr().err
     assert f"rpoemu: error: {said}" in err or ("--out" in argv and said in err), err
     assert list(tmp_path.iterdir()) == []              # no log, no raw frames, no file
+
+
+WRITING = {("run",): {"--out": "file"}, ("node",): {"--out": "file"},
+           ("gen",): {"--out": "file", "--attitude-out": "file"},
+           ("export",): {"-o": "dir"}, ("analyze",): {"--report": "dir"},
+           ("compare",): {"--report": "dir"}, ("log", "recover"): {"-o": "file"},
+           ("log", "foxglove"): {"-o": "file"}, ("log", "scene"): {"-o": "file"},
+           ("validate", "base"): {"--plots": "dir", "--json-out": "file"},
+           ("validate", "stewart"): {"--plots": "dir", "--json-out": "file"},
+           ("schema",): {"--out": "dir"}, ("pki", "init"): {"dir": "dir"},
+           ("pki", "issue"): {"dir": "dir"}, ("sweep",): {"--out": "dir"}}
+"""Every argument a command writes to (a file or a directory); the rest only read."""
+OUTPUT_DESTS = {"out", "report", "plots", "json_out", "attitude_out"}
+
+
+def _arguments(parser):
+    for action in parser._actions:
+        if not isinstance(action, argparse._SubParsersAction) and action.dest != "help":
+            yield (action.option_strings[0] if action.option_strings else action.dest), action
+
+
+def test_every_writing_argument_checks_its_path_where_it_is_parsed():
+    from rpoemu.cli_args import OutputPath
+
+    found = {}
+    for path, parser in _commands(build_parser()):
+        for name, action in _arguments(parser):
+            if isinstance(action.type, OutputPath):
+                found.setdefault(path, {})[name] = "dir" if action.type.directory else "file"
+            else:
+                assert action.dest not in OUTPUT_DESTS, (path, name)   # an unchecked output
+    assert found == WRITING
+
+
+CASES_OUT = [(path, name, kind) for path, args in WRITING.items() for name, kind in args.items()]
+
+
+def _argv(path, name, value):
+    """The command with ``value`` for the argument under test (a positional in its place)."""
+    rest = list(POSITIONALS[path])
+    if not name.startswith("-"):
+        return [*path, value, *rest[1:]]
+    return [*path, *rest, name, value]
+
+
+@pytest.mark.parametrize(("path", "name", "kind"), CASES_OUT,
+                         ids=[f"{' '.join(p)} {n}" for p, n, _ in CASES_OUT])
+def test_an_output_that_cannot_be_written_is_a_usage_error_before_any_work(path, name, kind,
+                                                                           tmp_path, capsys):
+    """A path under a regular file (nobody, root included, can make a directory there), and
+    a path of the other kind (a directory where a file is written, a file where a
+    directory is): exit 2 naming the argument, nothing made, nothing printed."""
+    plain = tmp_path / "file.txt"
+    plain.write_text("x")
+    bad = [(str(plain / "out.x"), f"cannot make {plain}: {plain} is a file, not a directory"),
+           (str(plain / "a" / "b"), f"cannot make {plain / 'a'}: {plain} is a file, not a "
+                                    "directory")]
+    bad.append((str(tmp_path), f"{tmp_path} is a directory; give a file name") if kind == "file"
+               else (str(plain), f"{plain} is a file, not a directory"))
+    for value, said in bad:
+        with pytest.raises(SystemExit) as exited:
+            main(_argv(path, name, value))
+        assert exited.value.code == 2
+        out, err = capsys.readouterr()
+        assert re.search(rf"argument {name}(/--\w+)?: {re.escape(said)}", err), err
+        assert out == "" and "Traceback" not in err
+        assert sorted(tmp_path.iterdir()) == [plain]            # no probe, no directory
+
+
+def test_a_missing_directory_that_can_be_made_passes_and_nothing_is_left(tmp_path):
+    from rpoemu.cli_args import output_problem
+
+    assert output_problem(tmp_path / "a" / "b" / "log.mcap") is None
+    assert output_problem(tmp_path / "new", directory=True) is None
+    assert list(tmp_path.iterdir()) == []
+    assert output_problem("/proc/nonexistent/r.mcap") == \
+        "cannot make /proc/nonexistent: No such file or directory"   # root may not, either
+
+
+def test_a_script_s_request_is_checked_before_its_plan(tmp_path):
+    """``build_setup`` (a RunRequest, no parser) refuses the output before loading anything:
+    with a trajectory that does not exist, the --out error is the one said."""
+    from rpoemu.errors import InputError
+    from rpoemu.runtime.request import RunRequest
+    from rpoemu.runtime.run import build_setup
+
+    plain = tmp_path / "file.txt"
+    plain.write_text("x")
+    request = RunRequest(trajectory=str(tmp_path / "missing.csv"), out=str(plain / "r.mcap"))
+    with pytest.raises(InputError) as info:
+        build_setup(request)
+    assert str(info.value) == f"--out: cannot make {plain}: {plain} is a file, not a directory"
 
 
 def test_a_duplicated_node_id_names_the_line_of_the_duplicate(tmp_path, capsys):

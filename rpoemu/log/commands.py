@@ -8,7 +8,7 @@ import json
 import math
 from pathlib import Path
 
-from rpoemu.cli_args import NON_NEGATIVE, NON_NEGATIVE_S
+from rpoemu.cli_args import NON_NEGATIVE, NON_NEGATIVE_S, OUT_DIR, OUT_FILE
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 
 
@@ -57,7 +57,7 @@ def _add_analyze(sub) -> None:
     an.add_argument("--require", metavar="FILE.toml", help="thresholds on the analysis' "
                     "numbers (examples/requirements/idss.toml): exit 1 naming each missed")
     an.add_argument("--report", metavar="DIR", help="write one self-contained HTML file and "
-                    "its figures (PNG) into DIR")
+                    "its figures (PNG) into DIR", type=OUT_DIR)
     an.set_defaults(func=cmd_analyze)
 
 
@@ -72,20 +72,20 @@ def _add_log(sub) -> None:
     rec = log_sub.add_parser("recover", help="copy every complete chunk of a log cut short "
                              "(a killed recorder, a full disk) into a readable one")
     rec.add_argument("log")
-    rec.add_argument("-o", "--out", required=True, metavar="OUT.mcap")
+    rec.add_argument("-o", "--out", required=True, metavar="OUT.mcap", type=OUT_FILE)
     rec.set_defaults(func=cmd_recover)
     fox = log_sub.add_parser("foxglove", help="a copy for viewers: the rig's 3D scene, "
                              "frames and plots added (deploy/foxglove/rpoemu.json lays them "
                              "out), log times at the session's real date")
     fox.add_argument("log")
-    fox.add_argument("-o", "--out", required=True, metavar="VIEW.mcap")
+    fox.add_argument("-o", "--out", required=True, metavar="VIEW.mcap", type=OUT_FILE)
     fox.add_argument("--session-clock", action="store_true", help="keep the log times on the "
                      "session clock (from 0) instead of the real date")
     fox.set_defaults(func=cmd_foxglove)
     pic = log_sub.add_parser("scene", help="draw the log's 3D scene at one instant (PNG), "
                              "from its own Foxglove messages")
     pic.add_argument("log")
-    pic.add_argument("-o", "--out", required=True, metavar="SCENE.png")
+    pic.add_argument("-o", "--out", required=True, metavar="SCENE.png", type=OUT_FILE)
     pic.add_argument("--at", type=NON_NEGATIVE_S, default=None, metavar="S",
                      help="session time (default: the last frame)")
     pic.set_defaults(func=cmd_scene)

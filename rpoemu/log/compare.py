@@ -31,6 +31,7 @@ import statistics
 import sys
 from pathlib import Path
 
+from rpoemu.cli_args import OUT_DIR
 from rpoemu.errors import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_OK, InputError
 from rpoemu.log.sidebyside import flatten, label, metric_table, numbers_of, provenance_diff
 
@@ -43,7 +44,8 @@ def add_command(sub) -> None:
                         "runs of the same inputs whether the physics are identical")
     cp.add_argument("logs", nargs="+", metavar="LOG", help="two or more rpoemu MCAP logs")
     cp.add_argument("--json", action="store_true", help="print one JSON object")
-    cp.add_argument("--report", metavar="DIR", help="write an HTML report and figures")
+    cp.add_argument("--report", metavar="DIR", help="write an HTML report and figures",
+                    type=OUT_DIR)
     cp.add_argument("--fail-if", metavar="EXPR", action="append",
                     help="exit 1 if this holds, e.g. 'delta.fidelity.lab.position_m.max > 1e-6'"
                     " (repeatable)")

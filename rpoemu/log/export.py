@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rpoemu.cli_args import OUT_DIR
 from rpoemu.errors import EXIT_OK, InputError
 from rpoemu.log.accumulate import wrapped
 from rpoemu.log.metrics import BASE_AXES, PLATE_LAB_AXES
@@ -67,7 +68,7 @@ def add_command(sub) -> None:
                     help="the aligned tables: states at their reference's stamp (exact), "
                     "with the latest reference at or before (asof), or both as held at each "
                     "multiple of PERIOD (grid:1ms)")
-    ex.add_argument("-o", "--out", required=True, metavar="DIR")
+    ex.add_argument("-o", "--out", required=True, metavar="DIR", type=OUT_DIR)
     ex.set_defaults(func=cmd_export)
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -14,6 +13,7 @@ from pathlib import Path
 import msgspec
 
 from rpoemu import __version__
+from rpoemu.cli_args import output_problem
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 from rpoemu.rig import at_control_rate, load_rig
 from rpoemu.runtime.backend import backend_options
@@ -83,6 +83,7 @@ def build_setup(request: RunRequest):
     if isinstance(request, argparse.Namespace):
         request = RunRequest.from_namespace(request)
 
+    writable_output(request.out, make=False)      # before any work (a script's request too)
     opts = backend_options(request.backend)
     full_rig = load_rig(request.rig)
     opts.check(request, full_rig)
@@ -111,17 +112,18 @@ def build_setup(request: RunRequest):
     return setup, report
 
 
-def writable_output(path: str) -> Path:
-    """``--out``: its directory made if missing, and writable; :raises InputError: else"""
+def writable_output(path: str, make: bool = True) -> Path:
+    """``--out``: a file that can be written (:func:`~rpoemu.cli_args.output_problem`), its
+    directory made if missing (``make``); :raises InputError: else"""
+    problem = output_problem(path)
+    if problem is not None:
+        raise InputError("--out", problem)
     out = Path(path)
-    if out.is_dir():
-        raise InputError("--out", f"{out} is a directory; give the log's file name")
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
+        if make:
+            out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InputError("--out", f"cannot make {out.parent}: {err.strerror}") from err
-    if not os.access(out.parent, os.W_OK):
-        raise InputError("--out", f"{out.parent} is not writable")
     return out
 
 

@@ -10,7 +10,7 @@ import threading
 import time
 from pathlib import Path
 
-from rpoemu.cli_args import CONNECT_ENDPOINT, LISTEN_ENDPOINT, Number
+from rpoemu.cli_args import CONNECT_ENDPOINT, LISTEN_ENDPOINT, OUT_DIR, Number
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, InputError
 
 ESTOP_WAIT_S = 5.0
@@ -44,7 +44,8 @@ def add_commands(sub) -> None:
     pki_sub = pki.add_subparsers(dest="pki_command", required=True)
     init = pki_sub.add_parser("init", help="a CA and one certificate per role: "
                               + ", ".join(ROLES) + " (private keys 0600)")
-    init.add_argument("dir", help="a new directory (refused if it holds a CA already)")
+    init.add_argument("dir", type=OUT_DIR, help="a new directory (refused if it holds a CA "
+                      "already)")
     init.add_argument("--rig", required=True, type=_rig_name, help="the rig's name ([rig] "
                       "name of its rig file): the ACL's key prefix")
     init.add_argument("--host", action="append", default=[], type=_host, metavar="HOST",
@@ -55,7 +56,7 @@ def add_commands(sub) -> None:
     init.set_defaults(func=cmd_pki_init)
     iss = pki_sub.add_parser("issue", help="a new certificate for one role (e.g. one that "
                              "expired), from the directory's CA")
-    iss.add_argument("dir")
+    iss.add_argument("dir", type=OUT_DIR)
     iss.add_argument("role", choices=ROLES)
     iss.add_argument("--host", action="append", default=[], type=_host, metavar="HOST")
     iss.add_argument("--days", type=Number(float, gt=0, unit="days"), default=DEFAULT_DAYS)

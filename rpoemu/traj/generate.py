@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rpoemu.cli_args import Number
+from rpoemu.cli_args import OUT_FILE, Number
 from rpoemu.errors import InputError
 from rpoemu.traj import cw
 from rpoemu.traj.epochs import parse_epoch_ns
@@ -66,8 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step-s", type=_POSITIVE_S, default=1.0, help="sample spacing in the file")
     p.add_argument("--epoch", default="2026-01-01T00:00:00", help="epoch of the first sample")
     p.add_argument("--out", required=True, help="FILE.oem (an AEM is written beside it) or "
-                   "FILE.csv")
-    p.add_argument("--attitude-out", help="AEM path (default: the OEM path with .aem)")
+                   "FILE.csv", type=OUT_FILE)
+    p.add_argument("--attitude-out", help="AEM path (default: the OEM path with .aem)",
+                   type=OUT_FILE)
 
 
 def _check_options(args: argparse.Namespace) -> None:

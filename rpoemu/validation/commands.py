@@ -7,7 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
-from rpoemu.cli_args import Number
+from rpoemu.cli_args import OUT_DIR, OUT_FILE, Number
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 from rpoemu.rig import default_rig_path, load_rig
 
@@ -73,8 +73,9 @@ def _add_report_arguments(p: argparse.ArgumentParser, duration: float, duration_
     p.add_argument("--duration", type=Number(float, gt=min_s, unit="s"), default=duration,
                    help=f"{duration_help} (default {duration:g})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--json-out", metavar="FILE", help="also write the JSON summary here")
-    p.add_argument("--plots", metavar="DIR", help=f"write {plots_help} into DIR")
+    p.add_argument("--json-out", metavar="FILE", type=OUT_FILE, help="also write the JSON "
+                   "summary here")
+    p.add_argument("--plots", metavar="DIR", type=OUT_DIR, help=f"write {plots_help} into DIR")
 
 
 def add_commands(sub) -> None:
