@@ -37,15 +37,20 @@ from rpoemu.rig import default_rig_path, load_rig
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from rpoemu.session_config import load_session, with_control_rate
+    from rpoemu.traj.defaults import emulation_defaults
     from rpoemu.traj.load import load_trajectory
     from rpoemu.traj.preflight import preflight
 
     rig = load_rig(args.rig)
-    session = with_control_rate(load_session(args.session), rig.base_controller.rate_Hz,
-                                args.session, "the rig's base_controller.rate_Hz")
+    given = load_session(args.session)
+    whose = "the rig's base_controller.rate_Hz"
+    session = with_control_rate(given, rig.base_controller.rate_Hz, args.session, whose)
     traj = load_trajectory(args.trajectory, attitude=args.attitude, target=args.target,
                            fmt=args.format)
     report, _ = preflight(traj, rig, session)
+    report.defaults = emulation_defaults(traj, rig, args.rig, args.session, control_rate=None if
+                                         given.split.control_rate_Hz else
+                                         (session.split.control_rate_Hz, whose))
     out = report.to_dict()
     out["impulses"] = [{"t_s": t, "delta_v_m_s": dv} for t, dv in traj.states.impulses]
     if args.fit and not report.feasible:
@@ -60,6 +65,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         verdict = "feasible" if report.feasible else "INFEASIBLE"
         print(f"{args.trajectory}: {verdict}; {report.duration_s:.3f} s, {report.samples} "
               f"samples at {session.split.control_rate_Hz:g} Hz")
+        for d in report.defaults:
+            print(f"default: {d}")
         for t, dv in traj.states.impulses:
             print(f"impulsive manoeuvre (two segments share the epoch) at t = {t:.3f} s: "
                   f"velocity jump {dv:.6g} m/s")

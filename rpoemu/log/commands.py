@@ -151,6 +151,8 @@ def print_analysis(r: dict) -> None:
           f"{p['clock']} on {p['backend']}, rpoemu {p['rpoemu_version']}")
     if not r["complete"]:
         print(f"  {r['truncated']}")
+    for d in filter(None, p.get("emulation_defaults", "").split("; ")):   # traj/defaults.py
+        print(f"  default: {d}")
     end = r["end"]
     print(f"session {end['state']}: {end['reason']}")
     if r["states"] == 0:

@@ -51,7 +51,7 @@ class Provenance:
     def to_dict(self) -> dict:
         keys = ("rpoemu_version", "git_commit", "backend", "clock", "trajectory_files",
                 "trajectory_sha256", "plant_rate_Hz", "can_interface", "can_faults",
-                "metrology", "bus_layout", "started_utc")
+                "metrology", "bus_layout", "started_utc", "emulation_defaults")
         return {"rig": self.rig_name, **{k: self.metadata.get(k, "") for k in keys},
                 "options": self.options, "problems": self.problems}
 

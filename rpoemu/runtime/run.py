@@ -21,6 +21,7 @@ from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET
 from rpoemu.runtime.request import RunRequest
 from rpoemu.runtime.run_checks import check_duration, check_plant_rate
 from rpoemu.session_config import load_session, with_control_rate
+from rpoemu.traj.defaults import METADATA_KEY, SEPARATOR, emulation_defaults
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
 
@@ -88,8 +89,8 @@ def build_setup(request: RunRequest):
     full_rig = load_rig(request.rig)
     opts.check(request, full_rig)
     rate, key = opts.control_rate(full_rig)
-    session = with_control_rate(load_session(request.session), rate, request.session,
-                                f"the rig's {key} ({request.rig})")
+    given = load_session(request.session)
+    session = with_control_rate(given, rate, request.session, f"the rig's {key} ({request.rig})")
     if request.base_controller:
         session = msgspec.structs.replace(session, control=msgspec.structs.replace(
             session.control, base=request.base_controller))
@@ -102,12 +103,19 @@ def build_setup(request: RunRequest):
     check_duration(request, float(plan.base.t_s[-1] - plan.base.t_s[0]))
     if request.duration is not None:
         plan = truncate(plan, request.duration)
+    report.defaults = emulation_defaults(
+        traj, full_rig, request.rig, request.session,
+        control_rate=None if given.split.control_rate_Hz else (rate, f"the rig's {key}"),
+        plant_rate=(rig.simulation.plant_rate_Hz, "the rig's [simulation] plant_rate_Hz")
+        if plant_rate is None and request.backend == "sim" else None,
+        base_controller_given=bool(request.base_controller))
     out = writable_output(request.out)
     setup = SessionSetup(rig, session, plan, lockstep=not request.realtime,
                          backend=request.backend, plant_rate_Hz=plant_rate,
                          scene=request.scene,
                          metadata=session_metadata(request, out, plant_rate,
                                                    session.split.control_rate_Hz))
+    setup.metadata[METADATA_KEY] = SEPARATOR.join(report.defaults)
     setup.backend_options = opts.setup_options(request, setup)
     return setup, report
 
@@ -128,8 +136,10 @@ def writable_output(path: str, make: bool = True) -> Path:
 
 
 def preflight_verdict(setup, report, say) -> bool:
-    """The backend's own preflight (the CAN bus budget) and the plan's feasibility, said;
-    whether the session may run."""
+    """The defaults that change what is emulated, the backend's own preflight (the CAN bus
+    budget) and the plan's feasibility, said; whether the session may run."""
+    for d in report.defaults:
+        say(f"preflight: default: {d}")
     if not backend_options(setup.backend).preflight(setup, say):
         return False
     if not report.feasible:

@@ -60,7 +60,7 @@ def load_trajectory(path: str | Path, attitude: str | Path | None = None,
     p = str(path)
     if f.states is None and f.absolute is None:
         raise TrajectoryError(p, "holds attitude only; give it with --attitude")
-    lof = None
+    lof, notes = None, [f"{p}: {n}" for n in f.defaults]
     if f.absolute is not None:
         if target is None:
             raise TrajectoryError(p, f"is an absolute ephemeris ({f.absolute.frame}); give the "
@@ -68,6 +68,7 @@ def load_trajectory(path: str | Path, attitude: str | Path | None = None,
         tf = read_file(target, "oem")
         if tf.absolute is None:
             raise TrajectoryError(str(target), "the target OEM must be absolute (inertial)")
+        notes += [f"{target}: {n}" for n in tf.defaults]
         if tf.time_system != f.time_system:
             raise TrajectoryError(str(target), f"time system {tf.time_system} differs from "
                                   f"{f.time_system} of {p}", key="TIME_SYSTEM")
@@ -110,4 +111,8 @@ def load_trajectory(path: str | Path, attitude: str | Path | None = None,
             q = matrix_to_quat(lof[1] @ quat_to_matrix(qi))
             ta = lof[0]
         att = AttitudeSeries(ta, q, source=str(attitude))
-    return RelativeTrajectory(states, att)
+    if att is None:
+        notes.append(f"attitude: held at identity (q_LB = [1, 0, 0, 0]: the chaser's body axes "
+                     f"along the target's RTN) for the whole run: {p} gives none and no "
+                     "attitude file was given (--attitude FILE.aem)")
+    return RelativeTrajectory(states, att, notes)

@@ -8,7 +8,7 @@ joint angles, leg speeds and distance to singularity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -41,11 +41,13 @@ class PreflightReport:
     samples: int
     margins: dict[str, float]
     first_violation: dict | None
+    defaults: list[str] = field(default_factory=list)
+    """The defaults that change what is emulated (:mod:`rpoemu.traj.defaults`), in words."""
 
     def to_dict(self) -> dict:
         return {"feasible": self.feasible, "duration_s": self.duration_s,
                 "samples": self.samples, "margins": self.margins,
-                "first_violation": self.first_violation}
+                "first_violation": self.first_violation, "defaults": self.defaults}
 
 
 def settle_time_s(split) -> float:

@@ -53,6 +53,9 @@ class RelativeTrajectory:
 
     states: StateSeries
     attitude: AttitudeSeries | None = None
+    defaults: list[str] = field(default_factory=list)
+    """What the files left to a default that changes what is emulated, in words (the
+    interpolation, the attitude held): said by the preflight, kept in the log."""
 
     @property
     def duration_s(self) -> float:

@@ -180,7 +180,9 @@ def test_the_wheel_rating_and_the_requirement_bands_are_drawn(analysis):
 
 def test_a_report_path_that_is_a_file_is_bad_input(session_log, tmp_path):
     (tmp_path / "f").write_text("")
-    assert main(["analyze", str(session_log), "--report", str(tmp_path / "f")]) == 2
+    with pytest.raises(SystemExit) as exited:      # a usage error, found where it is parsed
+        main(["analyze", str(session_log), "--report", str(tmp_path / "f")])
+    assert exited.value.code == 2
 
 
 def _browser() -> str:

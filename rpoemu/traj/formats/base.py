@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,8 @@ class TrajectoryFile:
     absolute: AbsoluteStates | None = None     # inertial, needs a second file to be relative
     attitude: AttitudeSeries | None = None     # q_AB with A = attitude_frame
     attitude_frame: str = "RTN"
+    defaults: list[str] = field(default_factory=list)
+    """What the file leaves to a default that changes what is emulated, in words."""
 
 
 class TrajectoryReader(ABC):

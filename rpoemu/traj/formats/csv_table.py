@@ -101,4 +101,6 @@ class CsvReader(TrajectoryReader):
         elif has_e:
             attitude = AttitudeSeries(t, euler_zyx_to_quat(col["roll_rad"], col["pitch_rad"],
                                                            col["yaw_rad"]), source=p)
-        return TrajectoryFile(path, "UTC", states=states, attitude=attitude)
+        notes = [] if has_v else ["interpolation: cubic Lagrange through the positions (the "
+                                  "CSV has no velocity columns, with which it is Hermite)"]
+        return TrajectoryFile(path, "UTC", states=states, attitude=attitude, defaults=notes)

@@ -47,7 +47,7 @@ class OemReader(TrajectoryReader):
     def read(self, path: Path) -> TrajectoryFile:
         lines = read_lines(path)
         _, i = parse_header(path, lines, "CCSDS_OEM_VERS", ("2.0", "3.0"), HEADER)
-        segments = []
+        segments, defaulted = [], []
         frames, systems, centers = set(), set(), set()
         while i < len(lines):
             if lines[i].text != "META_START":
@@ -69,6 +69,9 @@ class OemReader(TrajectoryReader):
                 raise TrajectoryError(str(path), "segments mix relative and inertial frames",
                                       line=meta["REF_FRAME"][1], key="REF_FRAME")
             interp = _interpolation(path, meta)
+            if "INTERPOLATION" not in meta or ("INTERPOLATION_DEGREE" not in meta
+                                               and interp.method == "LAGRANGE"):
+                defaulted.append(meta_line)
             times = parse_time_keys(path, meta)
             rows: list[tuple[int, list[float], Line]] = []
             while i < len(lines) and lines[i].text not in ("META_START", "COVARIANCE_START"):
@@ -89,17 +92,21 @@ class OemReader(TrajectoryReader):
         r, v = states[:, :3] * 1e3, states[:, 3:6] * 1e3          # km -> m
         kicks = impulses_of(path, t, r, v)          # checks the two sides' positions agree
         system = systems.pop()
+        notes = [f"interpolation: LAGRANGE degree 5, the OEM's default, in the segment(s) at "
+                 f"line(s) {', '.join(map(str, defaulted))} (no INTERPOLATION or "
+                 "INTERPOLATION_DEGREE given)"] if defaulted else []
         first_frame = segments[0][1]
         if first_frame in LOCAL_ORBITAL:
             M = LOCAL_ORBITAL[first_frame]
             return TrajectoryFile(path, system, states=StateSeries(
                 t, r @ M.T, v @ M.T, parts, source=str(path), epoch0_ns=int(epochs[0]),
-                impulses=kicks))
+                impulses=kicks), defaults=notes)
         if len(centers) > 1:
             raise TrajectoryError(str(path), "segments have different CENTER_NAME values",
                                   line=segments[-1][0], key="CENTER_NAME")
         return TrajectoryFile(path, system, absolute=AbsoluteStates(
-            t, r, v, first_frame, centers.pop(), parts, int(epochs[0]), str(path)))
+            t, r, v, first_frame, centers.pop(), parts, int(epochs[0]), str(path)),
+            defaults=notes)
 
 
 def _interpolation(path: Path, meta) -> Interpolation:
