@@ -24,6 +24,7 @@ from rpoemu.log.accumulate import (
 from rpoemu.log.can_side import analyze_can
 from rpoemu.log.frames import LabMap, attitude_error
 from rpoemu.log.model import Log
+from rpoemu.log.timing import timing_counts
 
 FIELDS = {
     "rpoemu.BaseState": ("pose_m_rad", "velocity_m_s_rad_s", "motor_currents_A",
@@ -282,12 +283,11 @@ class Analysis:
         out = {"session_s": span_s, "channels": channels,
                "control_rate_Hz": 1 / dt if dt else None,
                "heartbeat_lag_s": _heartbeat_lag(self.beats)}
-        for k in ("deadline_misses", "missed_command_periods", "overruns", "watchdog_trips",
-                  "jitter_p50_us", "jitter_p99_us", "jitter_max_us", "lateness_hist_us",
+        for k in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "lateness_hist_us",
                   "steps", "loop_wall_s"):
             if k in backend:
                 out[k] = backend[k]
-        return out
+        return {**out, **timing_counts(backend, self.ordered_events())}   # log/timing.py
 
 
 def _finite(v, where: str, bad: list[str]):

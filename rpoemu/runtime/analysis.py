@@ -15,11 +15,12 @@ VIEWERS = frozenset(TOPICS.values())
 
 def summarize(path: str | Path) -> dict:
     """Tracking errors (state against reference at equal stamps, every matched state: the
-    base in x, y and yaw, the plate in x, y, z and yaw), counts, events and the session time
-    run (``session_s``, the last state's stamp); of a log that ends early, what it holds plus
-    ``log_truncated``."""
+    base in x, y and yaw, the plate in x, y, z and yaw), counts, events, the timing words
+    (:mod:`rpoemu.log.timing`) and the session time run (``session_s``, the last state's
+    stamp); of a log that ends early, what it holds plus ``log_truncated``."""
     from rpoemu.log.metrics import FIELDS, Analysis
     from rpoemu.log.model import Log
+    from rpoemu.log.timing import timing_counts
 
     log = Log(path)
     a = Analysis(log, figures=False)
@@ -34,6 +35,7 @@ def summarize(path: str | Path) -> dict:
     for topic, c in a.channels.items():
         counts[c["schema"] or topic] += c["count"]
     events = a.ordered_events()
+    backend = a.backend_stats()
     last_state_ns = max((c["last_ns"] for c in a.channels.values()
                          if c["schema"] in ("rpoemu.BaseState", "rpoemu.PlatformState")),
                         default=0)
@@ -41,7 +43,7 @@ def summarize(path: str | Path) -> dict:
             "session_s": last_state_ns * 1e-9, "malformed": a.malformed,
             "events": [{"node": e["node"], "kind": e["kind"], "text": e["text"]}
                        for e in events],
-            **a.backend_stats(),
+            **backend, **timing_counts(backend, events),
             **({"log_truncated": f"the log is truncated: {lost}"} if lost else {}),
             **_tracking("base", a.base.report({"position_m": (0, 1)}), "yaw_rad"),
             **_tracking("stewart", a.plate.report({"position_m": (0, 1, 2)}), "yaw_rad")}

@@ -212,11 +212,14 @@ def _report(nodes: dict, end) -> None:
         print(f"session {end.state}: {end.reason} (as {', '.join(nodes)} saw it)\n"  # noqa: T201
               f"  exit code {end.exit_code}", flush=True)
         return
+    from rpoemu.log.timing import timing_counts
+
     stats = json.loads(sup.stats) if sup.stats else {}
-    print_summary({**stats, "state": end.state, "reason": end.reason, "exit": end.exit_code,
+    events = [{"node": e.node, "kind": e.kind, "text": e.text} for e in sup.events]
+    print_summary({**stats, **timing_counts(stats, events), "state": end.state,
+                   "reason": end.reason, "exit": end.exit_code,
                    "ended_s": None if sup.ended_ns is None else sup.ended_ns * 1e-9,
-                   "events": [{"node": e.node, "kind": e.kind, "text": e.text}
-                              for e in sup.events]})
+                   "events": events})
 
 
 def _follow(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> tuple[str, str]:

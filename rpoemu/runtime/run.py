@@ -203,9 +203,12 @@ def session_summary(result) -> dict:
     if s.get("loop_wall_s") and s.get("steps"):
         s["loop_real_time_factor"] = s["session_s"] / s["loop_wall_s"]
     if "log_truncated" in s:        # what the log lost, the supervisor heard
+        from rpoemu.log.timing import timing_counts
+
         s["events"] = result.events
-        s.update({k: v for k, v in (json.loads(result.stats) if result.stats else {}).items()
-                  if k not in s})
+        heard = json.loads(result.stats) if result.stats else {}
+        s.update({k: v for k, v in heard.items() if k not in s})
+        s.update(timing_counts(heard or s, s["events"]))
         if s["exit"] == EXIT_OK:
             s["exit"] = EXIT_CHECK_FAILED            # a log that lost its end is no success
     return s
@@ -228,10 +231,15 @@ def print_summary(s: dict) -> None:
         print(f"  {'ended at (the backend clock)':34s} {s['ended_s']:10.3f} s")
     if "states_published" in s:
         print(f"  {'states published':34s} {s['states_published']:10d}")
-    print(f"  {'deadline misses':34s} {s.get('deadline_misses', 0):10d}")
-    if s.get("overruns"):
-        print(f"  {'loop overruns (> 1 period late)':34s} {s['overruns']:10d}")
-    print(f"  {'missed command periods':34s} {s.get('missed_command_periods', 0):10d}")
+    if "deadline_misses" in s:          # the words: README "Timing words", log/timing.py
+        print(f"  {'deadline misses':34s} {s['deadline_misses']:10d}"
+              + ("" if s["timing_complete"] else " at least (the backend reported no counts: "
+                 "the watchdog trips alone)"))
+        for label, key in (("missed command periods", "missed_command_periods"),
+                           ("loop overruns (> 1 period late)", "overruns"),
+                           ("watchdog trips", "watchdog_trips")):
+            if key in s:
+                print(f"  {label:34s} {s[key]:10d}")
     if "messages" in s:
         print(f"  {'messages recorded':34s} {s['messages']:10d}")
     if "real_time_factor" in s:

@@ -3,15 +3,16 @@
 Lockstep: publish the state of period k, wait for both commands stamped k, step. Nothing is
 ever substituted for a late command: it is waited for, up to the liveness deadline
 (``liveness_s`` of wall time), past which the session faults with the cause. Realtime: the
-same, paced by the wall clock; a command that is not in by the end of its period is a
-deadline miss and the previous one is reused; the loop itself waking more than one period
-late is an overrun. Realtime watchdog: commands missing for ``watchdog_periods`` periods in a
-row -> zero wheel torque and legs held, reported. A malformed command, or two for one period
-(a second publisher on a command key), faults the session. An e-stop, or the supervisor's
-liveliness token vanishing mid-session -> the backend's safe command within one period,
-``stop_duration_s`` of braking (paced at the control period in realtime), then the drives'
-stop. Every session ends with that stop, confirmed before the last event ("finished" or
-"stopped"): a stop that is not confirmed is a fault.
+same, paced by the wall clock; a command that is not in by the end of its period is a missed
+command period and the previous one is reused; the loop itself waking more than one period
+late is an overrun; a period with either is a late period (the summary's words:
+:mod:`rpoemu.log.timing`). Realtime watchdog: commands missing for ``watchdog_periods``
+periods in a row -> zero wheel torque and legs held, reported. A malformed command, or two
+for one period (a second publisher on a command key), faults the session. An e-stop, or the
+supervisor's liveliness token vanishing mid-session -> the backend's safe command within one
+period, ``stop_duration_s`` of braking (paced at the control period in realtime), then the
+drives' stop. Every session ends with that stop, confirmed before the last event ("finished"
+or "stopped"): a stop that is not confirmed is a fault.
 """
 
 from __future__ import annotations
@@ -57,8 +58,10 @@ class BackendNode(Node):
                                lambda what: self.inbox.put(("_bad_command", what)))
         self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
         self.backend = backend_class(self.setup.backend).from_setup(self.setup)
-        self.stats = {"steps": 0, "missed_command_periods": 0, "deadline_misses": 0,
-                      "overruns": 0, "watchdog_trips": 0}
+        self.stats = {"steps": 0, "missed_command_periods": 0, "overruns": 0,
+                      "late_periods": 0}
+        """Counted here; the summary's deadline misses and watchdog trips add the session's
+        watchdog events to them (rpoemu.log.timing)."""
         self._late_ns = np.zeros(0 if self.setup.lockstep else self.setup.steps, np.int64)
         """Realtime: how late each period's loop woke (an array: a list of 3.6 M ints, for an
         hour at 1 kHz, took 0.4 s to summarise at the end, while the session still ran)."""
@@ -167,24 +170,26 @@ class BackendNode(Node):
                 estop = EStop(stamp_ns=stamp, seq=0, source=self.name, reason=str(err))
             if estop is not None:
                 return self._emergency_stop(k, estop, pacer, loop_t0)
-            if got_w is not None and got_l is not None:
+            late = got_w is None or got_l is None
+            if not late:
                 missed = 0
                 wheel, leg = convert.wheel_command(got_w), convert.leg_command(got_l)
                 self._applied(stamp)
             else:                                   # realtime only: lockstep waits
                 missed += 1
                 self.stats["missed_command_periods"] += 1
-                self.stats["deadline_misses"] += 1
                 if missed == setup.watchdog_periods:
-                    self.stats["watchdog_trips"] += 1
                     self.event("command_watchdog", f"no command for {missed} periods at "
                                f"t = {stamp * 1e-9:.3f} s: zero wheel torque, legs held")
                 if missed >= setup.watchdog_periods:
                     wheel = WheelSignal(WheelMode.DISABLED, np.zeros(6))
                     leg = self.backend.safe_command()[1] if leg.mode != LegMode.LOCKED else leg
             if pacer is not None:
-                late = self._late_ns[k] = pacer.wait(k + 1)
-                self.stats["overruns"] += late > setup.period_ns
+                woke = self._late_ns[k] = pacer.wait(k + 1)
+                overrun = bool(woke > setup.period_ns)
+                self.stats["overruns"] += overrun
+                late = late or overrun
+            self.stats["late_periods"] += late
             self.publish(k + 1, self.backend.step(wheel, leg))
             self.stats["steps"] += 1
             self._beat(due=pacer is None and (k + 1) % LOCKSTEP_BEAT_PERIODS == 0)
