@@ -8,16 +8,9 @@ from typing import Annotated
 
 import msgspec
 
-from rpoemu.config_io import (
-    ControlRate,
-    PlantRate,
-    Strict,
-    convert_toml,
-    find_line,
-    plausible,
-    read_config_text,
-)
+from rpoemu.config_io import Strict, convert_toml, find_line, plausible, read_config_text
 from rpoemu.errors import ConfigError
+from rpoemu.rig import ControlRate, PlantRate  # the rates' ranges: one declaration
 
 LabLength = Annotated[float, plausible(-100.0, 100.0)]
 """A place in the lab: within 100 m of its origin (ex. a 7 m x 10 m floor; a hangar's 50 m)."""
