@@ -104,7 +104,7 @@ def run_node(args) -> int:
     process saw it: 0 only for a completed session, 128 + N after signal N, else 1."""
     from rpoemu.runtime.backend import backend_options
     from rpoemu.runtime.request import RunRequest
-    from rpoemu.runtime.run import build_setup, preflight_verdict
+    from rpoemu.runtime.run import build_setup, preflight_verdict, say_defaults
 
     names = args.name                    # checked and ordered by the parser (node_names)
     if args.zenoh_config and (args.connect or args.listen):
@@ -123,6 +123,7 @@ def run_node(args) -> int:
                          f"{pki.rig!r}; the rig file names {setup.rig.rig.name!r}")
     if not preflight_verdict(setup, report, print):
         return 1
+    say_defaults(report, print)
     if "backend" in names:
         setup.backend_options["armed"] = backend_options(args.backend).arm(request, setup.rig)
     with Interrupts() as interrupts:

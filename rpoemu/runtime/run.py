@@ -136,18 +136,23 @@ def writable_output(path: str, make: bool = True) -> Path:
 
 
 def preflight_verdict(setup, report, say) -> bool:
-    """The defaults that change what is emulated, the backend's own preflight (the CAN bus
-    budget) and the plan's feasibility, said; whether the session may run."""
-    for d in report.defaults:
-        say(f"preflight: default: {d}")
+    """The backend's own preflight (the CAN bus budget) and the plan's feasibility, said
+    (an infeasible plan's defaults too); whether the session may run."""
     if not backend_options(setup.backend).preflight(setup, say):
         return False
     if not report.feasible:
         fv = report.first_violation
         say(f"preflight: INFEASIBLE, first violation at t = {fv['t_s']:.3f} s: "
             f"{fv['constraint']} by {fv['by']:.6g}; nothing moved")
+        say_defaults(report, say)
         return False
     return True
+
+
+def say_defaults(report, say) -> None:
+    """The defaults that change what is emulated (rpoemu/traj/defaults.py), one a line."""
+    for d in report.defaults:
+        say(f"preflight: default: {d}")
 
 
 def run_main(args) -> int:
@@ -175,6 +180,7 @@ def run_main(args) -> int:
     say(f"preflight: feasible ({report.samples} samples); running "
         f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
         f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
+    say_defaults(report, say)
     try:
         with Interrupts() as interrupts:   # a signal during the summary changes nothing either
             result = run_embedded(setup, bus=args.bus,
