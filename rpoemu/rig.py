@@ -291,9 +291,6 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if m.continuous_current_A > m.peak_current_A:
             problems.append((f"{name}.motor.continuous_current_A",
                              "must not exceed peak_current_A"))
-        if base.inertia.castor_com_behind_pivot_m > 2 * base.geometry.rho_m + 1.0:
-            problems.append((f"{name}.inertia.castor_com_behind_pivot_m",
-                             "implausibly far behind the pivot"))
     ratio = cfg.simulation.plant_rate_Hz / cfg.base_controller.rate_Hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         problems.append(("simulation.plant_rate_Hz",

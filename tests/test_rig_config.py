@@ -179,3 +179,27 @@ def test_the_walk_covers_every_table():
 def test_every_number_of_the_rig_has_a_range_and_a_typo_is_refused_on_its_line(
         table, key, cell, kind, field):
     config_walk.typos_refused(parse_rig, FULL, table, key, cell, kind)
+
+
+@pytest.mark.parametrize(("old", "new", "key", "lo_hi"), [
+    ("base_mass_kg = 150.0", "base_mass_kg = 1e300", "base.inertia.base_mass_kg", "[1, 2000]"),
+    ("castor_mass_kg = 3.0", "castor_mass_kg = 1e300", "base.inertia.castor_mass_kg",
+     "[0.05, 200]"),
+    ("R_w_m = 0.05", "R_w_m = 1e300", "base.geometry.R_w_m", "[0.005, 0.5]")],
+    ids=["base mass", "castor mass", "wheel radius"])
+def test_the_issue_s_absurd_values_stop_rig_check_and_run_before_anything(tmp_path, old, new,
+                                                                         key, lo_hi):
+    """Finite but absurd: before, `rig check` passed and a session ended `done`."""
+    path = tmp_path / "absurd.toml"
+    text = _edit(old, new)
+    path.write_text(text)
+    said = f"{path}:{_line_of(text, new)}: `{key}` 1e+300 is outside the plausible range {lo_hi}"
+    log = tmp_path / "s.mcap"
+    for argv in (["rig", "check", str(path)],
+                 ["run", str(EXAMPLE_RIG.parent / "flyaround.csv"), "--rig", str(path),
+                  "--duration", "1", "--out", str(log), "--no-progress"]):
+        r = subprocess.run([sys.executable, "-m", "rpoemu.cli", *argv], capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 2, r.stdout + r.stderr
+        assert said in r.stderr and r.stdout == ""
+    assert not log.exists()
