@@ -238,9 +238,10 @@ def print_summary(s: dict) -> None:
     if "states_published" in s:
         print(f"  {'states published':34s} {s['states_published']:10d}")
     if "deadline_misses" in s:          # the words: README "Timing words", log/timing.py
+        unknown = not s.get("timing_complete", True)
         print(f"  {'deadline misses':34s} {s['deadline_misses']:10d}"
-              + ("" if s["timing_complete"] else " at least (the backend reported no counts: "
-                 "the watchdog trips alone)"))
+              + (" at least (the backend reported no counts: the watchdog trips alone)"
+                 if unknown else ""))
         for label, key in (("missed command periods", "missed_command_periods"),
                            ("loop overruns (> 1 period late)", "overruns"),
                            ("watchdog trips", "watchdog_trips")):
