@@ -104,7 +104,7 @@ def run_node(args) -> int:
     process saw it: 0 only for a completed session, 128 + N after signal N, else 1."""
     from rpoemu.runtime.backend import backend_options
     from rpoemu.runtime.request import RunRequest
-    from rpoemu.runtime.run import build_setup, preflight_verdict
+    from rpoemu.runtime.run import build_setup, preflight_verdict, say_defaults
 
     names = args.name                    # checked and ordered by the parser (node_names)
     if args.zenoh_config and (args.connect or args.listen):
@@ -123,6 +123,7 @@ def run_node(args) -> int:
                          f"{pki.rig!r}; the rig file names {setup.rig.rig.name!r}")
     if not preflight_verdict(setup, report, print):
         return 1
+    say_defaults(report, print)
     if "backend" in names:
         setup.backend_options["armed"] = backend_options(args.backend).arm(request, setup.rig)
     with Interrupts() as interrupts:
@@ -212,11 +213,14 @@ def _report(nodes: dict, end) -> None:
         print(f"session {end.state}: {end.reason} (as {', '.join(nodes)} saw it)\n"  # noqa: T201
               f"  exit code {end.exit_code}", flush=True)
         return
+    from rpoemu.log.timing import timing_counts
+
     stats = json.loads(sup.stats) if sup.stats else {}
-    print_summary({**stats, "state": end.state, "reason": end.reason, "exit": end.exit_code,
+    events = [{"node": e.node, "kind": e.kind, "text": e.text} for e in sup.events]
+    print_summary({**stats, **timing_counts(stats, events), "state": end.state,
+                   "reason": end.reason, "exit": end.exit_code,
                    "ended_s": None if sup.ended_ns is None else sup.ended_ns * 1e-9,
-                   "events": [{"node": e.node, "kind": e.kind, "text": e.text}
-                              for e in sup.events]})
+                   "events": events})
 
 
 def _follow(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> tuple[str, str]:

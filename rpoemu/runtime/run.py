@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -14,6 +13,7 @@ from pathlib import Path
 import msgspec
 
 from rpoemu import __version__
+from rpoemu.cli_args import output_problem
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 from rpoemu.rig import at_control_rate, load_rig
 from rpoemu.runtime.backend import backend_options
@@ -21,6 +21,7 @@ from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET
 from rpoemu.runtime.request import RunRequest
 from rpoemu.runtime.run_checks import check_duration, check_plant_rate
 from rpoemu.session_config import load_session, with_control_rate
+from rpoemu.traj.defaults import METADATA_KEY, SEPARATOR, emulation_defaults
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import Plan, check_plan, make_plan
 
@@ -83,10 +84,12 @@ def build_setup(request: RunRequest):
     if isinstance(request, argparse.Namespace):
         request = RunRequest.from_namespace(request)
 
+    writable_output(request.out, make=False)      # before any work (a script's request too)
     opts = backend_options(request.backend)
     full_rig = load_rig(request.rig)
     opts.check(request, full_rig)
-    session = load_session(request.session)
+    given = load_session(request.session)
+    session = given
     if request.base_controller:
         session = msgspec.structs.replace(session, control=msgspec.structs.replace(
             session.control, base=request.base_controller))
@@ -103,41 +106,56 @@ def build_setup(request: RunRequest):
     check_duration(request, float(plan.base.t_s[-1] - plan.base.t_s[0]))
     if request.duration is not None:
         plan = truncate(plan, request.duration)
+    report.defaults = emulation_defaults(
+        traj, full_rig, request.rig, request.session,
+        control_rate=None if given.split.control_rate_Hz else (rate, f"the rig's {key}"),
+        plant_rate=(rig.simulation.plant_rate_Hz, "the rig's [simulation] plant_rate_Hz")
+        if plant_rate is None and request.backend == "sim" else None,
+        base_controller_given=bool(request.base_controller))
     out = writable_output(request.out)
     setup = SessionSetup(rig, session, plan, lockstep=not request.realtime,
                          backend=request.backend, plant_rate_Hz=plant_rate,
                          scene=request.scene,
                          metadata=session_metadata(request, out, plant_rate,
                                                    session.split.control_rate_Hz))
+    setup.metadata[METADATA_KEY] = SEPARATOR.join(report.defaults)
     setup.backend_options = opts.setup_options(request, setup)
     return setup, report
 
 
-def writable_output(path: str) -> Path:
-    """``--out``: its directory made if missing, and writable; :raises InputError: else"""
+def writable_output(path: str, make: bool = True) -> Path:
+    """``--out``: a file that can be written (:func:`~rpoemu.cli_args.output_problem`), its
+    directory made if missing (``make``); :raises InputError: else"""
+    problem = output_problem(path)
+    if problem is not None:
+        raise InputError("--out", problem)
     out = Path(path)
-    if out.is_dir():
-        raise InputError("--out", f"{out} is a directory; give the log's file name")
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
+        if make:
+            out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InputError("--out", f"cannot make {out.parent}: {err.strerror}") from err
-    if not os.access(out.parent, os.W_OK):
-        raise InputError("--out", f"{out.parent} is not writable")
     return out
 
 
 def preflight_verdict(setup, report, say) -> bool:
-    """The backend's own preflight (the CAN bus budget) and the plan's feasibility, said;
-    whether the session may run."""
+    """The backend's own preflight (the CAN bus budget) and the plan's feasibility, said
+    (an infeasible plan's defaults too); whether the session may run."""
     if not backend_options(setup.backend).preflight(setup, say):
         return False
     if not report.feasible:
         fv = report.first_violation
         say(f"preflight: INFEASIBLE, first violation at t = {fv['t_s']:.3f} s: "
             f"{fv['constraint']} by {fv['by']:.6g}; nothing moved")
+        say_defaults(report, say)
         return False
     return True
+
+
+def say_defaults(report, say) -> None:
+    """The defaults that change what is emulated (rpoemu/traj/defaults.py), one a line."""
+    for d in report.defaults:
+        say(f"preflight: default: {d}")
 
 
 def run_main(args) -> int:
@@ -165,6 +183,7 @@ def run_main(args) -> int:
     say(f"preflight: feasible ({report.samples} samples); running "
         f"{setup.steps * setup.period_ns * 1e-9:.2f} s "
         f"{'realtime' if args.realtime else 'lockstep'} on backend {args.backend!r}")
+    say_defaults(report, say)
     try:
         with Interrupts() as interrupts:   # a signal during the summary changes nothing either
             result = run_embedded(setup, bus=args.bus,
@@ -193,9 +212,12 @@ def session_summary(result) -> dict:
     if s.get("loop_wall_s") and s.get("steps"):
         s["loop_real_time_factor"] = s["session_s"] / s["loop_wall_s"]
     if "log_truncated" in s:        # what the log lost, the supervisor heard
+        from rpoemu.log.timing import timing_counts
+
         s["events"] = result.events
-        s.update({k: v for k, v in (json.loads(result.stats) if result.stats else {}).items()
-                  if k not in s})
+        heard = json.loads(result.stats) if result.stats else {}
+        s.update({k: v for k, v in heard.items() if k not in s})
+        s.update(timing_counts(heard or s, s["events"]))
         if s["exit"] == EXIT_OK:
             s["exit"] = EXIT_CHECK_FAILED            # a log that lost its end is no success
     return s
@@ -218,10 +240,16 @@ def print_summary(s: dict) -> None:
         print(f"  {'ended at (the backend clock)':34s} {s['ended_s']:10.3f} s")
     if "states_published" in s:
         print(f"  {'states published':34s} {s['states_published']:10d}")
-    print(f"  {'deadline misses':34s} {s.get('deadline_misses', 0):10d}")
-    if s.get("overruns"):
-        print(f"  {'loop overruns (> 1 period late)':34s} {s['overruns']:10d}")
-    print(f"  {'missed command periods':34s} {s.get('missed_command_periods', 0):10d}")
+    if "deadline_misses" in s:          # the words: README "Timing words", log/timing.py
+        unknown = not s.get("timing_complete", True)
+        print(f"  {'deadline misses':34s} {s['deadline_misses']:10d}"
+              + (" at least (the backend reported no counts: the watchdog trips alone)"
+                 if unknown else ""))
+        for label, key in (("missed command periods", "missed_command_periods"),
+                           ("loop overruns (> 1 period late)", "overruns"),
+                           ("watchdog trips", "watchdog_trips")):
+            if key in s:
+                print(f"  {label:34s} {s[key]:10d}")
     if "messages" in s:
         print(f"  {'messages recorded':34s} {s['messages']:10d}")
     if "real_time_factor" in s:
