@@ -20,11 +20,13 @@ class Interrupts:
     the previous ones on leaving; ``reason`` is "" until a signal came."""
 
     STOP = "stopping the session (braking, then quick stop)"
+    UNDER_WAY = "the stop is under way (braking, then quick stop); it ends by itself"
 
-    def __init__(self, doing: str = STOP) -> None:
-        """``doing``: what the signal does, said on stderr (a listener's differs)."""
+    def __init__(self, doing: str = STOP, again: str = UNDER_WAY) -> None:
+        """``doing``: what the signal does, ``again``: what a second one does not change,
+        said on stderr (a listener's differ)."""
         self.signum: int | None = None
-        self.doing = doing
+        self.doing, self.again = doing, again
         self._saved: dict[int, object] = {}
 
     def __enter__(self) -> Interrupts:
@@ -42,7 +44,7 @@ class Interrupts:
             self.signum = signum
             _say(f"\nrpoemu: {name}: {self.doing}\n")
         else:
-            _say(f"\nrpoemu: {name} again: already {self.doing}; it ends by itself\n")
+            _say(f"\nrpoemu: {name} again: {self.again}\n")
 
     @property
     def reason(self) -> str:

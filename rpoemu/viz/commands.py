@@ -43,7 +43,7 @@ def run_view(args) -> int:
     outcome: list[str] = []
     lost: list[int] = []               # when the supervisor's token went, once it had been up
     seen = threading.Event()
-    with Interrupts(LEAVING) as interrupts:
+    with Interrupts(LEAVING, "already leaving the view") as interrupts:
         try:
             bus = Bus.open(node_config(None, [], connect), abort=lambda: interrupts.reason)
         except BusError as err:
