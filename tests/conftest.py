@@ -31,3 +31,22 @@ def random_state(seed: int) -> tuple[np.ndarray, np.ndarray]:
                         rng.uniform(-50, 50, 6)])
     v = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-1, 1, 1)])
     return q, v
+
+
+# -- full-length logs of real sessions, made once per test run: verdicts are tested on these,
+# not only on short fixtures (a bug of length hides in a 3 s log)
+DEMO = (REPO / "examples" / "vbar_demo.oem", REPO / "examples" / "vbar_demo.aem")
+
+
+def run_demo(out: Path) -> Path:
+    """``make demo``'s session (102.1 s of the V-bar approach, lockstep), its log at ``out``."""
+    from rpoemu.cli import main
+
+    assert main(["run", str(DEMO[0]), "--attitude", str(DEMO[1]), "--out", str(out),
+                 "--no-progress"]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def demo_log(tmp_path_factory) -> Path:
+    return run_demo(tmp_path_factory.mktemp("demo") / "session.mcap")

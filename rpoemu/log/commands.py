@@ -1,5 +1,7 @@
-"""``rpoemu analyze`` and ``rpoemu log info|recover``: thin over :mod:`rpoemu.log`.
-Exit 0 ok, 1 a requirement failed (or the log has no states), 2 bad input."""
+"""``rpoemu analyze``, ``replay`` and ``rpoemu log info|recover|foxglove|scene``: thin over
+:mod:`rpoemu.log`. Exit 0 ok; 1 a requirement failed, the log has no states, or it is
+incomplete (its session did not end ``done``, it is cut short or damaged; ``analyze
+--allow-incomplete`` analyses it anyway); 2 bad input (a file that is no MCAP log too)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from pathlib import Path
 
 from rpoemu.cli_args import NON_NEGATIVE, NON_NEGATIVE_S
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
+from rpoemu.runtime.mcap_walk import require_mcap
 
 
 def window(text: str) -> tuple[float, float]:
@@ -48,9 +51,9 @@ def add_commands(sub, only: str | None = None) -> None:
 def _add_analyze(sub) -> None:
     an = sub.add_parser("analyze", help="emulation fidelity (lab and orbital frame), tracking, "
                         "effort, timing, events, docking verdict of one log (exit 1 if a "
-                        "requirement fails)")
-    an.add_argument("log", help="an rpoemu MCAP log (a truncated one is read as far as it "
-                    "goes)")
+                        "requirement fails or the log is incomplete)")
+    an.add_argument("log", help="an rpoemu MCAP log (one cut short is read as far as it "
+                    "goes, a damaged chunk skipped)")
     an.add_argument("--json", action="store_true", help="print one JSON object")
     an.add_argument("--window", type=window, metavar="START:END",
                     help="only states between these session times (s)")
@@ -58,6 +61,10 @@ def _add_analyze(sub) -> None:
                     "numbers (examples/requirements/idss.toml): exit 1 naming each missed")
     an.add_argument("--report", metavar="DIR", help="write one self-contained HTML file and "
                     "its figures (PNG) into DIR")
+    an.add_argument("--allow-incomplete", action="store_true", help="a log whose session "
+                    "did not end done (faulted, stopped, still running), or that is cut short "
+                    "or damaged, still exits 0 if its requirements pass (it is analysed "
+                    "either way; without this it exits 1)")
     an.set_defaults(func=cmd_analyze)
 
 
@@ -69,8 +76,8 @@ def _add_log(sub) -> None:
     info.add_argument("log")
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.set_defaults(func=cmd_info)
-    rec = log_sub.add_parser("recover", help="copy every complete chunk of a log cut short "
-                             "(a killed recorder, a full disk) into a readable one")
+    rec = log_sub.add_parser("recover", help="copy every intact chunk of a log cut short "
+                             "(a killed recorder, a full disk) or damaged into a valid one")
     rec.add_argument("log")
     rec.add_argument("-o", "--out", required=True, metavar="OUT.mcap")
     rec.set_defaults(func=cmd_recover)
@@ -113,15 +120,16 @@ def _add_replay(sub) -> None:
 def cmd_analyze(args) -> int:
     from rpoemu.log.metrics import run_analysis
     from rpoemu.log.requirements import check, load_requirements
+    from rpoemu.log.verdict import verdict
 
     reqs = load_requirements(args.require) if args.require else None   # before reading
-    result, analysis = run_analysis(_existing(args.log), args.window, figures=bool(args.report))
+    result, analysis = run_analysis(require_mcap(args.log), args.window,
+                                    figures=bool(args.report))
     if reqs is not None:
         result["requirements"] = {"file": args.require, "name": reqs.meta.name,
                                   "rows": check(result, reqs)}
-    failed = [r for r in result.get("requirements", {}).get("rows", []) if not r["met"]]
-    no_states = result["states"] == 0
-    result["exit"] = EXIT_CHECK_FAILED if failed or no_states else EXIT_OK
+    result["verdict"] = verdict(result, args.allow_incomplete)
+    result["exit"] = EXIT_OK if result["verdict"]["passed"] else EXIT_CHECK_FAILED
     if args.report:
         from rpoemu.log.report import write_report
 
@@ -133,24 +141,19 @@ def cmd_analyze(args) -> int:
     return result["exit"]
 
 
-def _existing(path: str) -> Path:
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(path, "no such log file")
-    return p
-
-
 def _fmt(v: float, unit: str) -> str:
     scale, shown = {"m": (1e3, "mm"), "rad": (1e3, "mrad")}.get(unit, (1.0, unit))
     return f"{v * scale:10.4g} {shown}"
 
 
 def print_analysis(r: dict) -> None:
+    from rpoemu.log.verdict import headline
+
     p = r["provenance"]
-    print(f"{r['log']}: {'complete' if r['complete'] else 'TRUNCATED'}; rig {p['rig']!r}, "
-          f"{p['clock']} on {p['backend']}, rpoemu {p['rpoemu_version']}")
-    if not r["complete"]:
-        print(f"  {r['truncated']}")
+    print(f"{r['log']}: {headline(r)}")
+    print(f"  rig {p['rig']!r}, {p['clock']} on {p['backend']}, rpoemu "
+          f"{p['rpoemu_version']}; the log {'whole' if r['complete'] else 'NOT WHOLE'}")
+    print_damage(r)
     end = r["end"]
     print(f"session {end['state']}: {end['reason']}")
     if r["states"] == 0:
@@ -218,10 +221,20 @@ def print_analysis(r: dict) -> None:
         print(f"  require {row['metric']}: {verdict}")
 
 
+def print_damage(r: dict) -> None:
+    """How the file is not whole, a line each."""
+    if r["truncated"]:
+        print(f"  cut short: {r['truncated']}")
+    for what, found in (("damaged chunk skipped", r["damaged_chunks"]),
+                        ("damaged", r["damaged_records"])):
+        for d in found:
+            print(f"  {what} at byte {d['offset']}: {d['why']}")
+
+
 def cmd_info(args) -> int:
     from rpoemu.log.model import Log
 
-    log = Log(_existing(args.log))
+    log = Log(args.log)
     channels: dict[str, dict] = {}
     for batch, _ in log.batches({}):
         c = channels.setdefault(batch.channel.topic, {"schema": batch.channel.schema,
@@ -237,7 +250,9 @@ def cmd_info(args) -> int:
     for c in channels.values():
         c["rate_Hz"] = c["count"] / span if span > 0 else 0.0
     out = {"log": str(log.path), "bytes": log.path.stat().st_size,
-           "complete": not log.truncated, "truncated": log.truncated,
+           "complete": log.whole,
+           "truncated": log.truncated, "damaged_chunks": log.damaged_chunks,
+           "damaged_records": log.damaged_records,
            "messages": sum(c["count"] for c in channels.values()),
            "duration_s": span, "channels": channels,
            "provenance": log.provenance.to_dict()}
@@ -245,7 +260,8 @@ def cmd_info(args) -> int:
         print(json.dumps(out, indent=2))
         return EXIT_OK
     print(f"{out['log']}: {out['bytes']} bytes, {out['messages']} messages, "
-          f"{span:.3f} s, {'complete' if out['complete'] else 'TRUNCATED: ' + log.truncated}")
+          f"{span:.3f} s, {'complete' if out['complete'] else 'NOT WHOLE'}")
+    print_damage(out)
     for k, v in out["provenance"].items():
         if v and k != "options":
             print(f"  {k:18s} {v}")
@@ -255,29 +271,33 @@ def cmd_info(args) -> int:
 
 
 def cmd_recover(args) -> int:
-    from rpoemu.log.model import Log
-    from rpoemu.runtime.mcap_log import recover
+    from rpoemu.runtime.mcap_log import salvage
 
-    src = _existing(args.log)
-    out = Path(args.out)
+    src = require_mcap(args.log)
+    out = _out(args.out, src)
+    s = salvage(src, out)
+    state = "was cut short" if s.truncated else "is damaged" if s.damaged_chunks or \
+        s.damaged_records else "was whole already"
+    lost = len(s.damaged_chunks)
+    print(f"{src} {state}: {s.messages} messages of {s.chunks} intact chunks written to "
+          f"{out}; {lost} damaged chunk{'' if lost == 1 else 's'} dropped")
+    print_damage({"truncated": s.truncated, "damaged_chunks": s.damaged_chunks,
+                  "damaged_records": s.damaged_records})
+    return EXIT_OK if s.messages or state == "was whole already" else EXIT_CHECK_FAILED
+
+
+def _out(path: str, src: Path) -> Path:
+    out = Path(path)
     if out.resolve() == src.resolve():
         raise InputError("--out", "must not be the log itself")
-    log = Log(src)
-    for _ in log.batches({}):
-        pass
-    n = recover(src, out)
-    state = "was complete already" if not log.truncated else "was cut short"
-    print(f"{src} {state}: {n} messages of its complete chunks written to {out}")
-    return EXIT_OK if n or not log.truncated else EXIT_CHECK_FAILED
+    return out
 
 
 def cmd_foxglove(args) -> int:
     from rpoemu.viz.view_log import write_view
 
-    src = _existing(args.log)
-    out = Path(args.out)
-    if out.resolve() == src.resolve():
-        raise InputError("--out", "must not be the log itself")
+    src = require_mcap(args.log)
+    out = _out(args.out, src)
     n = write_view(src, out, real_date=not args.session_clock)
     when = f"+ {n['offset_ns']} ns (the real date)" if n["offset_ns"] else "on the session clock"
     print(f"wrote {out}: {n['copied']} messages of {src} and {n['written'] - n['copied']} of "
@@ -288,7 +308,7 @@ def cmd_foxglove(args) -> int:
 def cmd_scene(args) -> int:
     from rpoemu.viz.render import render
 
-    when = render(_existing(args.log), Path(args.out), args.at)
+    when = render(require_mcap(args.log), Path(args.out), args.at)
     print(f"wrote {args.out}: the scene at t = {when:.3f} s")
     return EXIT_OK
 
@@ -296,7 +316,7 @@ def cmd_scene(args) -> int:
 def cmd_replay(args) -> int:
     from rpoemu.log.replay import replay
 
-    r = replay(_existing(args.log), args.base_controller, args.rig, args.tolerance)
+    r = replay(require_mcap(args.log), args.base_controller, args.rig, args.tolerance)
     if args.json:
         print(json.dumps(r, indent=2))
     else:

@@ -58,7 +58,8 @@ def add_command(sub) -> None:
     ex = sub.add_parser("export", help="the log as tables: one long table per channel "
                         "(integer-nanosecond stamps, reference windows one row per sample) "
                         "and, aligned, state, reference and error per stamp")
-    ex.add_argument("log", help="an rpoemu MCAP log (a truncated one as far as it goes)")
+    ex.add_argument("log", help="an rpoemu MCAP log (one cut short as far as it goes, a damaged "
+                    "chunk skipped)")
     ex.add_argument("--format", choices=list(FORMATS), default="parquet")
     ex.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these channels (their "
                     "key's last parts, e.g. base/state platform/ref, or globs; default all)")
@@ -72,10 +73,7 @@ def add_command(sub) -> None:
 
 
 def cmd_export(args) -> int:
-    path = Path(args.log)
-    if not path.is_file():
-        raise InputError(args.log, "no such log file")
-    manifest = export(path, Path(args.out), args.format, args.topics, args.align)
+    manifest = export(Path(args.log), Path(args.out), args.format, args.topics, args.align)
     for f in manifest["files"]:
         print(f"{f['file']:40s} {f['rows']:9d} rows")
     for name, un in manifest["unmatched"].items():
@@ -85,6 +83,8 @@ def cmd_export(args) -> int:
               f"--topics to export them): {', '.join(manifest['not_exported'])}")
     if manifest["truncated"]:
         print(f"the log was cut short: {manifest['truncated']}")
+    for d in manifest["damaged_chunks"]:
+        print(f"a damaged chunk of the log was skipped at byte {d['offset']}: {d['why']}")
     print(f"wrote {len(manifest['files'])} tables and manifest.json to {args.out}")
     return EXIT_OK
 
@@ -113,7 +113,8 @@ def export(log: Log | str | Path, out: Path, fmt: str = "parquet",
             unmatched[f"aligned.{body}"] = un
             files.append(_write(t, out / (f"aligned.{body}" + FORMATS[fmt]), fmt, provenance))
     manifest = {"log": str(log.path), "format": fmt, "align": _align_text(align),
-                "truncated": log.truncated, "provenance": provenance, "files": files,
+                "truncated": log.truncated, "damaged_chunks": log.damaged_chunks,
+                "damaged_records": log.damaged_records, "provenance": provenance, "files": files,
                 "unmatched": unmatched,
                 "not_exported": {t: "a viewers' channel, made from the states (rpoemu.viz): "
                                  f"--topics {t} exports it" for t in sorted(viewers)}}

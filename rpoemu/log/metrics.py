@@ -202,9 +202,9 @@ class Analysis:
         dt = self.period_ns * 1e-9
         rig = self.prov.rig
         out: dict = {"log": str(log.path), "provenance": self.prov.to_dict(),
-                     "complete": not log.truncated}
-        if log.truncated:
-            out["truncated"] = log.truncated
+                     "complete": log.whole, "truncated": log.truncated,
+                     "damaged_chunks": log.damaged_chunks,
+                     "damaged_records": log.damaged_records}
         if log.missing:
             out["fields_missing"] = {k: sorted(v) for k, v in log.missing.items()}
         out["states"] = self.states

@@ -15,6 +15,7 @@ import numpy as np
 from rpoemu.errors import ConfigError, InputError, RecordingError
 from rpoemu.log.decode import Columns, Decoders
 from rpoemu.log.scan import Batch, LogScan
+from rpoemu.runtime.mcap_walk import require_mcap
 
 
 @dataclass
@@ -86,14 +87,21 @@ class Log:
     one channel's columns whole (for a log that fits in memory)."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise InputError(str(path), "no such log file")
+        self.path = require_mcap(path)
         self._decoders = Decoders()
         self.truncated = ""
+        self.damaged_chunks: list[dict] = []
+        """Chunks skipped (``{"offset": byte, "why": text}``), once ``batches`` has run."""
+        self.damaged_records: list[dict] = []
+        """The file's other damage, likewise (it lost no message)."""
         self.missing: dict[str, set[str]] = {}
         """Fields a schema asked for that the log's messages do not have (another version)."""
         self._metadata: dict[str, str] | None = None
+
+    @property
+    def whole(self) -> bool:
+        """Nothing cut short, nothing damaged (known once ``batches`` has run)."""
+        return not (self.truncated or self.damaged_chunks or self.damaged_records)
 
     @property
     def metadata(self) -> dict[str, str]:
@@ -113,15 +121,17 @@ class Log:
         sequence numbers still count). One batch per channel and round of the scan (about
         :data:`rpoemu.log.scan.ROUND_BYTES` of messages: numpy's cost per call is then paid
         per thousands of messages, not per tens); a batch's messages are in file order, and
-        references are handed on before the states of the same round. Sets ``truncated``.
-        :raises RecordingError: a corrupt chunk"""
+        references are handed on before the states of the same round. Sets ``truncated``,
+        ``damaged_chunks`` (each skipped, the rest read) and ``damaged_records``."""
         scan = LogScan(self.path)
         for batches in scan.rounds():
             held: dict[int, list[Batch]] = {}
             for batch in batches:
                 held.setdefault(batch.channel.id, []).append(batch)
             yield from self._flush(held, fields)
-        self.truncated = scan.header.truncated
+        h = scan.header
+        self.truncated, self.damaged_chunks, self.damaged_records = \
+            h.truncated, h.damaged_chunks, h.damaged_records
         if self._metadata is None:
             self._metadata = scan.header.metadata.get("rpoemu", {})
 
@@ -154,7 +164,8 @@ class Log:
 
 
 def open_log(path: str | Path) -> Log:
-    """:raises InputError: no such file; RecordingError on reading a corrupt one"""
+    """:raises InputError: no such file, or no MCAP file; RecordingError on reading a
+    corrupt one"""
     log = Log(path)
     try:
         _ = log.metadata

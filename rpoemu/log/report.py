@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 from rpoemu.errors import InputError
 from rpoemu.log.accumulate import Series
+from rpoemu.log.verdict import headline
 
 DPI = 100
 MIN_SPAN = 1e-3          # the pose figure's least y span (m, rad): the errors have their own
@@ -320,15 +321,16 @@ def _requirements(req: dict | None) -> str:
 CSS = """body{font:14px/1.4 sans-serif;margin:1em auto;max-width:1400px;padding:0 1em}
 table{border-collapse:collapse;margin:.5em 0 1em}td,th{border:1px solid #ccc;padding:2px 8px;
 text-align:left;vertical-align:top;word-break:break-word;max-width:60em}th{background:#eee}
-.ok td,.good{background:#e6f4e6}.bad td,.fail{background:#fbe3e3}.banner{padding:.5em 1em}
-img{max-width:100%;height:auto;border:1px solid #ddd}"""
+.ok td,.good{background:#e6f4e6}.bad td,.fail{background:#fbe3e3}.warn{background:#fdf1d6}
+.banner{padding:.5em 1em}img{max-width:100%;height:auto;border:1px solid #ddd}"""
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 
 
 def render_html(result: dict, figures: list[tuple[str, str, bytes]]) -> str:
     """The page of one analysis; ``figures``: (name, title, PNG bytes), embedded inline."""
     p, end = result.get("provenance", {}), result.get("end", {})
-    complete, ok = result.get("complete", False), result.get("exit", 1) == 0
+    verdict, colon, why = headline(result).partition(":")
+    tone = {"FAIL": "fail", "PASS": "good"}.get(verdict, "warn")   # warn: incomplete, passed
     always = ("rig", "rpoemu_version", "git_commit", "backend", "clock", "trajectory_files",
               "trajectory_sha256", "started_utc")               # the rest when they are set
     prov = [(k, v or "-") for k, v in p.items()
@@ -350,11 +352,10 @@ def render_html(result: dict, figures: list[tuple[str, str, bytes]]) -> str:
             "</figure>" for name, title, png in figures}
     parts = [
         f"<h1>rpoemu analysis: {_h(result.get('log', ''))}</h1>",
-        f'<p class="banner {"good" if ok and complete else "fail"}">session '
-        f"<b>{_h(end.get('state', 'unknown'))}</b>: {_h(end.get('reason', ''))}"
+        f'<p class="banner {tone}"><b>{_h(verdict)}</b>{_h(colon + why)}<br>session '
+        f"{_h(end.get('state', 'unknown'))} ({_h(end.get('reason', ''))})"
         f"{' at t = ' + _h(quantity(end['t_s'], 's')) if 't_s' in end else ''}; log "
-        f"<b>{'complete' if complete else 'TRUNCATED'}</b>"
-        f"{': ' + _h(result.get('truncated', '')) if not complete else ''}; exit "
+        f"{'whole' if result.get('complete') else 'NOT WHOLE'}; exit "
         f"{_h(result.get('exit', '-'))}</p>",
         "<h2>Provenance</h2>", _table(("", "value"), prov),
         "<h2>Session</h2>", _kv(counts),

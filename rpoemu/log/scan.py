@@ -1,44 +1,51 @@
-"""One pass over an MCAP log in bounded memory, a round of chunks at a time: the records'
-heads are read with ``struct``; each chunk is inflated (on a second thread: zstd and the CRC
-release the GIL) straight into its round's buffer (about ROUND_BYTES) and its CRC checked;
-then every message of the round is found through the chunks' message indexes and its log
-time, sequence number and payload span gathered with numpy, once per round, and handed on
-as one batch per channel. mcap's own reader builds a record object per message; this reads
-the demo log several times faster (docs/benchmarks.md). The next round inflates while one
-is handed on.
+"""One pass over an MCAP log in bounded memory, a round of chunks at a time: the top-level
+records come from :class:`rpoemu.runtime.mcap_walk.Walk` (each judged by its structure, a
+damaged one skipped); each chunk is inflated (on a second thread: zstd and the CRC release
+the GIL) straight into its round's buffer (about ROUND_BYTES) and its CRC checked; then
+every message of the round is found through the chunks' message indexes, each entry checked
+against the message it points at, and its log time, sequence number and payload span
+gathered with numpy, once per round, and handed on as one batch per channel. mcap's own
+reader builds a record object per message; this reads the demo log several times faster
+(docs/benchmarks.md). The next round inflates while one is handed on.
 
-A file whose footer and closing magic are there is whole; any other is read up to its last
-complete record and flagged ``truncated`` (a killed recorder, a full disk). A chunk that does
-not inflate, whose CRC does not match or whose index points at no message is a
-RecordingError; another writer's file (channels inside chunks, no message indexes, messages
-outside chunks, lz4 or uncompressed chunks) reads as well.
+A file whose footer and closing magic are there is whole; one that ends early is read up to
+its last complete record and flagged ``truncated`` (a killed recorder, a full disk). A chunk
+that does not inflate, whose CRC does not match or that the walk had to skip is counted and
+named in ``damaged_chunks`` (its byte offset and why) and the rest is read; a chunk whose
+message indexes do not match its messages is read record by record (its data is what its
+CRC vouches for) and named in ``damaged_records``, with the other damage outside the chunks'
+data (the summary, the footer, a record the walk skipped, the data section's CRC). Another
+writer's file (channels inside chunks, no message indexes, messages outside chunks, lz4 or
+uncompressed chunks) reads as well.
 """
 
 from __future__ import annotations
 
 import struct
-import zlib
 from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import lz4.frame
 import numpy as np
-import zstandard
 
-from rpoemu.errors import RecordingError
-from rpoemu.runtime.mcap_log import MAGIC, complete_prefix, schema_key
+from rpoemu.log.chunk_index import Entries
+from rpoemu.runtime.mcap_chunk import CHUNK_HEAD, ChunkError, inflate_into
+from rpoemu.runtime.mcap_log import schema_key
+from rpoemu.runtime.mcap_walk import Walk
+from rpoemu.runtime.mcap_writer import (
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_SCHEMA,
+)
 
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_METADATA = \
-    0x03, 0x04, 0x05, 0x06, 0x07, 0x0C
 _HEAD = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")                # channel, sequence, log time, publish time
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
-_CHUNK = struct.Struct("<QQQI")              # start, end, uncompressed size, CRC
-_PAYLOAD = 9 + _MSG.size                     # a message record's bytes before its payload
-_PUBLISH = 9 + 2 + 4 + 8                     # ... and before its publish_time
 ROUND_BYTES = 12 << 20
 """Inflated bytes handed on together (a round: about 48 of the recorder's 256 KB chunks,
 35 000 of its states): numpy's cost per call is then paid per round, not per chunk and
@@ -102,12 +109,17 @@ class Batch:
 
 @dataclass
 class Header:
-    """What a log says besides its messages: metadata and channels (filled as it is read)."""
+    """What a log says besides its messages: metadata and channels (filled as it is read),
+    and how whole the file is (final once every message is read)."""
 
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     truncated: str = ""
-    """Why the file ends early ("" when it is whole)."""
+    """Why the file ends early ("" when it does not)."""
+    damaged_chunks: list[dict] = field(default_factory=list)
+    """Chunks skipped, in file order: ``{"offset": byte, "why": text}``."""
+    damaged_records: list[dict] = field(default_factory=list)
+    """The other damage (no message lost by it), in file order, as ``damaged_chunks``."""
 
 
 def _string(b, pos: int) -> tuple[str, int]:
@@ -126,25 +138,16 @@ def _string_map(b, pos: int) -> tuple[dict[str, str], int]:
     return out, end
 
 
-def at_every_byte(data: bytes, dtype) -> np.ndarray:
-    """``data`` as items of ``dtype`` starting at every byte (a view, stride 1): indexing it
-    with byte offsets reads unaligned items with one numpy call, no index matrix."""
-    dtype = np.dtype(dtype)
-    return np.ndarray((max(len(data) - dtype.itemsize + 1, 0),), dtype, data, 0, (1,))
-
-
-def _gather(data: bytes, at: np.ndarray, dtype: str) -> np.ndarray:
-    """Little-endian integers of ``dtype`` at byte offsets ``at`` (unaligned)."""
-    return at_every_byte(data, dtype)[at]
-
-
 LOOSE = 32768
 """Messages outside chunks handed on together (another writer's unchunked file)."""
-MAX_CHUNK_BYTES = 1 << 30
-"""A chunk said to inflate to more is corrupt (mcap's writers default to 1 MB, ours 256 KB)."""
-BLOCK = 4 << 20
-"""Bytes read at a time: most records are small (a message index per channel and chunk:
-two ``f.read`` calls each were 31 634 calls for the demo log)."""
+
+
+class _Chunk:
+    __slots__ = ("inflating", "at", "size", "offset", "indexes")
+
+    def __init__(self, inflating: Future, at: int, size: int, offset: int) -> None:
+        self.inflating, self.at, self.size, self.offset = inflating, at, size, offset
+        self.indexes: list[bytes] = []
 
 
 class _Round:
@@ -156,16 +159,17 @@ class _Round:
     def __init__(self, capacity: int) -> None:
         self.buf = np.empty(capacity, np.uint8)
         self.used = 0
-        self.chunks: list[tuple[Future, int, int, list[bytes]]] = []   # (inflating, at, size)
+        self.chunks: list[_Chunk] = []
 
     def fits(self, size: int) -> bool:
         return self.used + size <= len(self.buf)
 
-    def add(self, pool: ThreadPoolExecutor, inflate, body: bytes, size: int) -> None:
+    def add(self, pool: ThreadPoolExecutor, inflate, body: bytes, size: int, offset: int
+            ) -> None:
         at = self.used
         self.used += size
         dest = memoryview(self.buf)[at:at + size]
-        self.chunks.append((pool.submit(inflate, body, dest), at, size, []))
+        self.chunks.append(_Chunk(pool.submit(inflate, body, dest), at, size, offset))
 
 
 class LogScan:
@@ -178,6 +182,7 @@ class LogScan:
         self.check_crc = check_crc
         self.header = Header()
         self._schemas: dict[int, tuple[str, bytes]] = {}
+        self._summary: dict[int, dict[int, bytes]] = {}
 
     def __iter__(self) -> Iterator[Batch]:
         for batches in self.rounds():
@@ -187,47 +192,41 @@ class LogScan:
         """The header as far as the first chunk or message (an rpoemu log's metadata and
         first channels), read without inflating anything."""
         with self.path.open("rb") as f:
-            limit, _ = complete_prefix(f)
-            for op, body in self._top_records(f, limit):
+            walk = Walk(f)
+            self._summary = walk.summary
+            for pos, op, body in walk.records():
                 if op in (OP_CHUNK, OP_MESSAGE):
                     break
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
-                    self._meta_record(op, body)
+                    self._meta_record(op, body, pos)
         return self.header
 
     def rounds(self) -> Iterator[list[Batch]]:
         """The messages, a round at a time (about ROUND_BYTES of them inflated: one batch
         per channel and round), in file order. While one round is handed on, the next
-        inflates on the second thread.
-        :raises RecordingError: a chunk that does not inflate or whose CRC does not match"""
+        inflates on the second thread. A damaged chunk is skipped (``header``)."""
         with self.path.open("rb") as f, ThreadPoolExecutor(1) as pool:
-            limit, whole = complete_prefix(f)
-            if not whole:
-                self._cut(limit)
-            if limit < len(MAGIC):
-                return
+            walk = Walk(f)
+            self._summary = walk.summary
             closed: deque[_Round] = deque()          # inflating, in file order
             filling: _Round | None = None
             loose: list[bytes] = []                  # messages outside chunks (not ours)
-            for op, body in self._top_records(f, limit):
+            for pos, op, body in walk.records():
                 if op == OP_CHUNK:
                     if loose:
                         yield from self._drain(closed, None, loose)
                         loose = []
-                    size = _U64.unpack_from(body, 16)[0]
-                    if size > MAX_CHUNK_BYTES:
-                        raise RecordingError(f"{self.path}: a chunk says it inflates to "
-                                             f"{size} bytes (over {MAX_CHUNK_BYTES})")
+                    size = CHUNK_HEAD.unpack_from(body, 0)[2]   # the walk's: a size read
                     if filling is None or not filling.fits(size):
                         if filling is not None:
                             closed.append(filling)
                         if len(closed) >= 2:         # one handed on, one inflating
                             yield self._batches(closed.popleft())
                         filling = _Round(max(ROUND_BYTES, size))
-                    filling.add(pool, self._inflate, body, size)
+                    filling.add(pool, self._inflate, body, size, pos)
                     continue
                 if op == OP_MESSAGE_INDEX and filling is not None and filling.chunks:
-                    filling.chunks[-1][3].append(body)
+                    filling.chunks[-1].indexes.append(body)
                     continue
                 # what follows may need what came before (a channel, its messages)
                 yield from self._drain(closed, filling, [] if op == OP_MESSAGE else loose)
@@ -240,35 +239,29 @@ class LogScan:
                     continue
                 loose = []
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
-                    self._meta_record(op, body)
+                    self._meta_record(op, body, pos)
             yield from self._drain(closed, filling, loose)
+        self._judged(walk)
 
-    def _top_records(self, f, limit: int) -> Iterator[tuple[int, bytes]]:
-        """(opcode, content) of each top-level record up to ``limit``, read in blocks. A
-        record said to end past ``limit`` (a length the footer check could not see) ends the
-        file there."""
-        pos = len(MAGIC)
-        f.seek(pos)
-        buf, at = b"", 0
-        while pos + 9 <= limit:
-            if at + 9 > len(buf):
-                buf, at = buf[at:] + f.read(BLOCK), 0
-            op, length = _HEAD.unpack_from(buf, at)
-            if pos + 9 + length > limit:
-                self._cut(pos)
-                return
-            end = at + 9 + length
-            if end > len(buf):
-                buf = buf[at:] + f.read(max(BLOCK, end - len(buf)))
-                end, at = end - at, 0
-            yield op, buf[at + 9:end]
-            pos += 9 + length
-            at = end
+    def _judged(self, walk: Walk) -> None:
+        """The walk's verdicts joined to the scan's own, in file order."""
+        h = self.header
+        if walk.truncated:
+            h.truncated = (f"{self.path}: the file ends early (its writer died or its disk "
+                           f"failed); {walk.truncated}")
+        h.damaged_chunks = sorted(h.damaged_chunks + walk.damaged_chunks,
+                                  key=lambda d: d["offset"])
+        if walk.data_crc_ok is False and not h.damaged_chunks and not h.damaged_records:
+            h.damaged_records.append({"offset": walk.data_end_at, "why": (
+                "the data section's CRC (its data-end record's) does not match, though every "
+                "chunk's own does: a byte outside the chunks' data is damaged (a chunk's time "
+                "range, a metadata text)")})
+        h.damaged_records = sorted(h.damaged_records + walk.damaged_records,
+                                   key=lambda d: d["offset"])
 
-    def _cut(self, limit: int) -> None:
-        self.header.truncated = (f"{self.path}: the file ends early (its writer died or its "
-                                 f"disk failed); read up to byte {limit} of "
-                                 f"{self.path.stat().st_size}")
+    def _damaged(self, offset: int, why: str, chunk: bool = True) -> None:
+        (self.header.damaged_chunks if chunk else self.header.damaged_records).append(
+            {"offset": offset, "why": why})
 
     def _drain(self, closed: deque, filling: _Round | None, loose: list[bytes]
                ) -> Iterator[list[Batch]]:
@@ -281,7 +274,23 @@ class LogScan:
             yield self._record_by_record(b"".join(_HEAD.pack(OP_MESSAGE, len(b)) + b
                                                   for b in loose))
 
-    def _meta_record(self, op: int, b: bytes) -> None:
+    def _meta_record(self, op: int, b: bytes, pos: int | None = None) -> None:
+        """A schema, channel or metadata record (``pos``: at the top level, where a summary
+        whose CRC matched vouches for the schemas and channels)."""
+        if pos is not None and op in self._summary:
+            kept = self._summary[op].get(_U16.unpack_from(b, 0)[0])
+            if kept is not None and kept != b:
+                self._damaged(pos, "it differs from the summary's copy (whose CRC matches): "
+                              "that is read instead", chunk=False)
+                b = kept
+        try:
+            self._parse_meta(op, b)
+        except UnicodeDecodeError as err:
+            if pos is None:
+                raise ChunkError(f"a record inside it does not decode: {err}") from err
+            self._damaged(pos, f"its text does not decode: {err}", chunk=False)
+
+    def _parse_meta(self, op: int, b: bytes) -> None:
         if op == OP_SCHEMA:
             sid = _U16.unpack_from(b, 0)[0]
             name, pos = _string(b, 2)
@@ -292,6 +301,8 @@ class LogScan:
             cid, sid = struct.unpack_from("<HH", b, 0)
             topic, pos = _string(b, 4)
             encoding, _ = _string(b, pos)
+            if sid not in self._schemas and sid in self._summary.get(OP_SCHEMA, {}):
+                self._parse_meta(OP_SCHEMA, self._summary[OP_SCHEMA][sid])
             name, data = self._schemas.get(sid, ("", b""))
             self.header.channels[cid] = Channel(cid, topic, schema_key(name), data, encoding)
         else:
@@ -299,94 +310,67 @@ class LogScan:
             self.header.metadata[name], _ = _string_map(b, pos)
 
     def _channel(self, cid: int) -> Channel:
+        """A channel by id; one whose record was lost, from the summary (CRC-checked)."""
+        if cid not in self.header.channels and cid in self._summary.get(OP_CHANNEL, {}):
+            self._parse_meta(OP_CHANNEL, self._summary[OP_CHANNEL][cid])
         return self.header.channels.get(cid) or Channel(cid, f"#channel-{cid}", "", b"")
 
     def _inflate(self, body: bytes, dest: memoryview) -> None:
-        """One chunk into its place in the round (on the second thread: zstd and the CRC
-        release the GIL)."""
-        _, _, size, crc = _CHUNK.unpack_from(body, 0)
-        compression, pos = _string(body, _CHUNK.size)
-        n = _U64.unpack_from(body, pos)[0]
-        raw = memoryview(body)[pos + 8:pos + 8 + n]
-        if compression == "zstd":
-            got = 0
-            try:
-                with zstandard.ZstdDecompressor().stream_reader(raw) as inflating:
-                    while got < size and (k := inflating.readinto(dest[got:])):
-                        got += k
-            except zstandard.ZstdError as err:
-                raise RecordingError(f"{self.path}: a chunk does not inflate: {err}") from err
-        elif compression in ("", "lz4"):       # lz4: another writer's (mcap's own can)
-            try:
-                data = lz4.frame.decompress(raw) if compression else raw
-            except RuntimeError as err:
-                raise RecordingError(f"{self.path}: a chunk does not inflate: {err}") from err
-            got = min(len(data), size)
-            dest[:got] = data[:got]
-        else:
-            raise RecordingError(f"{self.path}: a chunk compressed with {compression!r}, "
-                                 "which rpoemu does not read")
-        if got != size:
-            raise RecordingError(f"{self.path}: a chunk holds {got} bytes, not the {size} its "
-                                 "header says")
-        if self.check_crc and crc and zlib.crc32(dest) != crc:
-            raise RecordingError(f"{self.path}: a chunk's CRC does not match its data")
+        inflate_into(body, dest, self.check_crc)
 
     def _batches(self, rnd: _Round) -> list[Batch]:
-        """A round's messages as one batch per channel (found through the chunks' message
-        indexes: every field of every message gathered with numpy, once per round)."""
-        buf, out = rnd.buf, []
-        cids, parts, bases, ends_of = [], [], [], []
-        for future, at, size, indexes in rnd.chunks:
-            future.result()
-            if not indexes:                          # another writer's chunk
-                out += self._record_by_record(bytes(buf[at:at + size]))
+        """A round's messages as one batch per channel and run of chunks read through their
+        message indexes (each entry checked against the message it points at: every field
+        of every message gathered with numpy, once per round); a chunk without indexes, or
+        whose indexes do not match its messages, record by record, in its place."""
+        buf, ok = rnd.buf, []
+        for c in rnd.chunks:
+            try:
+                c.inflating.result()
+                ok.append(c)
+            except ChunkError as err:
+                self._damaged(c.offset, str(err))
+        found = Entries(buf, [c for c in ok if c.indexes])
+        out: list[Batch] = []
+        start = 0
+        for k, c in enumerate(ok):
+            if c.indexes and found.whole[id(c)]:
                 continue
-            ids = [_U16.unpack_from(body, 0)[0] for body in indexes]
-            if not self.header.channels.keys() >= set(ids):
-                self._record_by_record(bytes(buf[at:at + size]), messages=False)
-            cids += ids
-            for body in indexes:
-                parts.append(np.frombuffer(body, "<u8", offset=6)[1::2])
-                bases.append(at)
-                ends_of.append(at + size)
-        if not parts:
-            return out
-        lengths = np.fromiter(map(len, parts), np.int64, len(parts))
-        lows = np.repeat(bases, lengths)
-        offsets = np.concatenate(parts).astype(np.int64) + lows
-        limits = np.repeat(ends_of, lengths)
-        cid_of = np.repeat(np.array(cids, np.int64), lengths)
-        order = np.argsort(cid_of, kind="stable")        # by channel, each in index order
-        offsets, lows, limits, cid_of = offsets[order], lows[order], limits[order], \
-            cid_of[order]
-        inside = (offsets >= lows) & (offsets + _PAYLOAD <= limits)
-        if not inside.all() or (_gather(buf, offsets, "u1") != OP_MESSAGE).any():
-            raise RecordingError(f"{self.path}: a message index points at no message")
-        ends = offsets + 9 + _gather(buf, offsets + 1, "<u8").astype(np.int64)
-        if (ends > limits).any():
-            raise RecordingError(f"{self.path}: a message runs past the end of its chunk")
-        times = _gather(buf, offsets + _PUBLISH, "<u8").astype(np.int64)
-        seqs = _gather(buf, offsets + 11, "<u4").astype(np.int64)
-        starts = offsets + _PAYLOAD
-        cuts = np.flatnonzero(np.diff(cid_of)) + 1
-        for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(cid_of)], strict=True):
-            out.append(Batch(self._channel(int(cid_of[a])), times[a:b], seqs[a:b],
-                             spans=((buf, starts[a:b], ends[a:b]),)))
-        return out
+            out += self._indexed(found, ok[start:k])
+            out += self._chunk_by_records(c, buf, found)
+            start = k + 1
+        return out + self._indexed(found, ok[start:])
 
-    def _record_by_record(self, data: bytes, messages: bool = True) -> list[Batch]:
-        """Records one by one (another writer's chunk without message indexes, or its
-        messages outside chunks); without ``messages``, only its schemas and channels (an
-        indexed chunk that holds the channels its messages need: mcap's own writer's)."""
+    def _indexed(self, found: Entries, chunks: list[_Chunk]) -> list[Batch]:
+        return [Batch(self._channel(cid), times, seqs, spans=((found.buf, starts, ends),))
+                for cid, times, seqs, starts, ends in found.runs(chunks)]
+
+    def _chunk_by_records(self, c: _Chunk, buf: np.ndarray, found: Entries) -> list[Batch]:
+        try:
+            batches = self._record_by_record(bytes(buf[c.at:c.at + c.size]))
+        except ChunkError as err:
+            self._damaged(c.offset, str(err))
+            return []
+        n, listed = sum(map(len, batches)), found.listed.get(id(c), 0)
+        if c.indexes and (found.bad[id(c)] or n != listed):
+            what = "point at records that are not its messages" if found.bad[id(c)] else \
+                f"list {listed} of its {n} messages"
+            self._damaged(c.offset, f"its message indexes {what}: it is read record by record",
+                          chunk=False)
+        return batches
+
+    def _record_by_record(self, data: bytes) -> list[Batch]:
+        """Records one by one (a chunk without message indexes, or whose indexes do not
+        match it, or messages outside chunks).
+        :raises ChunkError: a record that runs past the end of the data"""
         groups: dict[int, tuple[list, list, list]] = {}
         pos, end = 0, len(data)
         while pos + 9 <= end:
             op, length = _HEAD.unpack_from(data, pos)
             pos += 9
-            if pos + length > end:
-                raise RecordingError(f"{self.path}: a record runs past the end of its chunk")
-            if op == OP_MESSAGE and messages:
+            if pos + length > end or op == OP_MESSAGE and length < _MSG.size:
+                raise ChunkError("a record inside it runs past its end")
+            if op == OP_MESSAGE:
                 cid, seq, _, publish = _MSG.unpack_from(data, pos)
                 g = groups.setdefault(cid, ([], [], []))
                 g[0].append(publish)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
-from rpoemu.errors import RecordingError
+from rpoemu.errors import InputError, RecordingError
 from rpoemu.viz.recording import TOPICS
 
 VIEWERS = frozenset(TOPICS.values())
@@ -21,7 +21,11 @@ def summarize(path: str | Path) -> dict:
     from rpoemu.log.metrics import FIELDS, Analysis
     from rpoemu.log.model import Log
 
-    log = Log(path)
+    try:
+        log = Log(path)
+    except InputError as err:              # the recorder died before writing its magic
+        return {"messages": 0, "messages_by_type": {}, "session_s": 0.0, "malformed": 0,
+                "events": [], "log_truncated": f"the log is truncated: {err}"}
     a = Analysis(log, figures=False)
     lost = ""
     try:
@@ -29,7 +33,9 @@ def summarize(path: str | Path) -> dict:
             a.feed(batch, cols)
     except RecordingError as err:          # what is there still counts; say it ends early
         lost = str(err)
-    lost = lost or log.truncated
+    lost = f"the log is truncated: {lost or log.truncated}" if lost or log.truncated else \
+        "; ".join(f"the log is damaged at byte {d['offset']}: {d['why']}"
+                  for d in log.damaged_chunks + log.damaged_records)
     counts: Counter = Counter()
     for topic, c in a.channels.items():
         counts[c["schema"] or topic] += c["count"]
@@ -42,7 +48,7 @@ def summarize(path: str | Path) -> dict:
             "events": [{"node": e["node"], "kind": e["kind"], "text": e["text"]}
                        for e in events],
             **a.backend_stats(),
-            **({"log_truncated": f"the log is truncated: {lost}"} if lost else {}),
+            **({"log_truncated": lost} if lost else {}),
             **_tracking("base", a.base.report({"position_m": (0, 1)}), "yaw_rad"),
             **_tracking("stewart", a.plate.report({"position_m": (0, 1, 2)}), "yaw_rad")}
 

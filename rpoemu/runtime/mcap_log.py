@@ -1,22 +1,32 @@
 """MCAP logs: one channel per key with its schema (``rpoemu.<Type>``'s JSON Schema, or for a
 CDR message the OMG IDL of ``rpoemu::<Type>``: :mod:`rpoemu.runtime.wire`), the bus bytes as-is
 (written by :mod:`rpoemu.runtime.mcap_writer`); a reader that validates CRCs and decodes
-through the schemas (mcap's); recovery of a file whose writer died before ``finish`` (every
-complete chunk comes back)."""
+through the schemas (mcap's); recovery of a file whose writer died before ``finish`` or
+that is damaged (every intact chunk comes back)."""
 
 from __future__ import annotations
 
 import io
 import json
-import os
 import struct
 import threading
 from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from rpoemu.errors import RecordingError
 from rpoemu.runtime.codec import Decoder, encoding_of
-from rpoemu.runtime.mcap_writer import McapWriter
+from rpoemu.runtime.mcap_chunk import ChunkError, inflate
+from rpoemu.runtime.mcap_walk import Walk
+from rpoemu.runtime.mcap_writer import (
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_MESSAGE,
+    OP_METADATA,
+    OP_SCHEMA,
+    McapWriter,
+)
 from rpoemu.runtime.messages import MESSAGE_TYPES, Message, json_schema, schema_name
 from rpoemu.runtime.wire import idl, idl_name
 
@@ -133,102 +143,100 @@ def read_log(path: str | Path, log_time_order: bool = True
             yield channel.topic, name, message.publish_time, message.data, msg
 
 
+@contextmanager
+def read_to_the_end(path: str | Path) -> Iterator[None]:
+    """Around a read by mcap's own reader (which raises several kinds of error on a damaged
+    file): a RecordingError naming the file, and what to do."""
+    try:
+        yield
+    except Exception as err:  # noqa: BLE001 - mcap raises several kinds; say which file
+        raise RecordingError(f"{path}: cannot be read to the end ({type(err).__name__}: "
+                             f"{err}); `rpoemu log recover` it first") from err
+
+
 def schema_key(name: str) -> str:
     """The name rpoemu knows a log's schema by: ``rpoemu.BaseState`` for the IDL's
     ``rpoemu::BaseState`` too (the same message, in CDR)."""
     return name.replace("::", ".")
 
 
-MAGIC = b"\x89MCAP0\r\n"
+_MSG = struct.Struct("<HIQQ")               # a message's channel, sequence, log, publish time
 
 
-class _Prefix(io.RawIOBase):
-    """The first ``limit`` bytes of a file, as a stream: mcap's reader raises its EndOfFile
-    only on a read that returns nothing, and a short read inside a record (a file cut
-    anywhere) would be a ``struct.error``; cut at a record's end, it ends cleanly."""
+class _Intact:
+    """The records of a log, walked (:class:`rpoemu.runtime.mcap_walk.Walk`), each chunk's
+    inflated with its CRC checked: a damaged chunk is skipped whole and named."""
 
-    def __init__(self, f, limit: int) -> None:
-        self._f, self._left = f, limit
+    def __init__(self, f) -> None:
+        self.walk = Walk(f)
+        self.chunks = 0
 
-    def readable(self) -> bool:
-        return True
+    def records(self) -> Iterator[tuple[int, int, memoryview | bytes]]:
+        """(offset, opcode, body) of every record, in file order, a chunk's records in its
+        place (at its offset)."""
+        for pos, op, body in self.walk.records():
+            if op != OP_CHUNK:
+                yield pos, op, body
+                continue
+            try:
+                inner = list(_inner(inflate(body)))      # all of it checked before used
+            except ChunkError as err:
+                self.walk.damaged_chunks.append({"offset": pos, "why": str(err)})
+                continue
+            self.chunks += 1
+            for op_in, body_in in inner:
+                yield pos, op_in, body_in
 
-    def readinto(self, b) -> int:
-        n = self._f.readinto(memoryview(b)[:max(0, min(len(b), self._left))])
-        self._left -= n
-        return n
-
-
-_FOOTER = struct.Struct("<BQ20s8s")          # the footer record (20 bytes), then the magic
-
-
-def complete_prefix(f) -> tuple[int, bool]:
-    """Bytes of ``f`` up to the end of its last complete top-level record, and whether the
-    file is whole (a footer record and the closing magic end it: then nothing else is read;
-    else every record's 9-byte head, to the last that ends inside the file)."""
-    size = os.fstat(f.fileno()).st_size
-    f.seek(0)
-    if f.read(len(MAGIC)) != MAGIC:
-        f.seek(0)
-        return 0, False
-    if size >= len(MAGIC) + _FOOTER.size:
-        f.seek(size - _FOOTER.size)
-        op, length, _, magic = _FOOTER.unpack(f.read(_FOOTER.size))
-        if op == 0x02 and length == 20 and magic == MAGIC:
-            f.seek(0)
-            return size, True
-    pos = len(MAGIC)
-    while pos + 9 <= size:
-        f.seek(pos)
-        head = f.read(9)
-        end = pos + 9 + struct.unpack_from("<Q", head, 1)[0]
-        if end > size:
-            break
-        pos = end
-    f.seek(pos)
-    whole = pos + len(MAGIC) == size and f.read(len(MAGIC)) == MAGIC
-    f.seek(0)
-    return (size if whole else pos), whole
+    @property
+    def damage(self) -> str:
+        """What the file lost or has damaged, in words ("" if nothing)."""
+        w = self.walk
+        parts = [f"cut short ({w.truncated})"] if w.truncated else []
+        parts += [f"a damaged chunk at byte {d['offset']} ({d['why']})" for d in
+                  w.damaged_chunks] + [f"damage at byte {d['offset']} ({d['why']})" for d in
+                                       w.damaged_records]
+        return "; ".join(parts)
 
 
-def _records(f, validate_crcs: bool) -> tuple[Iterator, bool]:
-    """The complete records of a file, and whether it is whole."""
-    from mcap.stream_reader import StreamReader
-
-    limit, whole = complete_prefix(f)
-    if limit < len(MAGIC):
-        return iter(()), whole
-    return StreamReader(_Prefix(f, limit), skip_magic=False,
-                        validate_crcs=validate_crcs).records, whole
+def _inner(data) -> Iterator[tuple[int, memoryview]]:
+    view, pos = memoryview(data), 0
+    while pos < len(data):
+        op, length = struct.unpack_from("<BQ", data, pos) if pos + 9 <= len(data) else (0, -1)
+        if length < 0 or pos + 9 + length > len(data) or op == OP_MESSAGE and \
+                length < _MSG.size:
+            raise ChunkError("a record inside it runs past its end")
+        yield op, view[pos + 9:pos + 9 + length]
+        pos += 9 + length
 
 
 def _in_file_order(f, path) -> Iterator[tuple]:
     """(schema, channel, message) chunk by chunk, CRCs validated, one chunk in memory at a
     time. (mcap's own reader, asked for file order, reads every chunk before it yields the
-    first message: 531 MB for the demo's 74 MB log.) A file that ends early (its writer died
-    or its disk failed) yields every complete chunk, then raises RecordingError."""
-    from mcap.exceptions import EndOfFile
+    first message: 531 MB for the demo's 74 MB log.) A file that ends early or is damaged
+    yields every intact chunk, then raises RecordingError naming what it lost."""
+    from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Schema
     from mcap.records import Message as McapMessage
 
     schemas, channels = {}, {}
     n = 0
-    records, whole = _records(f, validate_crcs=True)
-    try:
-        for rec in records:
-            if isinstance(rec, McapMessage):
-                channel = channels[rec.channel_id]
-                n += 1
-                yield schemas.get(channel.schema_id), channel, rec
-            elif isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec
-    except EndOfFile:
-        whole = False
-    if not whole:
-        raise RecordingError(f"{path}: truncated after {n} messages (the writer stopped "
-                             "before finishing; mcap_log.recover copies what is complete)")
+    intact = _Intact(f)
+    for _, op, body in intact.records():
+        if op == OP_MESSAGE:
+            cid, seq, log_ns, pub_ns = _MSG.unpack_from(body)
+            channel = channels.get(cid)
+            if channel is None:                   # its record was lost: the walk says so
+                continue
+            n += 1
+            yield schemas.get(channel.schema_id), channel, McapMessage(
+                channel_id=cid, sequence=seq, log_time=log_ns, publish_time=pub_ns,
+                data=bytes(body[_MSG.size:]))
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            rec = (Schema if op == OP_SCHEMA else Channel).read(ReadDataStream(io.BytesIO(body)))
+            (schemas if op == OP_SCHEMA else channels)[rec.id] = rec
+    if intact.damage:
+        raise RecordingError(f"{path}: after {n} messages: the file is {intact.damage}; "
+                             "`rpoemu log recover` copies every intact chunk")
 
 
 def metadata_of(path: str | Path) -> dict[str, str]:
@@ -241,33 +249,67 @@ def metadata_of(path: str | Path) -> dict[str, str]:
     return {}
 
 
-def recover(src: str | Path, dst: str | Path) -> int:
-    """Copy every message of every complete chunk of a truncated log into a readable one.
-    Returns the number of messages recovered."""
-    from mcap.exceptions import EndOfFile
+@dataclass
+class Salvaged:
+    """What ``salvage`` copied: messages, the source's intact chunks, what it dropped."""
+
+    messages: int
+    chunks: int
+    damaged_chunks: list[dict]
+    damaged_records: list[dict]
+    truncated: str
+
+
+def salvage(src: str | Path, dst: str | Path) -> Salvaged:
+    """Copy the metadata, schemas, channels and every message of every intact chunk of a
+    damaged or truncated log into a valid one (a chunk that does not inflate or whose CRC
+    does not match is dropped, and named)."""
+    from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Metadata, Schema
-    from mcap.records import Message as McapMessage
 
     count = 0
     with Path(src).open("rb") as fin, Path(dst).open("wb") as fout:
         w = McapWriter(fout, CHUNK_BYTES, library="rpoemu-recover")
         schemas, channels = {}, {}
-        records, _ = _records(fin, validate_crcs=False)
-        try:
-            for rec in records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = w.add_schema(rec.name, rec.encoding, rec.data)
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = w.add_channel(rec.topic, rec.message_encoding,
-                                                     schemas.get(rec.schema_id, 0),
-                                                     rec.metadata)
-                elif isinstance(rec, McapMessage):
-                    w.add_message(channels[rec.channel_id], rec.sequence, rec.log_time,
-                                  rec.publish_time, rec.data)
+        found = _Intact(fin)
+        for pos, op, body in found.records():
+            if op == OP_MESSAGE:
+                cid, seq, log_ns, pub_ns = _MSG.unpack_from(body)
+                if cid not in channels and cid in found.walk.summary.get(OP_CHANNEL, {}):
+                    rec = Channel.read(ReadDataStream(io.BytesIO(
+                        found.walk.summary[OP_CHANNEL][cid])))  # its record lost: the copy
+                    sid = found.walk.summary[OP_SCHEMA].get(rec.schema_id)
+                    if rec.schema_id not in schemas and sid is not None:
+                        s = Schema.read(ReadDataStream(io.BytesIO(sid)))
+                        schemas[s.id] = w.add_schema(s.name, s.encoding, s.data)
+                    channels[cid] = w.add_channel(rec.topic, rec.message_encoding,
+                                                  schemas.get(rec.schema_id, 0), rec.metadata)
+                if cid in channels:
+                    w.add_message(channels[cid], seq, log_ns, pub_ns, bytes(body[_MSG.size:]))
                     count += 1
-                elif isinstance(rec, Metadata):
-                    w.add_metadata(rec.name, rec.metadata)
-        except EndOfFile:
-            pass
+                continue
+            kind = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata}.get(op)
+            if kind is None:
+                continue
+            try:
+                rec = kind.read(ReadDataStream(io.BytesIO(body)))
+            except UnicodeDecodeError as err:
+                found.walk.damaged_records.append({"offset": pos, "why": f"its text does "
+                                                   f"not decode: {err}"})
+                continue
+            if isinstance(rec, Schema):
+                schemas[rec.id] = w.add_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel) and rec.id not in channels:
+                channels[rec.id] = w.add_channel(rec.topic, rec.message_encoding,
+                                                 schemas.get(rec.schema_id, 0), rec.metadata)
+            elif isinstance(rec, Metadata):
+                w.add_metadata(rec.name, rec.metadata)
         w.finish()
-    return count
+    walk = found.walk
+    return Salvaged(count, found.chunks, walk.damaged_chunks, walk.damaged_records,
+                    walk.truncated)
+
+
+def recover(src: str | Path, dst: str | Path) -> int:
+    """``salvage``: the number of messages copied."""
+    return salvage(src, dst).messages

@@ -12,6 +12,8 @@ from mcap.reader import make_reader
 from scipy.spatial.transform import Rotation
 
 from rpoemu.errors import InputError
+from rpoemu.runtime.mcap_log import read_to_the_end
+from rpoemu.runtime.mcap_walk import require_mcap
 
 
 def _quat(q: dict) -> Rotation:
@@ -25,8 +27,9 @@ def _vec(v: dict) -> np.ndarray:
 def scene_at(path: Path, at_s: float | None) -> tuple[dict, list, float]:
     """The frames' poses in the lab (frame -> (R, t)) at the last /tf at or before ``at_s``
     of session time (default: the last), the entities in force then, and that time."""
+    path = require_mcap(path)
     tf, entities, when = None, {}, 0.0
-    with Path(path).open("rb") as f:
+    with read_to_the_end(path), Path(path).open("rb") as f:
         for _, channel, m in make_reader(f).iter_messages(
                 topics=["/tf", "/scene/rig", "/scene/legs", "/scene/paths"],
                 log_time_order=True):

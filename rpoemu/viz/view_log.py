@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from rpoemu.errors import InputError, RecordingError
+from rpoemu.errors import InputError
 from rpoemu.runtime.codec import any_encoding
-from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter, schema_key
+from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter, read_to_the_end, schema_key
 from rpoemu.runtime.messages import MESSAGE_TYPES, BaseReference, PlatformReference
 from rpoemu.viz.recording import TOPICS, SceneRecorder, schema_of
 
@@ -24,14 +24,10 @@ from rpoemu.viz.recording import TOPICS, SceneRecorder, schema_of
 def _messages(path: Path):
     """(topic, schema name, message encoding, publish_time, sequence, bytes) in log-time
     order."""
-    try:
-        with path.open("rb") as f:
-            for schema, channel, m in make_reader(f).iter_messages(log_time_order=True):
-                yield (channel.topic, schema_key(schema.name) if schema else "",
-                       channel.message_encoding, m.publish_time, m.sequence, m.data)
-    except Exception as err:  # noqa: BLE001 - mcap raises several kinds; say which file
-        raise RecordingError(f"{path}: cannot be read to the end ({type(err).__name__}: "
-                             f"{err}); `rpoemu log recover` it first") from err
+    with read_to_the_end(path), path.open("rb") as f:
+        for schema, channel, m in make_reader(f).iter_messages(log_time_order=True):
+            yield (channel.topic, schema_key(schema.name) if schema else "",
+                   channel.message_encoding, m.publish_time, m.sequence, m.data)
 
 
 def _type(schema: str):

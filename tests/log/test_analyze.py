@@ -131,8 +131,8 @@ def test_a_truncated_log_is_analysed_as_far_as_it_goes(session_log, tmp_path):
     r = analyze(cut)
     assert not r["complete"] and "ends early" in r["truncated"]
     assert 0 < r["fidelity"]["lab"]["samples"] < 3001
-    code = main(["analyze", str(cut), "--json"])
-    assert code == 0                                   # no requirement: it is read, flagged
+    assert main(["analyze", str(cut), "--json"]) == 1      # read and flagged: not whole
+    assert main(["analyze", str(cut), "--json", "--allow-incomplete"]) == 0
 
 
 OLD_BASE_STATE = {"title": "rpoemu.BaseState", "type": "object",

@@ -23,6 +23,7 @@ from rpoemu.log import report
 from rpoemu.log.metrics import analyze, run_analysis
 from rpoemu.runtime.nodes.backend import LATENESS_EDGES_US
 from tests.conftest import REPO
+from tests.log.conftest import last_status
 
 PNGS = ("pose", "error", "effort", "timing", "events")
 CHROMIUM = "/usr/bin/chromium"
@@ -81,7 +82,8 @@ def test_the_page_holds_the_analysis_numbers(made, session_log):
     assert lab["position_m"]["max"] > 0
     assert f"<td>{r['provenance']['git_commit']}</td>" in page
     assert f"<td>{r['provenance']['trajectory_sha256']}</td>" in page
-    assert r["end"]["reason"] in page and "<b>complete</b>" in page
+    assert '<p class="banner good"><b>PASS</b>: the session ended done, the log is whole' \
+        f"<br>session done ({r['end']['reason']}) at t = " in page
     w = r["effort"]["wheels"]
     assert f"<td>{report.quantity(w['current_rms_A'][0], 'A')}</td>" in page
     assert f"<td>{report.quantity(r['timing']['session_s'], 's')}</td>" in page
@@ -123,7 +125,8 @@ def test_text_from_the_log_is_escaped(analysis, tmp_path):
     assert '"onload="' not in page and "<i>" not in page
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     assert "fault &amp; &lt;i&gt;" in page
-    assert "<b>TRUNCATED</b>: cut short &lt;script&gt;" in page
+    assert '<p class="banner fail"><b>FAIL</b>: the session ended faulted: &lt;script&gt;' \
+        "alert(1)&lt;/script&gt;; the log is cut short: cut short &lt;script&gt;" in page
     assert "NOT MET" in page and 'class="bad"' in page
     assert imread(tmp_path / "rep" / "events.png").shape[0] > 100   # $...$ drew as text
 
@@ -226,3 +229,29 @@ def test_chromium_renders_the_page_without_an_error(made):
                for u in requests), requests                       # offline: nothing fetched
     assert title.startswith("rpoemu analysis")
     assert imread(ARTIFACT).shape[0] > 2000                       # the whole page, tall
+
+
+@pytest.mark.timeout(240)
+def test_the_banner_on_top_says_the_verdict_and_why(faulted_log, tmp_path):
+    """A faulted run's page as Chromium lays it out: right under the title, the banner, red,
+    says FAIL and the fault's reason (read from the log here by the mcap package)."""
+    exe = _browser()
+    from playwright.sync_api import sync_playwright
+
+    reason = last_status(faulted_log)["reason"]
+    assert "EMCY 0x2310" in reason
+    assert main(["analyze", str(faulted_log), "--report", str(tmp_path / "rep")]) == 1
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto((tmp_path / "rep" / "report.html").resolve().as_uri(), wait_until="load")
+            text, top, colour, index = page.evaluate(
+                "() => { const b = document.querySelector('.banner'); return [b.innerText, "
+                "b.getBoundingClientRect().top, getComputedStyle(b).backgroundColor, "
+                "[...document.body.children].indexOf(b)]; }")
+        finally:
+            browser.close()
+    assert index == 1 and top < 150                  # the first thing under the title
+    assert text.startswith(f"FAIL: the session ended faulted: {reason}\n"), text
+    assert colour == "rgb(251, 227, 227)"             # report.CSS's .fail (#fbe3e3)
