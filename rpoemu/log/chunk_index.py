@@ -13,8 +13,8 @@ import numpy as np
 
 from rpoemu.runtime.mcap_writer import OP_MESSAGE
 
-_SEQ = 9 + 2                                 # a message record's sequence, after its head
-_LOG_TIME = _SEQ + 4                         # ... its log time
+_LOG_TIME = 9 + 2 + 4                        # a message record's log time, after its head,
+                                             # channel and sequence
 _PUBLISH = _LOG_TIME + 8                     # ... its publish time
 PAYLOAD = _PUBLISH + 8                       # ... and its payload
 
@@ -48,21 +48,21 @@ class Entries:
                 owner.append(k)
         n = np.fromiter(map(len, bodies), np.int64, len(bodies)) // 16
         entries = np.frombuffer(b"".join(bodies), "<u8")
-        stamp, rel = entries[0::2], entries[1::2]
         self.chunk = np.repeat(np.array(owner, np.int64), n)
         self.cid = np.repeat(np.array(cids, np.int64), n)
-        at = np.repeat(np.array([chunks[k].at for k in owner], np.int64), n)
-        size = np.repeat(np.array([chunks[k].size for k in owner], np.int64), n)
-        inside = rel < np.maximum(size - PAYLOAD, 0).astype(np.uint64)
-        offsets = np.where(inside, rel, 0).astype(np.int64) + at
+        lo = np.repeat(np.array([chunks[k].at for k in owner], np.int64), n)
+        hi = lo + np.repeat(np.array([chunks[k].size for k in owner], np.int64), n)
+        offsets = entries[1::2].astype(np.int64) + lo     # a damaged one may wrap: outside
+        inside = (offsets >= lo) & (offsets + PAYLOAD <= hi)
         safe = np.where(inside, offsets, 0)
         g = buf if len(buf) >= PAYLOAD else np.zeros(PAYLOAD, np.uint8)   # none inside then
-        length = gather(g, safe + 1, "<u8")
-        ok = inside & (gather(g, safe, "u1") == OP_MESSAGE) & (length >= PAYLOAD - 9) & \
-            (length <= np.maximum(at + size - safe - 9, 0).astype(np.uint64)) & \
-            (gather(g, safe + 9, "<u2") == self.cid) & \
-            (gather(g, safe + _LOG_TIME, "<u8") == stamp)
-        span = np.where(ok, length, 0).astype(np.int64) + 9 * ok
+        head, tail = gather(g, safe, "<u8"), gather(g, safe + 8, "<u8")   # 2 calls, 4 fields:
+        length = ((head >> 8) | (tail << 56)).astype(np.int64)    # opcode, length (bytes 1-8),
+        self.seq = (tail >> 24) & 0xFFFFFFFF                       # channel (9-10), seq (11-14)
+        ok = inside & (head & 0xFF == OP_MESSAGE) & (length >= PAYLOAD - 9) & \
+            (length <= hi - safe - 9) & ((tail >> 8) & 0xFFFF == self.cid) & \
+            (gather(g, safe + _LOG_TIME, "<u8") == entries[0::2])
+        span = np.where(ok, length + 9, 0)
         self.offsets, self.ends = offsets, offsets + span
         k = len(chunks)
         bad = np.bincount(self.chunk[~ok], minlength=k) > 0
@@ -79,12 +79,14 @@ class Entries:
         ks = [self.k_of[id(c)] for c in chunks if id(c) in self.k_of]
         if not ks:
             return
-        sel = (self.chunk >= ks[0]) & (self.chunk <= ks[-1])
-        cid, offsets, ends = self.cid[sel], self.offsets[sel], self.ends[sel]
+        cid, offsets, ends, seqs = self.cid, self.offsets, self.ends, self.seq
+        if len(ks) < len(self.k_of):                     # a run of some of them
+            sel = (self.chunk >= ks[0]) & (self.chunk <= ks[-1])
+            cid, offsets, ends, seqs = cid[sel], offsets[sel], ends[sel], seqs[sel]
         order = np.argsort(cid, kind="stable")           # by channel, each in index order
-        cid, offsets, ends = cid[order], offsets[order], ends[order]
+        cid, offsets, ends, seqs = cid[order], offsets[order], ends[order], \
+            seqs[order].astype(np.int64)
         times = gather(self.buf, offsets + _PUBLISH, "<u8").astype(np.int64)
-        seqs = gather(self.buf, offsets + _SEQ, "<u4").astype(np.int64)
         starts = offsets + PAYLOAD
         cuts = np.flatnonzero(np.diff(cid)) + 1
         for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(cid)], strict=True):

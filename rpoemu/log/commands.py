@@ -152,7 +152,7 @@ def print_analysis(r: dict) -> None:
     p = r["provenance"]
     print(f"{r['log']}: {headline(r)}")
     print(f"  rig {p['rig']!r}, {p['clock']} on {p['backend']}, rpoemu "
-          f"{p['rpoemu_version']}; the log {'whole' if r['complete'] else 'NOT WHOLE'}")
+          f"{p['rpoemu_version']}; log {'whole' if r['complete'] else 'NOT WHOLE'}")
     print_damage(r)
     end = r["end"]
     print(f"session {end['state']}: {end['reason']}")

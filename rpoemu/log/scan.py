@@ -251,11 +251,7 @@ class LogScan:
                            f"failed); {walk.truncated}")
         h.damaged_chunks = sorted(h.damaged_chunks + walk.damaged_chunks,
                                   key=lambda d: d["offset"])
-        if walk.data_crc_ok is False and not h.damaged_chunks and not h.damaged_records:
-            h.damaged_records.append({"offset": walk.data_end_at, "why": (
-                "the data section's CRC (its data-end record's) does not match, though every "
-                "chunk's own does: a byte outside the chunks' data is damaged (a chunk's time "
-                "range, a metadata text)")})
+        h.damaged_records += walk.crc_damage(bool(h.damaged_chunks or h.damaged_records))
         h.damaged_records = sorted(h.damaged_records + walk.damaged_records,
                                    key=lambda d: d["offset"])
 

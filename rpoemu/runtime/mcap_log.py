@@ -165,27 +165,58 @@ _MSG = struct.Struct("<HIQQ")               # a message's channel, sequence, log
 
 class _Intact:
     """The records of a log, walked (:class:`rpoemu.runtime.mcap_walk.Walk`), each chunk's
-    inflated with its CRC checked: a damaged chunk is skipped whole and named."""
+    inflated with its CRC checked: a damaged chunk is skipped whole and named; a schema or
+    channel record that differs from the summary's copy (whose CRC matched) is replaced by
+    it, and one lost is found there (``channel``, ``schema``)."""
 
     def __init__(self, f) -> None:
         self.walk = Walk(f)
         self.chunks = 0
+        self.schemas: dict[int, object] = {}
+        self.channels: dict[int, object] = {}
 
     def records(self) -> Iterator[tuple[int, int, memoryview | bytes]]:
         """(offset, opcode, body) of every record, in file order, a chunk's records in its
         place (at its offset)."""
-        for pos, op, body in self.walk.records():
+        w = self.walk
+        for pos, op, body in w.records():
             if op != OP_CHUNK:
+                copy = w.summary.get(op, {}).get(struct.unpack_from("<H", body)[0]) \
+                    if op in (OP_SCHEMA, OP_CHANNEL) else None
+                if copy is not None and copy != body:
+                    w.damaged_records.append({"offset": pos, "why": (
+                        "it differs from the summary's copy (whose CRC matches): that is read "
+                        "instead")})
+                    body = copy
+                self._keep(op, body)
                 yield pos, op, body
                 continue
             try:
                 inner = list(_inner(inflate(body)))      # all of it checked before used
             except ChunkError as err:
-                self.walk.damaged_chunks.append({"offset": pos, "why": str(err)})
+                w.damaged_chunks.append({"offset": pos, "why": str(err)})
                 continue
             self.chunks += 1
             for op_in, body_in in inner:
+                self._keep(op_in, body_in)
                 yield pos, op_in, body_in
+        w.damaged_records += w.crc_damage(bool(w.damaged_chunks or w.damaged_records))
+
+    def _keep(self, op: int, body) -> None:
+        if op in (OP_SCHEMA, OP_CHANNEL):
+            rec = _parsed(op, body)
+            (self.schemas if op == OP_SCHEMA else self.channels)[rec.id] = rec
+
+    def channel(self, cid: int):
+        """A channel's record, as read or (lost) from the summary; None if neither."""
+        if cid not in self.channels and cid in self.walk.summary.get(OP_CHANNEL, {}):
+            self.channels[cid] = _parsed(OP_CHANNEL, self.walk.summary[OP_CHANNEL][cid])
+        return self.channels.get(cid)
+
+    def schema(self, sid: int):
+        if sid not in self.schemas and sid in self.walk.summary.get(OP_SCHEMA, {}):
+            self.schemas[sid] = _parsed(OP_SCHEMA, self.walk.summary[OP_SCHEMA][sid])
+        return self.schemas.get(sid)
 
     @property
     def damage(self) -> str:
@@ -196,6 +227,15 @@ class _Intact:
                   w.damaged_chunks] + [f"damage at byte {d['offset']} ({d['why']})" for d in
                                        w.damaged_records]
         return "; ".join(parts)
+
+
+def _parsed(op: int, body):
+    """A schema, channel or metadata record by mcap's own parser."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Metadata, Schema
+
+    return {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata}[op].read(
+        ReadDataStream(io.BytesIO(body)))
 
 
 def _inner(data) -> Iterator[tuple[int, memoryview]]:
@@ -214,26 +254,21 @@ def _in_file_order(f, path) -> Iterator[tuple]:
     time. (mcap's own reader, asked for file order, reads every chunk before it yields the
     first message: 531 MB for the demo's 74 MB log.) A file that ends early or is damaged
     yields every intact chunk, then raises RecordingError naming what it lost."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Schema
     from mcap.records import Message as McapMessage
 
-    schemas, channels = {}, {}
     n = 0
     intact = _Intact(f)
     for _, op, body in intact.records():
-        if op == OP_MESSAGE:
-            cid, seq, log_ns, pub_ns = _MSG.unpack_from(body)
-            channel = channels.get(cid)
-            if channel is None:                   # its record was lost: the walk says so
-                continue
-            n += 1
-            yield schemas.get(channel.schema_id), channel, McapMessage(
-                channel_id=cid, sequence=seq, log_time=log_ns, publish_time=pub_ns,
-                data=bytes(body[_MSG.size:]))
-        elif op in (OP_SCHEMA, OP_CHANNEL):
-            rec = (Schema if op == OP_SCHEMA else Channel).read(ReadDataStream(io.BytesIO(body)))
-            (schemas if op == OP_SCHEMA else channels)[rec.id] = rec
+        if op != OP_MESSAGE:
+            continue
+        cid, seq, log_ns, pub_ns = _MSG.unpack_from(body)
+        channel = intact.channel(cid)
+        if channel is None:                       # its record lost: the walk says so
+            continue
+        n += 1
+        yield intact.schema(channel.schema_id), channel, McapMessage(
+            channel_id=cid, sequence=seq, log_time=log_ns, publish_time=pub_ns,
+            data=bytes(body[_MSG.size:]))
     if intact.damage:
         raise RecordingError(f"{path}: after {n} messages: the file is {intact.damage}; "
                              "`rpoemu log recover` copies every intact chunk")
@@ -264,45 +299,32 @@ def salvage(src: str | Path, dst: str | Path) -> Salvaged:
     """Copy the metadata, schemas, channels and every message of every intact chunk of a
     damaged or truncated log into a valid one (a chunk that does not inflate or whose CRC
     does not match is dropped, and named)."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Metadata, Schema
-
     count = 0
     with Path(src).open("rb") as fin, Path(dst).open("wb") as fout:
         w = McapWriter(fout, CHUNK_BYTES, library="rpoemu-recover")
-        schemas, channels = {}, {}
+        schemas: dict[int, int] = {}                     # the source's ids -> the copy's
+        channels: dict[int, int] = {}
         found = _Intact(fin)
-        for pos, op, body in found.records():
+
+        def channel(cid: int) -> int | None:
+            if cid not in channels and (rec := found.channel(cid)) is not None:
+                sch = found.schema(rec.schema_id)
+                if sch is not None and sch.id not in schemas:
+                    schemas[sch.id] = w.add_schema(sch.name, sch.encoding, sch.data)
+                channels[cid] = w.add_channel(rec.topic, rec.message_encoding,
+                                              schemas.get(rec.schema_id, 0), rec.metadata)
+            return channels.get(cid)
+
+        for _, op, body in found.records():
             if op == OP_MESSAGE:
                 cid, seq, log_ns, pub_ns = _MSG.unpack_from(body)
-                if cid not in channels and cid in found.walk.summary.get(OP_CHANNEL, {}):
-                    rec = Channel.read(ReadDataStream(io.BytesIO(
-                        found.walk.summary[OP_CHANNEL][cid])))  # its record lost: the copy
-                    sid = found.walk.summary[OP_SCHEMA].get(rec.schema_id)
-                    if rec.schema_id not in schemas and sid is not None:
-                        s = Schema.read(ReadDataStream(io.BytesIO(sid)))
-                        schemas[s.id] = w.add_schema(s.name, s.encoding, s.data)
-                    channels[cid] = w.add_channel(rec.topic, rec.message_encoding,
-                                                  schemas.get(rec.schema_id, 0), rec.metadata)
-                if cid in channels:
-                    w.add_message(channels[cid], seq, log_ns, pub_ns, bytes(body[_MSG.size:]))
+                if (copied := channel(cid)) is not None:
+                    w.add_message(copied, seq, log_ns, pub_ns, bytes(body[_MSG.size:]))
                     count += 1
-                continue
-            kind = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata}.get(op)
-            if kind is None:
-                continue
-            try:
-                rec = kind.read(ReadDataStream(io.BytesIO(body)))
-            except UnicodeDecodeError as err:
-                found.walk.damaged_records.append({"offset": pos, "why": f"its text does "
-                                                   f"not decode: {err}"})
-                continue
-            if isinstance(rec, Schema):
-                schemas[rec.id] = w.add_schema(rec.name, rec.encoding, rec.data)
-            elif isinstance(rec, Channel) and rec.id not in channels:
-                channels[rec.id] = w.add_channel(rec.topic, rec.message_encoding,
-                                                 schemas.get(rec.schema_id, 0), rec.metadata)
-            elif isinstance(rec, Metadata):
+            elif op == OP_CHANNEL:
+                channel(struct.unpack_from("<H", body)[0])
+            elif op == OP_METADATA:
+                rec = _parsed(op, body)
                 w.add_metadata(rec.name, rec.metadata)
         w.finish()
     walk = found.walk

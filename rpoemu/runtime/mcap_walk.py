@@ -285,6 +285,16 @@ class Walk:
             self._damage(False, start, "the summary's CRC does not match (its records are not "
                          "used)")
 
+    def crc_damage(self, explained: bool) -> list[dict]:
+        """The data section's CRC not matching, as damage, unless other damage found in the
+        data section (``explained``) accounts for it."""
+        if self.data_crc_ok is not False or explained:
+            return []
+        return [{"offset": self.data_end_at, "why": (
+            "the data section's CRC (its data-end record's) does not match, though every "
+            "chunk's own does: a byte outside the chunks' data is damaged (a chunk's time "
+            "range, a metadata text)")}]
+
     def _cut(self, pos: int) -> None:
         self.truncated = f"read up to byte {pos} of {self.size}"
 

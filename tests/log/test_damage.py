@@ -258,7 +258,8 @@ def _recovered(path) -> dict[str, np.ndarray]:
 
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize("case", [("chunk data", 1), "chunk length", ("message index", 0),
-                                  "index opcode to 0x87 (a writer's own)", ("summary", 0)])
+                                  "index opcode to 0x87 (a writer's own)", ("summary", 0),
+                                  "channel topic"])
 def test_log_recover_salvages_every_intact_chunk(layout, tmp_path, capsys, case):
     bad, where, lost = _field(layout, case) if isinstance(case, str) else _flip(layout, *case)
     path, fixed = tmp_path / "flipped.mcap", tmp_path / "fixed.mcap"
