@@ -83,9 +83,11 @@ def compare(paths: list[str | Path]) -> dict:
     backends = [log.provenance.metadata.get("backend", "") for log in logs]
     out: dict = {"logs": [str(p) for p in paths], "comparable": prov.pop("comparable"),
                  "warnings": prov.pop("warnings"), "provenance": prov}
-    for r in reports:
-        if not r["complete"]:
-            out["warnings"].append(r["truncated"])
+    from rpoemu.log.verdict import incomplete
+
+    for i, r in enumerate(reports):
+        for why in incomplete(r):           # cut, damaged, or a session that did not end done
+            out["warnings"].append(f"log {label(i)}: {why}")
     out["metrics"] = metric_table([numbers_of(r) for r in reports])
     out["pairs"] = []
     for i, pair in enumerate(pairs, start=1):

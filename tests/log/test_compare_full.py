@@ -163,3 +163,41 @@ def test_a_late_divergence_in_a_full_log_is_found_where_it_is(demo_log, tmp_path
         == 0
     assert main(["compare", str(demo_log), str(other), "--fail-if", "physics.differing >= 2"]) \
         == 1
+
+
+@pytest.mark.timeout(900)
+def test_a_log_cut_short_is_named_and_its_divergence_expected(demo_log, tmp_path, capsys):
+    """The demo against its first 60 %: B's warnings say it is cut and never ended, its
+    physics diverge from the first stamp it lacks (an end that differs: expected, so exit 0),
+    and every stamp both hold is compared equal."""
+    from mcap.stream_reader import StreamReader
+
+    data = demo_log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    have: dict[str, set[int]] = {}          # what mcap's stream reader reads of the cut file
+    schemas, channels = {}, {}
+    with cut.open("rb") as f:
+        try:
+            for rec in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                kind = type(rec).__name__
+                if kind == "Schema":
+                    schemas[rec.id] = rec.name.replace("::", ".")
+                elif kind == "Channel":
+                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+                elif kind == "Message" and channels[rec.channel_id][1] in PHYSICS:
+                    have.setdefault(channels[rec.channel_id][0], set()).add(rec.publish_time)
+        except Exception:  # noqa: BLE001 - the cut: the reader stops there
+            pass
+    state_topic = next(t for t in have if t.endswith("/base/state"))
+    first_missing = max(have[state_topic]) + 1_000_000       # the next 1 kHz state
+    r = compare([demo_log, cut])
+    assert any(w.startswith("log B: the log is cut short") for w in r["warnings"])
+    assert any(w.startswith("log B: the session did not end") for w in r["warnings"])
+    assert not r["physics_expected_identical"] and not r["unexpected_divergence"]
+    first = r["pairs"][0]["physics"]["first_divergence"]
+    assert first["kind"] == "only in A" and first["stamp_ns"] <= first_missing
+    assert first["stamp_ns"] > 0.5 * 102.1e9
+    capsys.readouterr()
+    assert main(["compare", str(demo_log), str(cut)]) == 0
+    assert "WARNING: log B: the log is cut short" in capsys.readouterr().out
