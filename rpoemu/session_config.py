@@ -172,12 +172,9 @@ def _check_docking(d: Docking, path: str, text: str) -> None:
         raise ConfigError(path, reason, key=f"docking.{key}",
                           line=find_line(text, f"docking.{key}"))
 
-    for key in ("contact_distance_m", "target_port_m", "target_port_axis", "target_port_up",
-                "chaser_port_m", "chaser_port_axis", "chaser_port_up"):
-        v = getattr(d, key)
-        if v is not None and not np.all(np.isfinite(v)):
-            fail(key, "must be finite")
-        if v is not None and key.endswith(("axis", "up")) and not np.any(v):
+    for key in ("target_port_axis", "target_port_up", "chaser_port_axis", "chaser_port_up"):
+        v = getattr(d, key)              # finite and in range: msgspec checked (Vector3)
+        if v is not None and not np.any(v):
             fail(key, "must not be zero (a direction)")
     if d.target_port_up is not None and d.target_port_axis is None:
         fail("target_port_up", "needs target_port_axis (the axis it is perpendicular to)")

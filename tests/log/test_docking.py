@@ -195,10 +195,13 @@ def test_the_session_s_port_axis_and_distance_are_used():
 # -- the [docking] table, checked like the rest of the session file
 
 @pytest.mark.parametrize(("table", "key", "said"), [
-    ("contact_distance_m = 0", "docking.contact_distance_m", "Expected `float` > 0"),
-    ("contact_distance_m = inf", "docking.contact_distance_m", "must be finite"),
+    ("contact_distance_m = 0", "docking.contact_distance_m",
+     "0 is outside the plausible range [0.001, 10]"),
+    ("contact_distance_m = inf", "docking.contact_distance_m",
+     "inf is outside the plausible range"),
     ("chaser_port_axis = [0, 0, 0]", "docking.chaser_port_axis", "must not be zero"),
-    ("target_port_m = [0, nan, 0]", "docking.target_port_m", "must be finite"),
+    ("target_port_m = [0, nan, 0]", "docking.target_port_m[1]",
+     "nan is outside the plausible range [-100, 100]"),
     ("chaser_port_m = [0, 1]", "docking.chaser_port_m", "length >= 3"),
     ("target_port_up = [0, 0, 1]", "docking.target_port_up", "needs target_port_axis"),
     ("target_port_axis = [0, -1, 0]\ntarget_port_up = [0, 1, 1]", "docking.target_port_up",
