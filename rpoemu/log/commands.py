@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 from rpoemu.cli_args import NON_NEGATIVE, NON_NEGATIVE_S, OUT_DIR, OUT_FILE
@@ -125,7 +126,7 @@ def cmd_analyze(args) -> int:
 
     reqs = load_requirements(args.require) if args.require else None   # before reading
     result, analysis = run_analysis(require_mcap(args.log), args.window,
-                                    figures=bool(args.report))
+                                    figures=bool(args.report), progress_to=sys.stderr)
     if reqs is not None:
         result["requirements"] = {"file": str(requirements_path(args.require)),
                                   "name": reqs.meta.name,

@@ -59,7 +59,7 @@ def add_command(sub) -> None:
 
 
 # -- the comparison
-def compare(paths: list[str | Path]) -> dict:
+def compare(paths: list[str | Path], progress_to=None) -> dict:
     """The comparison of two or more logs: ``logs``, ``comparable``, ``warnings``,
     ``provenance`` (``differs``: key -> each log's value), ``metrics`` (dotted path ->
     ``values``, ``delta``, ``relative``; with more than two logs ``min``, ``median``, ``max``,
@@ -77,7 +77,7 @@ def compare(paths: list[str | Path]) -> dict:
     for p in paths:
         if not Path(p).is_file():
             raise InputError(str(p), "no such log file")
-    logs, analyses, pairs = side_by_side(paths)
+    logs, analyses, pairs = side_by_side(paths, progress_to)
     reports = [a.report(log) for a, log in zip(analyses, logs, strict=True)]
     prov = provenance_diff([log.provenance for log in logs])
     backends = [log.provenance.metadata.get("backend", "") for log in logs]
@@ -243,7 +243,7 @@ def fail_if(result: dict, exprs: list[str], parsed: list[tuple]) -> list[dict]:
 def cmd_compare(args) -> int:
     exprs = args.fail_if or []
     trees = [parse(e) for e in exprs]                     # bad input before any reading
-    result = compare(args.logs)
+    result = compare(args.logs, progress_to=sys.stderr)
     series = result.pop("series")
     rows = fail_if(result, exprs, trees)
     result["fail_if"] = rows

@@ -365,14 +365,21 @@ def _heartbeat_lag(beats: dict[str, list[tuple[int, int]]]) -> dict:
     return out
 
 
-def run_analysis(path, window_s: tuple[float, float] | None = None, figures: bool = True
-                 ) -> tuple[dict, Analysis]:
+def run_analysis(path, window_s: tuple[float, float] | None = None, figures: bool = True,
+                 progress_to=None) -> tuple[dict, Analysis]:
     """The analysis of one log (a truncated one as far as it goes): its report, and the
-    Analysis itself (its ``series`` for figures, kept when ``figures``)."""
+    Analysis itself (its ``series`` for figures, kept when ``figures``). ``progress_to``: a
+    terminal stream to say how far the reading has come on (:mod:`rpoemu.log.progress`)."""
+    from rpoemu.log.progress import ReadProgress
+
     log = Log(path)
     a = Analysis(log, window_s, figures)
-    for batch, cols in log.batches(FIELDS):
-        a.feed(batch, cols)
+    progress = ReadProgress(f"analyze {log.path.name}", [log], progress_to)
+    for batches in log.rounds(FIELDS):
+        for batch, cols in batches:
+            a.feed(batch, cols)
+        progress()
+    progress.done()
     result = a.report(log)
     meta = log.provenance.metadata
     can = analyze_can(log.path, log.provenance.rig, meta.get("clock", ""),

@@ -131,7 +131,7 @@ class Log:
         """What :meth:`batches` gives, a round of the scan at a time: once a round's
         iterator is spent, every message of the file up to the round's end has been given
         (what a reader of several logs side by side relies on)."""
-        scan = LogScan(self.path)
+        scan = self._scan = LogScan(self.path)
         for batches in scan.rounds():
             held: dict[int, list[Batch]] = {}
             for batch in batches:
@@ -142,6 +142,16 @@ class Log:
             h.truncated, h.damaged_chunks, h.damaged_records
         if self._metadata is None:
             self._metadata = scan.header.metadata.get("rpoemu", {})
+
+    @property
+    def position(self) -> int:
+        """The file offset the reading has reached (0 before it starts)."""
+        scan = getattr(self, "_scan", None)
+        return scan.position if scan is not None else 0
+
+    @functools.cached_property
+    def size(self) -> int:
+        return self.path.stat().st_size
 
     def _flush(self, held: dict[int, list[Batch]], fields: dict) -> Iterator[tuple]:
         groups = sorted(held.values(), key=lambda g: FIRST.get(g[0].channel.schema, 1))

@@ -183,6 +183,8 @@ class LogScan:
         self.header = Header()
         self._schemas: dict[int, tuple[str, bytes]] = {}
         self._summary: dict[int, dict[int, bytes]] = {}
+        self.position = 0
+        """The file offset the reading has reached (for a progress line)."""
 
     def __iter__(self) -> Iterator[Batch]:
         for batches in self.rounds():
@@ -212,6 +214,7 @@ class LogScan:
             filling: _Round | None = None
             loose: list[bytes] = []                  # messages outside chunks (not ours)
             for pos, op, body in walk.records():
+                self.position = pos
                 if op == OP_CHUNK:
                     if loose:
                         yield from self._drain(closed, None, loose)
@@ -241,6 +244,7 @@ class LogScan:
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                     self._meta_record(op, body, pos)
             yield from self._drain(closed, filling, loose)
+        self.position = walk.size
         self._judged(walk)
 
     def _judged(self, walk: Walk) -> None:

@@ -263,11 +263,16 @@ def _divergence(topic: str, schema: str, stamp: int, a: list[bytes], b: list[byt
     return out
 
 
-def side_by_side(paths: Sequence[str | Path]) -> tuple[list[Log], list[Analysis], list[Pair]]:
+def side_by_side(paths: Sequence[str | Path], progress_to=None
+                 ) -> tuple[list[Log], list[Analysis], list[Pair]]:
     """Reads every log once, together: their analyses (fed), and a Pair of each log after
-    the first against the first (settled).
+    the first against the first (settled). ``progress_to``: a terminal stream to say how far
+    the reading has come on.
     :raises InputError: no such file; RecordingError: a corrupt one"""
+    from rpoemu.log.progress import ReadProgress
+
     logs = [open_log(p) for p in paths]
+    progress = ReadProgress(f"compare {len(logs)} logs", logs, progress_to)
     analyses = [Analysis(log) for log in logs]
     pairs = [Pair() for _ in logs[1:]]
     readers = [iter(log.rounds(FIELDS)) for log in logs]
@@ -289,11 +294,13 @@ def side_by_side(paths: Sequence[str | Path]) -> tuple[list[Log], list[Analysis]
                     if i in (0, j + 1):
                         pair.add(0 if i == 0 else 1, batch, cols)
             clock[i] = newest                   # the whole round is in: the clock may move
+            progress()
         for j, pair in enumerate(pairs):
             if i in (0, j + 1):
                 pair.settle((clock[0], clock[j + 1]))
     for pair in pairs:
         pair.settle((INF, INF))
+    progress.done()
     return logs, analyses, pairs
 
 

@@ -19,13 +19,14 @@ import pytest
 from matplotlib.image import imread
 
 from rpoemu.cli import main
-from rpoemu.log import report
+from rpoemu.log import figures, quantities, report
 from rpoemu.log.metrics import analyze, run_analysis
 from rpoemu.runtime.nodes.backend import LATENESS_EDGES_US
 from tests.conftest import REPO
 from tests.log.conftest import last_status
 
-PNGS = ("pose", "error", "effort", "timing", "events")
+PNGS = ("pose", "error", "effort", "events")
+"""A lockstep run's figures (timing.png is a realtime run's: its lateness)."""
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                  "--no-first-run", "--disable-background-networking",
@@ -76,31 +77,31 @@ def test_the_page_holds_the_analysis_numbers(made, session_log):
     lab, orbit = r["fidelity"]["lab"], r["fidelity"]["orbit"]
     for block in (lab, orbit):
         for stat in ("rms", "p50", "p95", "p99", "max"):
-            assert f"<td>{report.quantity(block['position_m'][stat], 'm')}</td>" in page, stat
-        assert f"<td>{report.quantity(block['attitude_rad']['max'], 'rad')}</td>" in page
-        assert f"<td>{report.quantity(block['position_m']['t_max_s'], 's')}</td>" in page
+            assert f"<td>{quantities.quantity(block['position_m'][stat], 'm')}</td>" in page, stat
+        assert f"<td>{quantities.quantity(block['attitude_rad']['max'], 'rad')}</td>" in page
+        assert f"<td>{quantities.quantity(block['position_m']['t_max_s'], 's')}</td>" in page
     assert lab["position_m"]["max"] > 0
     assert f"<td>{r['provenance']['git_commit']}</td>" in page
     assert f"<td>{r['provenance']['trajectory_sha256']}</td>" in page
     assert '<p class="banner good"><b>PASS</b>: the session ended done, the log is whole' \
         f"<br>session done ({r['end']['reason']}) at t = " in page
     w = r["effort"]["wheels"]
-    assert f"<td>{report.quantity(w['current_rms_A'][0], 'A')}</td>" in page
-    assert f"<td>{report.quantity(r['timing']['session_s'], 's')}</td>" in page
+    assert f"<td>{quantities.quantity(w['current_rms_A'][0], 'A')}</td>" in page
+    assert f"<td>{quantities.quantity(r['timing']['session_s'], 's')}</td>" in page
     for ph in r["phases"]:
         assert f"<td>{ph['phase']}</td>" in page
     assert "no requirements given" in page
 
 
 def test_quantity_picks_a_prefix_for_lengths_and_angles_only():
-    assert report.quantity(3.912082e-07, "m") == "391.2 nm"
-    assert report.quantity(0.0123456, "rad") == "12.35 mrad"
-    assert report.quantity(2.5, "m") == "2.5 m"
-    assert report.quantity(0.0, "m") == "0 m"
-    assert report.quantity(0.05, "m/s") == "0.05 m/s"
-    assert report.quantity(7, "") == "7" and report.quantity(None, "m") == "-"
-    assert report.unit_of("docking.closing_rate_m_s") == "m/s"
-    assert report.unit_of("effort.wheels.current_rms_A[2]") == "A"
+    assert quantities.quantity(3.912082e-07, "m") == "391.2 nm"
+    assert quantities.quantity(0.0123456, "rad") == "12.35 mrad"
+    assert quantities.quantity(2.5, "m") == "2.5 m"
+    assert quantities.quantity(0.0, "m") == "0 m"
+    assert quantities.quantity(0.05, "m/s") == "0.05 m/s"
+    assert quantities.quantity(7, "") == "7" and quantities.quantity(None, "m") == "-"
+    assert quantities.unit_of("docking.closing_rate_m_s") == "m/s"
+    assert quantities.unit_of("effort.wheels.current_rms_A[2]") == "A"
 
 
 @pytest.fixture(scope="module")
@@ -135,12 +136,28 @@ def _texts(fig) -> list[str]:
     return [t.get_text() for ax in fig.axes for t in ax.texts]
 
 
-def test_a_lockstep_log_says_it_has_no_lateness(analysis):
+def test_a_lockstep_log_says_it_has_no_lateness_in_words_not_an_empty_box(analysis, made):
     result, a = analysis
     assert result["provenance"]["clock"] == "lockstep"
     assert "lateness_hist_us" not in result["timing"]
-    assert any(t.startswith("lockstep: no lateness") for t in _texts(
-        report.fig_timing(result, a.series)))
+    assert figures.fig_timing(result, a.series) is None
+    out, _ = made
+    assert not (out / "timing.png").exists()
+    page = (out / "report.html").read_text()
+    timing = page[page.index("<h2>Timing</h2>"):page.index("<h2>Events</h2>")]
+    assert "<p>lockstep: no realtime lateness (the loop steps without waiting on a clock)</p>" \
+        in timing and "<img" not in timing
+
+
+def test_the_backend_s_end_statistics_read_as_words_not_json(made, session_log):
+    out, printed = made
+    end = next(e for e in printed["events"] if e["kind"] == "finished")
+    stats = json.loads(end["text"])                        # the log's event: the JSON
+    page = (out / "report.html").read_text()
+    row = page[page.index("<td>finished</td>"):].split("</tr>", 1)[0]
+    assert "{" not in row and f"steps {stats['steps']}" in row
+    assert all(f"{k.replace('_', ' ')} " in row for k, v in stats.items()
+               if isinstance(v, int | float))
 
 
 def test_a_realtime_lateness_histogram_is_drawn_with_its_beyond_bin(analysis):
@@ -151,7 +168,7 @@ def test_a_realtime_lateness_histogram_is_drawn_with_its_beyond_bin(analysis):
     result["provenance"]["clock"] = "realtime"
     result["timing"].update(lateness_hist_us={"edges": edges, "counts": counts},
                             jitter_p50_us=2.0, jitter_p99_us=18.0, jitter_max_us=250.0)
-    fig = report.fig_timing(result, a.series)
+    fig = figures.fig_timing(result, a.series)
     ax = fig.axes[0]
     assert len(ax.patches) == len(edges)
     assert [t.get_text() for t in ax.get_xticklabels()][-1] == f"> {edges[-1]:g}"
@@ -161,7 +178,7 @@ def test_a_realtime_lateness_histogram_is_drawn_with_its_beyond_bin(analysis):
 def test_the_wheel_rating_and_the_requirement_bands_are_drawn(analysis):
     result, a = copy.deepcopy(analysis[0]), analysis[1]
     rating = result["effort"]["wheels"]["continuous_rating_A"]
-    ax = report.fig_effort(result, a.series).axes[0]
+    ax = figures.fig_effort(result, a.series).axes[0]
     dashed = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
     assert sorted(ln.get_ydata()[0] for ln in dashed) == [-rating, rating]
     result["requirements"] = {"file": "r.toml", "name": "", "rows": [
@@ -171,14 +188,14 @@ def test_the_wheel_rating_and_the_requirement_bands_are_drawn(analysis):
          "value": 1e-6, "why": "", "problem": ""},
         {"metric": "docking.range_m", "min": None, "max": 1.0, "met": True, "value": 0.5,
          "why": "", "problem": ""}]}
-    fig = report.fig_error(result, a.series)
+    fig = figures.fig_error(result, a.series)
     labels = {(i, t.get_text()) for i, ax in enumerate(fig.axes)
               for t in ax.get_legend().get_texts()}
     assert (0, "required: position_m max <= 100 µm") in labels      # lab, position
     assert (3, "required: rot_x_rad p99 <= 1 mrad") in labels        # orbit, attitude
     assert not any("range" in t for _, t in labels)
     assert not any(t.startswith("required") for i, t in labels if i in (1, 2))
-    assert report._bands({}) == {}                                   # none: no band
+    assert figures._bands({}) == {}                                   # none: no band
 
 
 def test_a_report_path_that_is_a_file_is_bad_input(session_log, tmp_path):
