@@ -47,3 +47,29 @@ def test_every_kernel_is_ready_before_the_session_runs(tmp_path, monkeypatch, ba
     assert called, "no kernel ran"
     late = {k: (at_running.get(k, ()), v) for k, v in at_end.items() if v != at_running.get(k)}
     assert not late, f"compiled or loaded inside the session: {late}"
+
+
+@pytest.mark.timeout(1800)
+def test_a_cold_cache_under_load_compiles_before_the_session_runs(tmp_path):
+    """An empty numba cache and a CPU hog beside it (one busy process): the session's kernels
+    compile (here 50 s quiet, 150 s under load) before the supervisor says ``running``, none
+    after, and the session ends done: a slow start, never a watchdog in a control period."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
+               "PYTHONPATH": str(REPO)}
+        r = subprocess.run([sys.executable, "-m", "tests.runtime.cold_start_probe",
+                            str(tmp_path / "s.mcap")], cwd=REPO, env=env, capture_output=True,
+                           text=True, timeout=1700)
+    finally:
+        hog.kill()
+        hog.wait(10)
+    assert r.returncode == 0, r.stderr[-3000:]
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["compiled_before"] > 10            # the cache was cold: the kernels compiled
+    assert got["compiled_after"] == [], got
