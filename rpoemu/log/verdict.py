@@ -36,10 +36,16 @@ def incomplete(result: dict) -> list[str]:
 
 
 def failures(result: dict) -> list[str]:
-    """Why the run fails whatever the log's state: no states, requirements not met."""
+    """Why the run fails whatever the log's state: no states, requirements not met (those
+    missed for one reason together: seven docking rows without contact are one reason)."""
     out = [] if result.get("states") else ["the log holds no states: nothing to analyse"]
-    return out + [f"requirement {r['metric']} not met: {r['problem']}"
-                  for r in result.get("requirements", {}).get("rows", []) if not r["met"]]
+    by_problem: dict[str, list[str]] = {}
+    for r in result.get("requirements", {}).get("rows", []):
+        if not r["met"]:
+            by_problem.setdefault(r["problem"], []).append(r["metric"])
+    return out + [f"requirement {names[0]} not met: {problem}" if len(names) == 1 else
+                  f"requirements {', '.join(names)} not met: {problem}"
+                  for problem, names in by_problem.items()]
 
 
 def verdict(result: dict, allow_incomplete: bool = False) -> dict:

@@ -512,6 +512,9 @@ def test_an_approach_ending_in_a_hold_short_of_the_port_fails_as_no_contact(tmp_
                             f"at t = {d['closest_approach_s']:.3f} s)")
     assert f"docking: {d['verdict']}" in said
     assert said.count(f"NOT MET: {d['verdict']}") == 7
+    rows = [r for r in out["requirements"]["rows"] if not r["met"]]   # one reason, said once
+    assert out["verdict"]["why"] == [f"requirements {', '.join(r['metric'] for r in rows)} "
+                                     f"not met: {d['verdict']}"] and len(rows) == 7
 
 
 @pytest.mark.timeout(900)
