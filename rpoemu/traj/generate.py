@@ -11,7 +11,7 @@ import numpy as np
 from rpoemu.cli_args import OUT_FILE, Number
 from rpoemu.errors import InputError
 from rpoemu.traj import cw
-from rpoemu.traj.epochs import parse_epoch_ns
+from rpoemu.traj.epochs import INT64_NS, parse_epoch_ns
 from rpoemu.traj.writers import write_aem, write_csv, write_oem
 
 PROFILES = ("vbar", "rbar", "flyaround", "drift")
@@ -145,6 +145,11 @@ def generate(args: argparse.Namespace) -> list[str]:
         epoch0 = parse_epoch_ns(args.epoch)
     except ValueError as err:
         raise InputError("--epoch", str(err)) from err
+    end_ns = epoch0 + round(float(ap.t_s[-1]) * 1e9)
+    if end_ns > INT64_NS[1]:               # a file written here must read back
+        raise InputError("--epoch", f"{args.epoch} plus the profile's {ap.t_s[-1]:.1f} s ends "
+                         "past 2262-04-11T23:47:16, the last epoch int64 nanoseconds since "
+                         "1970 hold; nothing written")
     comments = [f"rpoemu gen {args.profile}: Clohessy-Wiltshire, mean motion n = {n:.9g} rad/s",
                 f"frame RTN of the target (x radial, y along-track, z normal); "
                 f"thrust delta-v the CW equations demand: {ap.delta_v_m_s:.6g} m/s"]

@@ -101,3 +101,23 @@ def test_gen_end_0_writes_an_approach_ending_at_the_port_at_speed(tmp_path):
         assert np.all(np.isfinite(R))
         assert np.allclose(R[:, :, 1], want / 0.07, atol=1e-12)       # at the target all along
 
+
+
+def test_gen_refuses_an_epoch_whose_profile_ends_past_2262_and_writes_nothing(tmp_path, capsys):
+    """The last epoch int64 nanoseconds since 1970 hold is 2262-04-11T23:47:16.854775807
+    (2**63 - 1 ns): a drift of two hours from 22:00 that day would end past it, so a file it
+    wrote could not be read back; one that ends before it reads back (its last epoch there)."""
+    from rpoemu.cli import main
+    from rpoemu.traj.load import load_trajectory
+
+    out = tmp_path / "late.oem"
+    assert main(["gen", "drift", "--epoch", "2262-04-11T22:00:00", "--duration-s", "7200",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "`--epoch`" in err or "--epoch" in err
+    assert "past 2262-04-11T23:47:16" in err and not out.exists()
+    assert not out.with_suffix(".aem").exists()
+    assert main(["gen", "drift", "--epoch", "2262-04-11T22:00:00", "--duration-s", "3600",
+                 "--out", str(out)]) == 0
+    traj = load_trajectory(out, attitude=out.with_suffix(".aem"))
+    assert traj is not None
