@@ -19,8 +19,20 @@ import zenoh
 from rpoemu.errors import BusError, ConfigError, DeliveryError
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.codec import Decoder, encode, encoding_of
+from rpoemu.runtime.keys import delivery_of
 from rpoemu.runtime.local_routes import LocalDelivery, LocalRoutes, Route
 from rpoemu.runtime.messages import Message
+from rpoemu.runtime.raw_tap import RAW_QUEUE, RawTap
+
+TX_QUEUE = {"transport/link/tx/queue/size/real_time": 16,
+            "transport/link/tx/queue/size/interactive_high": 16,
+            "transport/link/tx/queue/size/data": 16,
+            "transport/link/tx/queue/congestion_control/block/wait_before_close": 1_000_000}
+"""Batches (64 KB each) a link queues per priority before a put's DROP delivery (keys.py)
+drops; Zenoh's default of 2 lost the reference node's first windows (a burst of ~200 KB)
+on a loaded host. Zenoh's own limit is 16. And how long (us) Zenoh's own blocking messages
+(declarations, the session's close) wait on a full link before it closes that link: its
+default, 5 s per message, kept a process whose peer was frozen from ending for 14 s."""
 
 
 def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] | tuple = ()
@@ -28,6 +40,8 @@ def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] |
     """Listening on port 0 (any free port) turns on the session's read-only admin space, so
     that it can tell where it listens (``listening_on``)."""
     cfg = zenoh.Config()
+    for key, batches in TX_QUEUE.items():
+        cfg.insert_json5(key, str(batches))
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
@@ -117,6 +131,10 @@ class Publisher:
         self._pub = pub
         self.key = key
         self.seq = 0
+        self._put_lock = threading.Lock()
+        """Nodes put on one publisher from two threads (events from a bus callback and from
+        the node's own): zenoh-python's put raised "Already mutably borrowed" for the
+        second, and two puts could take one ``seq``."""
         self.local: tuple[Route, ...] = ()
         """Subscribers in this process (``LocalRoutes``), in declaration order."""
         self.remote = True
@@ -138,14 +156,15 @@ class Publisher:
         :raises BusError: when the publisher or its session is gone
         :raises DeliveryError: when a reader in this process raised (after every other
             reader got the message): the publishing node faults, so the session does"""
-        msg = build(self.seq)
-        data = encode(msg)
-        self.seq += 1
-        if self.remote:
-            try:
-                self._pub.put(data)
-            except zenoh.ZError as err:
-                raise BusError(f"put on {self.key}: {err}") from err
+        with self._put_lock:
+            msg = build(self.seq)
+            data = encode(msg)
+            self.seq += 1
+            if self.remote:
+                try:
+                    self._pub.put(data)
+                except (zenoh.ZError, RuntimeError) as err:
+                    raise BusError(f"put on {self.key}: {err}") from err
         failed = None
         for route in self.local:
             try:
@@ -158,58 +177,25 @@ class Publisher:
         return data
 
 
-RAW_QUEUE = 1_000_000
-"""Samples a raw tap holds before Zenoh blocks the publishers (BLOCK congestion control)."""
-LOCAL_QUEUE = 200_000
-"""Messages of publishers in the process a queued tap holds (each with its typed message,
-~2 KB: ~0.4 GB); past it they are dropped and counted, never blocking the publisher: the
-backend's loop must keep running, and the recorder reports the loss (``RawTap.dropped``)."""
+CLOSE_S = 2.0
+"""How long closing a session may take. Zenoh's close says goodbye on every link and waits on
+a full one (a frozen peer's) up to ``wait_before_close``, per message: 5-10 s measured with
+one peer stopped. A process that is ending does not wait for a peer that does not read."""
 
 
-class RawTap:
-    """What ``Bus.subscribe_raw`` returns: ``drain`` hands queued samples to the sinks
-    (nothing to do for an inline tap), ``yield_every`` lets other threads have the GIL.
-    Queued, the messages of publishers in this process wait in ``local_queue``."""
+def close_within(session: zenoh.Session, timeout_s: float) -> bool:
+    """Close ``session`` from a daemon thread, waiting ``timeout_s`` at most; whether it
+    closed. Past that the process goes on ending (its links die with it)."""
+    def close() -> None:
+        try:
+            session.close()
+        except (zenoh.ZError, RuntimeError):
+            pass
 
-    def __init__(self, sink: Callable[[str, bytes], None], local_sink: LocalDelivery,
-                 queued: bool) -> None:
-        self.subscriber = None
-        self._sink = sink
-        self._local_sink = local_sink
-        self._queued = queued
-        self.local_queue: queue.SimpleQueue = queue.SimpleQueue()
-        self.dropped = 0
-        """Local messages refused because ``local_queue`` held LOCAL_QUEUE already."""
-
-    def enqueue_local(self, key: str, msg: Message, data: bytes) -> None:
-        if self.local_queue.qsize() >= LOCAL_QUEUE:
-            self.dropped += 1
-            return
-        self.local_queue.put((key, msg, data))
-
-    def drain(self, yield_every: int = 0) -> int:
-        """Hand every queued sample to the sinks; returns how many. ``yield_every``: give up
-        the GIL after so many (a realtime loop in the same process must not wait out a
-        backlog)."""
-        if not self._queued:
-            return 0
-        n = 0
-        recv, sink = self.subscriber.try_recv, self._sink
-        while (sample := recv()) is not None:
-            sink(str(sample.key_expr), sample.payload.to_bytes())
-            n += 1
-            if yield_every and n % yield_every == 0:
-                sleep_s(0)
-        get, local_sink = self.local_queue.get_nowait, self._local_sink
-        while True:
-            try:
-                item = get()
-            except queue.Empty:
-                return n
-            local_sink(*item)
-            n += 1
-            if yield_every and n % yield_every == 0:
-                sleep_s(0)
+    closer = threading.Thread(target=close, name="zenoh-close", daemon=True)
+    closer.start()
+    closer.join(timeout_s)
+    return not closer.is_alive()
 
 
 class Bus:
@@ -243,6 +229,8 @@ class Bus:
         self._local_of: list[tuple[object, Callable[[], None]]] = []  # entity, undo its half
         self.listening: list[str] = []
         """Where the session listens (ports resolved), when ``open`` made it."""
+        self.closed_in_time = True
+        """False if ``close`` gave up waiting for Zenoh (a peer that does not read)."""
 
     @classmethod
     def open(cls, config: zenoh.Config, inline: bool = False, link_timeout_s: float = 30.0,
@@ -270,9 +258,11 @@ class Bus:
         dest = {} if self._local is None else {"allowed_destination": zenoh.Locality.REMOTE}
         encoding = zenoh.Encoding.APPLICATION_CDR if t is not None and \
             encoding_of(t) == "cdr" else zenoh.Encoding.APPLICATION_JSON
+        how = delivery_of(key)                # never BLOCK: keys.Delivery says why
         zpub = self.session.declare_publisher(key, encoding=encoding,
-                                              congestion_control=zenoh.CongestionControl.BLOCK,
-                                              **dest)
+                                              congestion_control=zenoh.CongestionControl.DROP,
+                                              priority=getattr(zenoh.Priority, how.priority),
+                                              express=how.express, **dest)
         self._declared.append(zpub)
         pub = Publisher(zpub, key)
         if self._local is not None:
@@ -300,8 +290,10 @@ class Bus:
                 pub.remote = now
 
     def subscribe(self, key: str, t: type[Message], sink: Callable[[Message], None],
-                  on_malformed: Callable[[str], None] | None = None) -> Decoder:
-        """Decode every sample on ``key`` as ``t`` and hand it to ``sink`` (must not block)."""
+                  on_malformed: Callable[[str], None] | None = None,
+                  keyed: bool = False) -> Decoder:
+        """Decode every sample on ``key`` as ``t`` and hand it to ``sink`` (must not block);
+        ``keyed``: ``sink(key, message)``, for a wildcard whose keys name the sender."""
         dec = Decoder(t)
 
         def cb(sample) -> None:
@@ -310,11 +302,17 @@ class Bus:
                 if on_malformed is not None:
                     on_malformed(f"{sample.key_expr}: {dec.last_error}")
                 return
-            sink(msg)
+            if keyed:
+                sink(str(sample.key_expr), msg)
+            else:
+                sink(msg)
 
         def local(key_: str, msg: Message, data: bytes) -> None:
             if type(msg) is t:
-                sink(msg)
+                if keyed:
+                    sink(key_, msg)
+                else:
+                    sink(msg)
                 return
             dec.malformed += 1
             dec.last_error = f"expected a {t.__name__}, got a {type(msg).__name__}"
@@ -393,7 +391,4 @@ class Bus:
             self.undeclare(self._declared[-1])
         if self._owns and self.session is not None:
             session, self.session = self.session, None
-            try:
-                session.close()
-            except (zenoh.ZError, RuntimeError):
-                pass
+            self.closed_in_time = close_within(session, CLOSE_S)

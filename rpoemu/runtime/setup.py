@@ -27,6 +27,11 @@ STATE_LIVENESS_FACTOR = 2
 """Lockstep deadlines, in liveness deadlines: the backend's for a command 1, a controller's
 for a state 2, the supervisor's for the backend's clock 3, so the node that knows what is
 missing speaks first."""
+BEAT_DEADLINE_S = {"realtime": 1.0, "lockstep": 2.0}
+"""How long a node may go without a heartbeat (10 Hz of wall time) while the session is armed
+or running before it is taken for stuck (frozen, blocked): the supervisor faults the session
+on any node's silence, every node ends it on the supervisor's. Realtime moves motors: ten
+beats; lockstep moves nothing real, and twenty beats keep a loaded host from crying wolf."""
 BUS_LAYOUTS = ("shared", "mesh")
 """How an embedded session puts its nodes on Zenoh (runtime/session.py)."""
 
@@ -64,6 +69,10 @@ class SessionSetup:
     @property
     def keys(self) -> Keys:
         return Keys(self.rig.rig.name)
+
+    @property
+    def beat_deadline_s(self) -> float:
+        return BEAT_DEADLINE_S["lockstep" if self.lockstep else "realtime"]
 
     @property
     def period_ns(self) -> int:

@@ -20,7 +20,7 @@ def put_grants(keys: Keys) -> dict[str, list[str]]:
     own = {"supervisor": [keys.status], "reference": [keys.base_ref, keys.platform_ref],
            "base_controller": [keys.base_cmd], "stewart_controller": [keys.platform_cmd],
            "backend": [keys.base_state, keys.platform_state], "recorder": []}
-    grants = {r: [*own[r], keys.event, keys.estop, keys.heartbeat(r)] for r in NODE_ROLES}
+    grants = {r: [*own[r], keys.event(r), keys.estop, keys.heartbeat(r)] for r in NODE_ROLES}
     grants[OPERATOR] = [keys.estop]
     return grants
 

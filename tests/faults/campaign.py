@@ -139,12 +139,12 @@ def reason_line(stdout: str) -> tuple[str, str]:
 
 def row_of_cli(fault: str, injected: str, code: int, stdout: str, out: Path,
                can_prefix: Path | None = None, backend_alive: bool = True,
-               status_logged: bool = True) -> Row:
+               status_logged: bool = True, absent: str = "killed") -> Row:
     """A row from a log and what a process printed (its summary: the cause, the events the
     supervisor heard, the states the backend published). ``status_logged``: the final status
     reached the recorder (not when the supervisor or the bus itself died)."""
     log, how = readable(out)
-    motors, held = motors_told(log, can_prefix, backend_alive)
+    motors, held = motors_told(log, can_prefix, backend_alive, absent)
     if held is None and "event backend: estop: " in stdout and "braking" in stdout:
         motors = "braked (the backend's events as the supervisor heard them; not in the log)"
     state, reason = reason_line(stdout)
@@ -195,3 +195,30 @@ def session_time_at(log, wall_ns: int) -> float | None:
                    if s == "rpoemu.Heartbeat" and m.node == "backend")
     before = [b for b in beats if b[0] <= wall_ns]
     return before[-1][1] * 1e-9 if before else None
+
+
+def freeze_role(tmp: Path, role: str, limit_s: float = 90.0):
+    """The role in a process of its own, the other five sharing one, as peers, lockstep with
+    the default deadlines. Once the log has 2 MB, SIGSTOP to the victim (a frozen process:
+    its token stays up); it resumes (SIGCONT) once the other process has ended, or after
+    ``limit_s``. Returns the processes, their exit codes, the log, the wall time of the
+    freeze and how long after it the other process ended (None: it did not)."""
+    out = fresh(tmp / f"freeze-{role}.mcap")
+    others = ",".join(n for n in SIX if n != role)
+    by_group = start_nodes((role, others), lambda g: node_cli_args(60.0, "sim", "--out", out),
+                           peers=True)
+    try:
+        victim, rest = by_group[role], by_group[others]
+        _until_size(out, 2_000_000, victim.popen)
+        frozen_ns, t0 = time.time_ns(), time.monotonic()
+        victim.signal(signal.SIGSTOP)
+        try:
+            rest.popen.wait(limit_s)
+            ended_after_s = time.monotonic() - t0
+        except subprocess.TimeoutExpired:
+            ended_after_s = None
+        victim.signal(signal.SIGCONT)
+        ends = {g: p.wait(90) for g, p in by_group.items()}
+    finally:
+        stop_all(by_group)
+    return by_group, ends, out, frozen_ns, ended_after_s

@@ -139,9 +139,10 @@ def _answered_after_quick_stop(frames, slack_s: float = 0.005) -> set[int]:
             and m.timestamp >= asked[m.arbitration_id - 0x580] - slack_s}
 
 
-def motors_told(log, can_prefix: Path | None, backend_alive: bool = True) -> tuple[str, float]:
+def motors_told(log, can_prefix: Path | None, backend_alive: bool = True,
+                absent: str = "killed") -> tuple[str, float]:
     """The motors' part of a row: braking (0 V) after the e-stop, then, on CAN, the quick
-    stop each drive confirmed; or nothing, and why."""
+    stop each drive confirmed; or nothing, and why (the backend's process ``absent``)."""
     held_s, all_zero = braking(log)
     parts = []
     if held_s is not None:
@@ -151,6 +152,6 @@ def motors_told(log, can_prefix: Path | None, backend_alive: bool = True) -> tup
         parts.append(f"quick stop to {sent} of {drives} drives, {confirmed} confirmed")
     if not parts:
         moved = any(s == "rpoemu.BaseState" for _, s, _, _, _ in log)
-        parts.append("none: the backend's process was killed" if not backend_alive else
+        parts.append(f"none: the backend's process was {absent}" if not backend_alive else
                      "none needed: nothing had moved" if not moved else "none")
     return "; ".join(parts), held_s

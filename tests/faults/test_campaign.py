@@ -20,7 +20,7 @@ import struct
 import pytest
 
 from rpoemu.runtime.codec import encode
-from rpoemu.runtime.messages import WheelCommand
+from rpoemu.runtime.messages import Heartbeat, SessionEvent, WheelCommand
 from tests.faults import campaign as c
 from tests.faults.evidence import Row, readable
 from tests.runtime.conftest import node_cli_args
@@ -45,6 +45,12 @@ EXPECTED = {
     "a second publisher on base/cmd": ("faulted", 1, "braked at 0 V",
                                        r"backend: command_conflict: two WheelCommands for "
                                        r"t = .* a second publisher on a command key"),
+    "a forged end (the recorder's event key names the backend)": (
+        "faulted", 1, "braked at 0 V", r"^forged event: rpoemu/tamu-asoc/session/event/recorder "
+        r"carries a 'finished' that names node 'backend'$"),
+    "a forged heartbeat (base_controller's key names the backend)": (
+        "faulted", 1, "braked at 0 V", r"^forged heartbeat: a heartbeat on rpoemu/tamu-asoc/"
+        r"heartbeat/base_controller names node 'backend'$"),
     "log disk full (RLIMIT_FSIZE 3 MB)": ("faulted", 1, r"braked \(the backend's events as the "
                                           r"supervisor heard them; not in the log\)",
                                           r"recorder: fault: RecordingError: .*File too large"),
@@ -92,6 +98,15 @@ EXPECTED = {
                                      r"backend\)"),
     "an unauthorised publisher on base/cmd (secured bus)": ("done", 0, "none",
                                                             r"trajectory complete"),
+    "SIGSTOP supervisor": ("faulted", 1, "braked at 0 V",
+                           r"supervisor lost \(supervisor silent: no heartbeat for 2 s "),
+    "SIGSTOP recorder": ("faulted", 1, r"braked \(the backend's events as the supervisor "
+                                       r"heard them; not in the log\)",
+                         r"^recorder silent: no heartbeat for 2 s \(its process or thread "
+                         r"is stuck\)$"),
+    "SIGSTOP backend": ("faulted", 1, "none: the backend's process was frozen",
+                        r"^backend silent: no heartbeat for 2 s \(its process or thread is "
+                        r"stuck\)$"),
 }
 UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost"),
              "stale state (backend stalls 3 s)": (r"(base|stewart)_controller", "<a controller>")}
@@ -117,7 +132,8 @@ def _embedded(name: str, stem: str, injected: str, replace: dict, **kw):
 
 def _rogue(name: str, payload):
     def run(tmp, make_setup):
-        _, r = c.embedded(make_setup, name.split()[0].lower(), during=c.rogue_put(payload),
+        stem = re.sub(r"\W+", "-", name).strip("-").lower()
+        _, r = c.embedded(make_setup, stem, during=c.rogue_put(payload),
                           duration=3.0)
         return c.row_of_result(name, "a raw put at 1 s", r)
     return run
@@ -139,6 +155,20 @@ def _second(setup, now_ns):
     stamp = now_ns - 10 * setup.period_ns      # a period whose command was applied already
     return setup.keys.base_cmd, encode(WheelCommand(stamp_ns=stamp, seq=0, mode="voltage",
                                                     values=[12.0] * 6))
+
+
+def _forged_end(setup, now_ns):
+    """The recorder's own event key, a payload that says the backend finished (before issue
+    29 the supervisor took the payload's word and the session ended "done")."""
+    return setup.keys.event("recorder"), encode(SessionEvent(
+        stamp_ns=now_ns, seq=0, node="backend", kind="finished", text="{}"))
+
+
+def _forged_beat(setup, now_ns):
+    """The base controller's heartbeat key, a payload that names the backend at 1000 s (the
+    summary read "ended at (the backend clock) 1000000.000 s")."""
+    return setup.keys.heartbeat("base_controller"), encode(Heartbeat(
+        stamp_ns=1_000_000 * 10**9, seq=0, node="backend", wall_ns=0))
 
 
 def _disk_full(tmp, make_setup):
@@ -211,6 +241,32 @@ def _interrupt_node(tmp, make_setup):
                         code, procs[others].output, out)
 
 
+def _freeze(role):
+    """SIGSTOP to one node's process (default deadlines, lockstep peers): the others end the
+    session on its silence within the beat deadline, brake and exit, without waiting for it;
+    it resumes after that, and ends too."""
+    def run(tmp, make_setup):
+        procs, ends, out, frozen_ns, ended_after_s = c.freeze_role(tmp, role)
+        told = next(g for g in procs if "supervisor" in g.split(",") and role != "supervisor"
+                    or role == "supervisor" and "recorder" in g.split(","))
+        assert ended_after_s is not None and ended_after_s < FROZEN_END_S, \
+            (ended_after_s, procs[told].output)
+        log, _ = readable(out)
+        at = c.session_time_at(log, frozen_ns)
+        return c.row_of_cli(f"SIGSTOP {role}", (f"SIGSTOP at t = {at:.2f} s" if at else
+                            "SIGSTOP") + f"; the others ended {ended_after_s:.1f} s later "
+                            "(wall), then SIGCONT", ends[told],
+                            procs[told].output, out, backend_alive=role != "backend",
+                            status_logged=role not in ("supervisor", "recorder"),
+                            absent="frozen")
+    return run
+
+
+FROZEN_END_S = 20.0
+"""How soon after a freeze the other process must have ended: the beat deadline (2 s in
+lockstep), the braking (0.5 s), the recorder's quiet time, the teardown; and on a slow,
+loaded host some margin. Today's code: the recorder's freeze ended it after 25-34 s, by the
+supervisor's own stuck thread; the backend's after ~21 s (the peer's lease)."""
 UNAUTHORISED = "an unauthorised publisher on base/cmd (secured bus)"
 
 
@@ -272,6 +328,10 @@ RUNS = {
     "NaN on base/cmd": _rogue("NaN on base/cmd", _nan),
     "malformed bytes on base/cmd": _rogue("malformed bytes on base/cmd", _garbage),
     "a second publisher on base/cmd": _rogue("a second publisher on base/cmd", _second),
+    "a forged end (the recorder's event key names the backend)": _rogue(
+        "a forged end (the recorder's event key names the backend)", _forged_end),
+    "a forged heartbeat (base_controller's key names the backend)": _rogue(
+        "a forged heartbeat (base_controller's key names the backend)", _forged_beat),
     "log disk full (RLIMIT_FSIZE 3 MB)": _disk_full,
     "SIGINT (rpoemu run)": _signal("SIGINT (rpoemu run)", [(0.5, signal.SIGINT)],
                                    "--plant-rate", 1000),
@@ -293,6 +353,7 @@ RUNS = {
     **{f"SIGKILL {role}": _kill(role) for role in c.SIX},
     "SIGKILL router": _kill("router", router=True),
     "SIGINT (rpoemu node backend)": _interrupt_node,
+    **{f"SIGSTOP {role}": _freeze(role) for role in ("supervisor", "recorder", "backend")},
     UNAUTHORISED: _unauthorised,
 }
 

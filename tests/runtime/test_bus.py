@@ -13,6 +13,7 @@ import zenoh
 from rpoemu.cli import main
 from rpoemu.errors import BusError, DeliveryError
 from rpoemu.runtime.bus import (
+    TX_QUEUE,
     Bus,
     listening_on,
     load_zenoh_config,
@@ -86,6 +87,8 @@ def test_deploy_configs_load_and_stay_on_loopback(role):
         json.loads(cfg.get_json("connect/endpoints"))
     assert eps and all(e.startswith("tcp/127.0.0.1:") for e in eps)
     assert json.loads(cfg.get_json("scouting/gossip/enabled")) is False
+    for key, batches in TX_QUEUE.items():         # the queues rpoemu's own configs set
+        assert json.loads(cfg.get_json(key)) == batches, key
 
 
 @pytest.mark.parametrize("command", ["node", "router"])
@@ -175,9 +178,9 @@ def test_a_raw_tap_hands_over_every_sample_in_order_inline_or_on_drain(inline, l
 def test_a_queued_tap_drops_and_counts_local_messages_past_its_bound(monkeypatch):
     """A stalled recorder must not stall the publisher (the backend's loop): past
     LOCAL_QUEUE, local messages are dropped and counted (the recorder faults on it)."""
-    from rpoemu.runtime import bus as bus_module
+    from rpoemu.runtime import raw_tap
 
-    monkeypatch.setattr(bus_module, "LOCAL_QUEUE", 5)
+    monkeypatch.setattr(raw_tap, "LOCAL_QUEUE", 5)
     session = zenoh.open(zenoh_config("peer"))
     bus = Bus(session, owns_session=False, local=LocalRoutes())
     got: list[str] = []

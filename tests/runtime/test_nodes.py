@@ -222,3 +222,50 @@ def test_a_direct_node_queues_what_comes_before_it_is_declared(make_setup):
     finally:
         bus.close()
         session.close()
+
+
+def test_the_recorder_faults_on_messages_the_bus_dropped(make_setup, tmp_path):
+    """Zenoh's DROP delivery (keys.Delivery) loses a slow subscriber's copy without a word:
+    the recorder counts the jump in a key's seq (here 3 and 4 never came) and faults; a stray
+    low seq (a second publisher's) is no loss; the e-stop, which every node puts, is not
+    counted."""
+    from rpoemu.errors import RecordingError
+    from rpoemu.runtime.nodes.recorder import RecorderNode
+
+    setup = make_setup("gaps.mcap")
+    session = zenoh.open(zenoh_config("peer"))
+    rec = RecorderNode(setup, Bus(session, owns_session=False))
+    key = setup.keys.heartbeat("backend")
+    try:
+        for seq in (0, 1, 2, 0, 2):
+            rec.record_local(key, Heartbeat(stamp_ns=0, seq=seq, node="backend", wall_ns=0), b"{}")
+        for seq in (0, 7, 3):
+            rec.record_local(setup.keys.estop, EStop(stamp_ns=0, seq=seq, source="x", reason=""),
+                             b"{}")
+        assert rec.error is None and rec.lost == 0
+        rec.record_local(key, Heartbeat(stamp_ns=0, seq=5, node="backend", wall_ns=0), b"{}")
+        assert rec.lost == 2
+        with pytest.raises(RecordingError, match=f"{key} seq 3 to 4"):
+            rec.tick()
+    finally:
+        rec.finish()
+        session.close()
+
+
+def test_a_node_ends_the_session_when_the_supervisor_stops_beating(make_setup, bus):
+    """A frozen supervisor keeps its token (Zenoh's lease outlives it, a router keeps it): a
+    node judges it by its heartbeats, and past the beat deadline it is lost."""
+    from rpoemu.runtime.clock import monotonic_ns
+
+    setup = make_setup()
+    node = ReferenceNode(setup, bus)
+    node._on_supervisor_token(KEY, True)
+    node._on_status(_status("running"))
+    now = monotonic_ns()
+    node._watch_supervisor(now + round(0.9 * setup.beat_deadline_s * 1e9))
+    assert node.session_state == "running"
+    node._on_supervisor_beat(Heartbeat(stamp_ns=0, seq=0, node="supervisor", wall_ns=0))
+    node._watch_supervisor(monotonic_ns() + round(1.1 * setup.beat_deadline_s * 1e9))
+    assert node.session_state == "faulted"
+    assert node.session_reason == ("supervisor lost (supervisor silent: no heartbeat for 2 s "
+                                   "(its process or thread is stuck))")

@@ -254,17 +254,26 @@ def test_a_nan_command_is_refused_at_its_source_and_the_session_brakes(make_setu
     assert states and all(v == [0.0] * 6 for v in (m.motor_voltages_V for m in states))
 
 
-def test_controller_without_state_stops_the_session(make_setup):
-    setup = make_setup(duration=3.0)
-    setup.liveness_s, setup.end_timeout_s = 1.0, 2.0
+@pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "realtime"])
+def test_a_hung_backend_stops_the_session(make_setup, realtime):
+    """The backend's loop hangs at 0.3 s, its token up. Realtime: the controllers' state
+    watchdog (20 periods) speaks first; lockstep (liveness 10 s, the default: the state
+    watchdog would wait 20 s): the supervisor names the backend silent once its heartbeats
+    have been missing for the lockstep beat deadline, 2 s (setup.BEAT_DEADLINE_S)."""
+    setup = make_setup(duration=3.0, realtime=realtime)
+    setup.end_timeout_s = 2.0
+    assert setup.liveness_s == 10.0
     r = _run_with(setup, {"backend": _StalledBackend})
     assert r.state == "faulted"
     # the hung backend never confirms its drives' stop: the outcome says so
     assert r.reason.endswith("the backend did not end within 2 s of the session's end: its "
                              "drives' stop is not confirmed"), r.reason
     kinds = _events(r.mcap)
-    assert ("base_controller", "state_watchdog") in kinds or \
-        ("stewart_controller", "state_watchdog") in kinds
+    if realtime:
+        assert ("base_controller", "state_watchdog") in kinds or \
+            ("stewart_controller", "state_watchdog") in kinds
+    else:
+        assert r.reason.startswith("backend silent: no heartbeat for 2 s"), r.reason
     assert any(s == "rpoemu.EStop" for _, s, _, _, _ in read_log(r.mcap))
 
 
@@ -454,12 +463,13 @@ def test_a_disk_that_fills_mid_session_faults_it_and_leaves_what_was_written(mak
 def test_lockstep_references_keep_ahead_however_fast_the_loop_runs(make_setup, monkeypatch):
     """The reference node's window follows the backend's heartbeat. With wall-clock beats
     alone (10 Hz) a loop faster than ~20x would outrun the 2000-period window; in lockstep
-    the backend also beats every LOCKSTEP_BEAT_PERIODS periods. Here the wall-clock beat is
-    made 100 s, i.e. a loop 'infinitely fast' for it: the session must still get every
-    command in time."""
-    from rpoemu.runtime.nodes import base
+    the backend also beats every LOCKSTEP_BEAT_PERIODS periods. Here the backend's wall-clock
+    beats are left out, i.e. a loop 'infinitely fast' for them: the session must still get
+    every command in time (the other nodes beat as usual: the supervisor judges them)."""
+    from rpoemu.runtime.nodes.backend import BackendNode
 
-    monkeypatch.setattr(base, "HEARTBEAT_NS", 100_000_000_000)
+    beat = BackendNode._beat
+    monkeypatch.setattr(BackendNode, "_beat", lambda self, due=False: due and beat(self, True))
     setup = make_setup(duration=7.0)
     r = run_embedded(setup, progress=False)
     assert r.state == "done", r.reason

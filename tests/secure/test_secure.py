@@ -72,11 +72,12 @@ def _documented_publishers() -> dict[str, set[str]]:
 
 def _may_put(role: str, leaf: str) -> bool:
     """From the documented publisher column: a named role, "every node"/"each node" (not
-    the operator), "anyone" (the e-stop); a node's heartbeat is its own."""
-    who = _documented_publishers()["heartbeat/<node>" if leaf.startswith("heartbeat/")
-                                   else leaf]
-    if leaf.startswith("heartbeat/"):
-        return role != "operator" and leaf == f"heartbeat/{role}"
+    the operator), "anyone" (the e-stop); a node's heartbeat and events are its own."""
+    per_node = next((p for p in ("heartbeat/", "session/event/") if leaf.startswith(p)), None)
+    who = _documented_publishers()[f"{per_node}<node>" if per_node else leaf]
+    if per_node:
+        assert who.startswith("each node, its own"), who
+        return role != "operator" and leaf == f"{per_node}{role}"
     if who.startswith("anyone"):
         return True
     if who.startswith(("every node", "each node")):
@@ -85,8 +86,8 @@ def _may_put(role: str, leaf: str) -> bool:
 
 
 LEAVES = ("base/ref", "platform/ref", "base/state", "platform/state", "base/cmd",
-          "platform/cmd", "session/status", "session/event", "estop", "heartbeat/backend",
-          "heartbeat/supervisor")
+          "platform/cmd", "session/status", "session/event/backend", "session/event/recorder",
+          "estop", "heartbeat/backend", "heartbeat/supervisor")
 
 
 def _wait_for(pred, timeout_s: float) -> bool:

@@ -72,7 +72,7 @@ class BackendNode(Node):
     def supervisor_lost(self) -> None:
         """Brake as for an e-stop: a session nobody supervises must not keep moving."""
         self.inbox.put(("estop", EStop(stamp_ns=self.sim_ns, seq=0, source=self.name,
-                                       reason="supervisor lost (liveliness token gone)")))
+                                       reason=self.session_reason)))
 
     def publish(self, k: int, s: BackendState) -> None:
         t = k * self.setup.period_ns

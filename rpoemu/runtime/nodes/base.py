@@ -27,6 +27,12 @@ another supervisor."""
 LOST = "supervisor lost (liveliness token gone)"
 
 
+def silent(node: str, deadline_s: float) -> str:
+    """Why a node is taken for stuck: its heartbeats stopped (a frozen process, a thread
+    blocked in a call, a swapped-out host)."""
+    return f"{node} silent: no heartbeat for {deadline_s:g} s (its process or thread is stuck)"
+
+
 class Node:
     """Subclasses declare their subscriptions in ``declare`` and work in ``tick``/``handle``."""
 
@@ -53,7 +59,7 @@ class Node:
         self._supervisor_gone = False
         self.malformed = 0
         self._thread: threading.Thread | None = None
-        self._events = bus.publisher(self.keys.event)
+        self._events = bus.publisher(self.keys.event(self.name))
         self._heartbeat = bus.publisher(self.keys.heartbeat(self.name))
         self.estop_pub = bus.publisher(self.keys.estop)
         self._declared = False
@@ -63,12 +69,16 @@ class Node:
         """Set by the first fault (one report): a direct handler then ignores what comes, and
         the node's thread ends."""
         self._last_beat = 0
+        self._supervisor_beat_ns = monotonic_ns()
+        """When the supervisor last showed it works (its heartbeat or a status)."""
         self._lock = threading.Lock()
         self.sim_ns = 0
         self.tracking_error_m = 0.0
         bus.subscribe(self.keys.status, SessionStatus, self._on_status, self._on_malformed)
         if self.name != "supervisor":
             bus.watch_liveliness(self.keys.alive("supervisor"), self._on_supervisor_token)
+            bus.subscribe(self.keys.heartbeat("supervisor"), Heartbeat,
+                          self._on_supervisor_beat)
         self.declare()
         self._declared = True
         if not self.token_when_ready:
@@ -108,7 +118,11 @@ class Node:
         self.malformed += 1
         self.inbox.put(("_malformed", what))
 
+    def _on_supervisor_beat(self, msg: Heartbeat) -> None:
+        self._supervisor_beat_ns = monotonic_ns()
+
     def _on_status(self, msg: SessionStatus) -> None:
+        self._supervisor_beat_ns = monotonic_ns()
         with self._state_lock:            # an end is final: a late "running" must not undo it
             if self.session_state in ENDED:
                 return
@@ -129,10 +143,24 @@ class Node:
             self.session_state, self.session_reason = "faulted", LOST
         self.supervisor_lost()
 
+    def _watch_supervisor(self, now_ns: int) -> None:
+        """A supervisor whose heartbeats stop while it supervises (frozen, stuck) is lost as
+        if its token went: nobody else would end the session (its token outlives a frozen
+        process by Zenoh's lease, 10 s, or for ever behind a router)."""
+        deadline_s = self.setup.beat_deadline_s
+        if now_ns - self._supervisor_beat_ns <= deadline_s * 1e9 or self.name == "supervisor":
+            return
+        with self._state_lock:
+            if self.session_state not in ("armed", "running"):
+                return
+            self.session_state = "faulted"
+            self.session_reason = f"supervisor lost ({silent('supervisor', deadline_s)})"
+        self.supervisor_lost()
+
     def supervisor_lost(self) -> None:
-        """The supervisor's token vanished mid-session (its process died): no one will fault
-        or end the session, so every node ends it for itself (``session_state`` is already
-        "faulted")."""
+        """The supervisor's token vanished mid-session (its process died) or its heartbeats
+        stopped: no one will fault or end the session, so every node ends it for itself
+        (``session_state`` is already "faulted", ``session_reason`` says why)."""
 
     def event(self, kind: str, text: str) -> None:
         self._events.put(lambda seq: SessionEvent(stamp_ns=self.sim_ns, seq=seq, node=self.name,
@@ -151,6 +179,7 @@ class Node:
             self._heartbeat.put(lambda seq: Heartbeat(
                 stamp_ns=self.sim_ns, seq=seq, node=self.name, wall_ns=wall_ns(),
                 tracking_error_m=self.tracking_error_m))
+            self._watch_supervisor(now)
 
     # -- lifecycle
     def start(self) -> None:

@@ -26,10 +26,12 @@ from rpoemu.errors import RecordingError
 from rpoemu.runtime import wire
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET, LogWriter
-from rpoemu.runtime.messages import Heartbeat, Message
+from rpoemu.runtime.messages import EStop, Heartbeat, Message
 from rpoemu.runtime.nodes.base import Node
 
 FLUSH_NS = 500_000_000
+DRAIN_BUDGET_NS = 50_000_000
+"""A drain hands back after this long, so that the thread goes on beating through a backlog."""
 REALTIME_SLICE = 16
 """Realtime, queued tap: samples written per hold of the GIL. A node thread that wakes needs
 the GIL and could otherwise wait out a whole backlog (2 % of 1 kHz periods missed their
@@ -57,6 +59,11 @@ class RecorderNode(Node):
         self._bad = itertools.count(1)
         self.error: RecordingError | None = None
         self._types: dict[str, type | None] = {}
+        self._next_seq: dict[str, int] = {}
+        """Per key of one publisher, the ``seq`` due next: a jump is messages the bus dropped
+        on the way here (Zenoh's DROP delivery, while this recorder was behind or frozen)."""
+        self.lost = 0
+        self._first_loss = ""
         # log_time is the real date (a viewer's), the session clock stays in publish_time
         self.offset_ns = int(self.setup.metadata.get(LOG_TIME_OFFSET, 0))
         self.viz = None
@@ -103,6 +110,12 @@ class RecorderNode(Node):
                 t = self._types[key]
             except KeyError:
                 t = self._types[key] = None if raw else self.keys.type_of(key)
+            if t is not None and t is not EStop:      # the e-stop has many publishers
+                due = self._next_seq.get(key, seq)
+                if seq > due:
+                    self._lost(key, due, seq)
+                if seq >= due:              # a stray low seq (a second publisher) is no loss
+                    self._next_seq[key] = seq + 1
             self.writer.write(key, t, data, stamp_ns + self.offset_ns, stamp_ns, seq)
             if self.viz is not None:
                 self._view(t, msg, data, stamp_ns)
@@ -118,6 +131,15 @@ class RecorderNode(Node):
         if t is not Heartbeat:
             self.recorded += 1
 
+    def _lost(self, key: str, due: int, seq: int) -> None:
+        self.lost += seq - due
+        if not self._first_loss:
+            self._first_loss = f"{key} seq {due} to {seq - 1}"
+        if self.error is None:
+            self.error = RecordingError(
+                f"messages never reached the log: {self._first_loss} (the bus dropped them "
+                "while the recorder was behind or stopped)")
+
     def _view(self, t, msg, data: bytes, stamp_ns: int) -> None:
         """The viewers' scene from this state; one that fails is said once and dropped (a
         picture is no reason to stop the motors; the session's own channels go on)."""
@@ -132,7 +154,7 @@ class RecorderNode(Node):
         if self.viz_failed:
             self.event("notice", f"the viewers' scene stopped: {self.viz_failed}")
             self.viz_failed = ""
-        self.tap.drain(self.slice)
+        self.tap.drain(self.slice, DRAIN_BUDGET_NS)
         if self.tap.dropped and self.error is None:
             self.error = RecordingError(f"{self.tap.dropped} messages dropped: the recorder "
                                         "fell behind by its whole local queue")

@@ -1,8 +1,13 @@
 """Supervisor: the session state machine idle -> armed -> running -> done, or -> stopping ->
 stopped (an e-stop or an interrupt: the backend brakes, its drives confirm the stop), or
 faulted. Arms when every node's liveliness token is up; faults on a watchdog, a node's
-fault, a node whose token disappears (then it sends the e-stop itself), a backend that makes
-no progress, or a stop the backend does not confirm in time. An end is final."""
+fault, a node whose token disappears or whose heartbeats stop (then it sends the e-stop
+itself), a message whose payload names another sender than its key, a backend that makes
+no progress, or a stop the backend does not confirm in time. An end is final.
+
+Who sent an event or a heartbeat is its key (``session/event/<node>``, ``heartbeat/<node>``),
+which the secured router grants to that node's certificate alone; the payload's ``node`` only
+has to agree with it."""
 
 from __future__ import annotations
 
@@ -10,8 +15,9 @@ import threading
 from collections import deque
 
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
+from rpoemu.runtime.keys import sender_of
 from rpoemu.runtime.messages import EStop, Heartbeat, SessionEvent, SessionStatus
-from rpoemu.runtime.nodes.base import ENDED, Node
+from rpoemu.runtime.nodes.base import ENDED, Node, silent
 from rpoemu.runtime.setup import NODE_NAMES, STATE_LIVENESS_FACTOR
 
 FAULT_EVENTS = {"command_watchdog", "state_watchdog", "fault", "malformed_command",
@@ -47,21 +53,30 @@ class Supervisor(Node):
         self._transition = threading.Lock()      # the main thread arms, this one ends
         now = monotonic_ns()
         self.last_tick_ns = self._progress_at_ns = self._stopping_since_ns = now
+        self._armed_at_ns = now
         self._progress_seen_ns = -1
-        self.bus.subscribe(self.keys.event, SessionEvent, self.inbox_sink("event"),
-                           self._on_malformed)
+        self.beats_ns: dict[str, int] = {}
+        """When each node's heartbeat last came (wall clock), by its key."""
+        self.bus.subscribe(self.keys.event_all, SessionEvent,
+                           lambda key, msg: self.inbox.put(("event", (sender_of(key), msg))),
+                           self._on_malformed, keyed=True)
         self.bus.subscribe(self.keys.estop, EStop, self.inbox_sink("estop"), self._on_malformed)
         self.reported_base_error_m = 0.0
         """The base controller's latest tracking error (its heartbeat), for the progress bar."""
         # progress from the 10 Hz heartbeats, not from every 1 kHz state
-        self.bus.subscribe(self.keys.heartbeat("*"), Heartbeat, self._on_progress)
+        self.bus.subscribe(self.keys.heartbeat("*"), Heartbeat, self._on_beat, keyed=True)
         self.bus.watch_liveliness(self.keys.alive_all, self._on_alive)
 
-    def _on_progress(self, msg: Heartbeat) -> None:
-        """Session time (the backend's) and the base tracking error (the base controller's)."""
-        if msg.node == "backend":
+    def _on_beat(self, key: str, msg: Heartbeat) -> None:
+        """A node at work; session time (the backend's) and the base tracking error (the base
+        controller's) -- all by the key's sender, never by the payload's word."""
+        sender = sender_of(key)
+        self.beats_ns[sender] = monotonic_ns()
+        if msg.node != sender:
+            self.inbox.put(("forged", f"a heartbeat on {key} names node {msg.node!r}"))
+        elif sender == "backend":
             self.sim_progress_ns = max(self.sim_progress_ns, msg.stamp_ns)
-        elif msg.node == "base_controller":
+        elif sender == "base_controller":
             self.reported_base_error_m = msg.tracking_error_m
 
     def _on_alive(self, key: str, alive: bool) -> None:
@@ -146,7 +161,14 @@ class Supervisor(Node):
                     f"e-stop from {msg.source}: {msg.reason}"
                 self.set_state("stopping", self.stop_reason)
         elif topic == "event":
-            self._on_event(msg)
+            sender, event = msg
+            if event.node != sender:
+                self.fault_session(f"forged event: {self.keys.event(sender)} carries a "
+                                   f"{event.kind!r} that names node {event.node!r}")
+            else:
+                self._on_event(event)
+        elif topic == "forged":
+            self.fault_session(f"forged heartbeat: {msg}")
 
     def _on_event(self, msg: SessionEvent) -> None:
         self.events.append(msg)
@@ -172,6 +194,8 @@ class Supervisor(Node):
         """Deadlines: the backend's clock must move while running, and a stop must be
         confirmed (the backend's "stopped") within the braking time and STOP_CONFIRM_S."""
         now = self.last_tick_ns = monotonic_ns()
+        if self.state in ("armed", "running"):
+            self._judge_beats(now)
         if self.state == "running":
             if self.sim_progress_ns != self._progress_seen_ns:
                 self._progress_seen_ns, self._progress_at_ns = self.sim_progress_ns, now
@@ -184,6 +208,17 @@ class Supervisor(Node):
             if now - self._stopping_since_ns > limit_s * 1e9:
                 self.fault_session(f"{self.stop_reason}: the backend did not confirm its stop "
                                    f"within {limit_s:g} s", send_estop=False)
+
+    def _judge_beats(self, now_ns: int) -> None:
+        """Every node must keep beating while armed or running: a token shows a process that
+        exists, a heartbeat one that works."""
+        limit_ns = self.setup.beat_deadline_s * 1e9
+        since = self._armed_at_ns
+        silent_nodes = [n for n in NODE_NAMES if n != self.name
+                        and now_ns - max(self.beats_ns.get(n, since), since) > limit_ns]
+        if silent_nodes:
+            self.fault_session("; ".join(silent(n, self.setup.beat_deadline_s)
+                                         for n in silent_nodes))
 
     def arm_and_run(self, timeout_s: float = ARM_TIMEOUT_S, settle_s: float = 0.3,
                     interrupted=lambda: "") -> bool:
@@ -202,6 +237,7 @@ class Supervisor(Node):
                                    f"{', '.join(missing)}")
                 return False
             sleep_s(0.02)
+        self._armed_at_ns = monotonic_ns()      # no node is judged silent for the time before
         if not self.set_state("armed", only_from=("idle",)):
             return False
         sleep_s(settle_s)
