@@ -31,6 +31,7 @@ from rpoemu.errors import (
     Interrupted,
     NotArmedError,
     RpoemuError,
+    SessionBusyError,
 )
 from rpoemu.rig import default_rig_path, load_rig
 
@@ -324,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
 
             args.session = str(default_session_path())
         return args.func(args)
-    except (InputError, NotArmedError) as err:
+    except (InputError, NotArmedError, SessionBusyError) as err:
         return _fail(err, EXIT_BAD_INPUT)
     except Interrupted as err:
         return _fail(err, err.exit_code)

@@ -17,13 +17,15 @@
      +-- DeliveryError        a reader in this process failed on a message (faults the session)
      +-- RecordingError       the MCAP log could not be written (disk full, file gone)
      +-- Interrupted          a signal came before any session started (exit 128 + N)
+     +-- SessionBusyError     another session holds the rig (refused at start, exit 2)
      +-- SafetyStop           motion was stopped by a watchdog, an e-stop or a fault
           +-- NotArmedError   hardware was asked to move without --arm and the rig name
           +-- WatchdogError   an input missing past its deadline, malformed or duplicated
 
-The CLI maps InputError (ConfigError, TrajectoryError, a bad option) and NotArmedError to exit
-code 2 (bad input), every other RpoemuError to 1. Foreign exceptions are re-raised ``from``
-the original so the cause stays visible.
+The CLI maps InputError (ConfigError, TrajectoryError, a bad option), NotArmedError and
+SessionBusyError to exit code 2 (refused before anything opens or moves), every other
+RpoemuError to 1. Foreign exceptions are re-raised ``from`` the original so the cause stays
+visible.
 """
 
 from __future__ import annotations
@@ -141,6 +143,12 @@ class Interrupted(RpoemuError):  # noqa: N818 (an event, not an error)
     def __init__(self, signum: int, text: str) -> None:
         self.exit_code = 128 + signum
         super().__init__(text)
+
+
+class SessionBusyError(RpoemuError):
+    """Another session holds the rig (on this host, or on the bus): this one is refused
+    before it declares anything a running session would hear, so nothing moved
+    (``rpoemu/runtime/session_claim.py``)."""
 
 
 class SafetyStop(RpoemuError):  # noqa: N818 (a stop, not an error)

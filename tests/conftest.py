@@ -14,6 +14,21 @@ REPO = Path(__file__).resolve().parent.parent
 EXAMPLE_RIG = REPO / "examples" / "rig.toml"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def run_dir(tmp_path_factory) -> Path:
+    """This test run's host locks (``rpoemu/runtime/session_claim.py``): other test runs on
+    this machine use the example rig too, and must not refuse ours (or ours theirs). A test
+    of two sessions on one host gives both this directory, or each one of its own for two
+    hosts."""
+    from rpoemu.runtime.session_claim import RUN_DIR_ENV
+
+    d = tmp_path_factory.mktemp("run")
+    mp = pytest.MonkeyPatch()
+    mp.setenv(RUN_DIR_ENV, str(d))
+    yield d
+    mp.undo()
+
+
 @pytest.fixture(scope="session")
 def rig() -> RigConfig:
     return load_rig(EXAMPLE_RIG)

@@ -49,6 +49,8 @@ class Keys:
         self.platform_cmd = f"{self.prefix}/platform/cmd"
         self.status = f"{self.prefix}/session/status"
         self.event = f"{self.prefix}/session/event"
+        self.owner = f"{self.prefix}/session/owner"
+        """A queryable, not a topic: the session that holds the rig (session_claim.py)."""
         self.estop = f"{self.prefix}/estop"
         self.all = f"{self.prefix}/**"
         self.alive_all = f"{self.prefix}/alive/*"

@@ -113,6 +113,8 @@ and the drives confirmed their stop."""
 class SessionStatus(Message):
     state: SessionState
     reason: str = ""
+    session_id: str = ""
+    """The session's id (runtime/session_claim.py): a node heeds only its own session's."""
 
 
 class SessionEvent(Message):

@@ -145,21 +145,85 @@ def run_node(args) -> int:
             raise
         if args.listen and any(port_of(e) == "0" for e in args.listen):
             print(f"rpoemu node listening on {json.dumps(root.listening)}", flush=True)  # noqa: T201
+        try:
+            held = _enter(root, setup, names, args.start_timeout, interrupts)
+        except BaseException:
+            root.close()
+            raise
+        if held is None:
+            return _no_session(root, names, args.start_timeout, interrupts)
         buses = [root, *(Bus(root.session, owns_session=False, local=routes)
                          for _ in names[1:])]
         nodes: dict = {}
         problems: list[str] = []
-        with taken_down(nodes, buses, problems):
-            for name, bus in zip(names, buses, strict=True):
-                nodes[name] = node_class(name)(setup, bus)
-            gc.collect()     # then keep what exists out of every collection during the session:
-            gc.freeze()      # a full collection over it stalls the node for 17+ ms
-            for name in names:
-                nodes[name].start()
-            state, reason = _until_the_end(nodes, interrupts, args.start_timeout, problems)
+        try:
+            with taken_down(nodes, buses, problems):
+                for name, bus in zip(names, buses, strict=True):
+                    nodes[name] = node_class(name)(setup, bus)
+                if "supervisor" in nodes:               # the owner answers with its state
+                    held[0].state_of = lambda: nodes["supervisor"].state
+                gc.collect()  # then keep what exists out of every collection during the session:
+                gc.freeze()   # a full collection over it stalls the node for 17+ ms
+                for name in names:
+                    nodes[name].start()
+                state, reason = _until_the_end(nodes, interrupts, args.start_timeout,
+                                               problems)
+        finally:
+            for h in held:
+                h.close()
         end = outcome(state, reason, tuple(problems), interrupts)
         _report(nodes, end)
         return end.exit_code
+
+
+def _enter(bus: Bus, setup, names: tuple[str, ...], start_timeout_s: float,
+           interrupts: Interrupts) -> list | None:
+    """The session this process's nodes belong to (``session_claim.py``): the supervisor's
+    process names it and claims the rig (this host's lock, then the bus); any other asks
+    the owner to join, waiting as long as ``_follow`` would. What to close at the end, or
+    None when no session admitted it in time.
+    :raises SessionBusyError: another session holds the rig, or this process's roles"""
+    from rpoemu.runtime.session_claim import Claim, HostLock, Owner, join, name_session
+
+    rig = setup.rig.rig.name
+    if "supervisor" in names:
+        claim = Claim.new()
+        lock = HostLock(rig, claim)
+        owner = Owner(bus.session, setup.keys.owner, rig, claim, names)
+        try:
+            owner.take()
+        except BaseException:
+            lock.close()
+            raise
+        name_session(setup, claim)
+        return [owner, lock]
+    answer = join(bus.session, setup.keys.owner, names, _start_limit_s(start_timeout_s),
+                  lambda: interrupts.reason)
+    if answer is None:
+        return None
+    name_session(setup, answer.claim)
+    return []
+
+
+def _start_limit_s(start_timeout_s: float) -> float:
+    """How long a process without the supervisor waits for a session: the supervisor's own
+    wait for the nodes, and a margin."""
+    return start_timeout_s + min(start_timeout_s, 10.0)
+
+
+def _no_session(bus: Bus, names: tuple[str, ...], start_timeout_s: float,
+                interrupts: Interrupts) -> int:
+    """No session admitted this process: nothing of it was declared; say so, exit 1 (or
+    128 + N when a signal ended the wait)."""
+    bus.close()
+    if interrupts.signum is not None:
+        raise Interrupted(interrupts.signum, f"{interrupts.reason} while waiting for a "
+                          "session to join: nothing was started")
+    end = outcome("faulted", f"no session started within {_start_limit_s(start_timeout_s):g} "
+                  "s (no supervisor, or its session ended before this process came up)")
+    print(f"session {end.state}: {end.reason} (as {', '.join(names)} saw it)\n"  # noqa: T201
+          f"  exit code {end.exit_code}", flush=True)
+    return end.exit_code
 
 
 def _secure_node(args, names: tuple[str, ...]):
@@ -232,7 +296,7 @@ def _follow(nodes: dict, interrupts: Interrupts, start_timeout_s: float) -> tupl
     first = next(iter(nodes.values()))
     t0 = monotonic_ns()
     stop_sent_ns = None
-    start_limit_ns = (start_timeout_s + min(start_timeout_s, 10.0)) * 1e9   # its own, + margin
+    start_limit_ns = _start_limit_s(start_timeout_s) * 1e9
     while True:
         states = {n.session_state for n in nodes.values()}
         if states <= set(ENDED):

@@ -159,13 +159,31 @@ def say_defaults(report, say) -> None:
 
 
 def run_main(args) -> int:
-    from rpoemu.runtime.interrupts import Interrupts
-    from rpoemu.runtime.session import run_embedded
-
     request = RunRequest.from_namespace(args)
     if getattr(args, "live_port", None) is not None and not args.live:
         raise InputError("--live-port", "applies with --live only")
+    lock = _host_lock(request)
+    try:
+        return _run_locked(args, request, lock.claim)
+    finally:
+        lock.close()
+
+
+def _host_lock(request):
+    """This host's lock of the rig (``session_claim.HostLock``), taken before the plan is
+    made: a second ``rpoemu run`` of the rig is refused at once (exit 2), nothing moved."""
+    from rpoemu.runtime.session_claim import Claim, HostLock
+
+    return HostLock(load_rig(request.rig).rig.name, Claim.new())
+
+
+def _run_locked(args, request, claim) -> int:
+    from rpoemu.runtime.interrupts import Interrupts
+    from rpoemu.runtime.session import run_embedded
+    from rpoemu.runtime.session_claim import name_session
+
     setup, report = build_setup(request)
+    name_session(setup, claim)
     # with --json, stdout carries the one JSON object only
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
     if not preflight_verdict(setup, report, say):

@@ -29,6 +29,7 @@ from rpoemu.runtime.ending import (
 from rpoemu.runtime.interrupts import Interrupts
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
+from rpoemu.runtime.session_claim import Claim, name_session
 from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
 
 DRAIN_QUIET_S = 0.3
@@ -80,7 +81,11 @@ def open_mesh(count: int, inline: bool = False) -> list[Bus]:
 def run_embedded(setup: SessionSetup, bus: str = "shared", progress: bool = True,
                  interrupts: Interrupts | None = None) -> RunResult:
     """The whole session; with ``interrupts`` (installed by the caller) a signal stops it the
-    normal way. Returns once the backend has stopped its drives (or ``end_timeout_s``)."""
+    normal way. Returns once the backend has stopped its drives (or ``end_timeout_s``).
+    A setup without a session id is named here (``session_claim``); this takes no host
+    lock (``rpoemu run`` does: a sweep runs many sessions of one rig side by side)."""
+    if not setup.session_id:
+        name_session(setup, Claim.new())
     buses, extra = open_buses(bus)
     nodes: dict = {}
     t0 = monotonic_ns()

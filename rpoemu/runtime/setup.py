@@ -57,6 +57,9 @@ class SessionSetup:
     live: object | None = None
     """A :class:`~rpoemu.viz.live.LiveServer` the recorder also sends the scene to."""
     metadata: dict[str, str] = field(default_factory=dict)
+    session_id: str = ""
+    """The session this process's nodes belong to (runtime/session_claim.py): its
+    statuses carry it, and a node ignores a status of another."""
     backend_options: dict = field(default_factory=dict)
     """Backend-specific: for "can" ``can_interface``, ``armed``, ``raw_log_prefix``,
     ``drills``, ``metrology``."""

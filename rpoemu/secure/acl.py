@@ -37,6 +37,12 @@ def access_control(rig: str) -> dict:
                       "liveliness_query"], "key_exprs": everything},
         {"id": "deliver", "permission": "allow", "flows": ["egress"],
          "messages": ["put", "liveliness_token"], "key_exprs": everything},
+        # who holds the rig (runtime/session_claim.py): every node asks, the supervisor
+        # answers (its queryable); the operator neither
+        {"id": "owner_ask", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["query", "reply"], "key_exprs": [keys.owner]},
+        {"id": "owner_answer", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["declare_queryable", "query", "reply"], "key_exprs": [keys.owner]},
     ]
     subjects, policies = [], []
     for role, puts in put_grants(keys).items():
@@ -44,6 +50,7 @@ def access_control(rig: str) -> dict:
                       "messages": ["put"], "key_exprs": puts})
         granted = ["watch", "deliver", f"put_{role}"]
         if role != OPERATOR:         # a node announces itself; the operator only stops
+            granted.append("owner_answer" if role == "supervisor" else "owner_ask")
             rules.append({"id": f"token_{role}", "permission": "allow",
                           "flows": ["ingress"], "messages": ["liveliness_token"],
                           "key_exprs": [keys.alive(role)]})

@@ -70,6 +70,20 @@ def rogue_put(payload_of, at_ns: int = 1_000_000_000):
     return during
 
 
+def foreign_statuses(setup, made) -> None:
+    """``during`` for ``embedded``: at 1 s of session time, two "faulted" statuses on
+    session/status that no node of the session put: one with another session's id, one
+    with none (as an older supervisor's)."""
+    import json
+
+    _until_session_time(made, 1_000_000_000)
+    now = made["backend"][0].sim_ns
+    for other in ({"session_id": "0123456789ab"}, {}):
+        made["supervisor"][1].session.put(setup.keys.status, json.dumps(
+            {"stamp_ns": now, "seq": 0, "state": "faulted", "reason": "another session's",
+             **other}).encode())
+
+
 def row_of_result(fault: str, injected: str, result, can_prefix: Path | None = None) -> Row:
     log, how = readable(result.mcap)
     motors, held = motors_told(log, can_prefix)

@@ -52,6 +52,8 @@ class Node:
         self._state_lock = threading.Lock()   # status and token callbacks run on two threads
         self._supervisor_gone = False
         self.malformed = 0
+        self.foreign_statuses = 0
+        """Statuses of another session (another id) this node ignored."""
         self._thread: threading.Thread | None = None
         self._events = bus.publisher(self.keys.event)
         self._heartbeat = bus.publisher(self.keys.heartbeat(self.name))
@@ -109,6 +111,9 @@ class Node:
         self.inbox.put(("_malformed", what))
 
     def _on_status(self, msg: SessionStatus) -> None:
+        if msg.session_id != self.setup.session_id:     # another session's: not ours to heed
+            self.foreign_statuses += 1
+            return
         with self._state_lock:            # an end is final: a late "running" must not undo it
             if self.session_state in ENDED:
                 return

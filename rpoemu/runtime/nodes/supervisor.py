@@ -81,7 +81,8 @@ class Supervisor(Node):
                 self._stopping_since_ns = monotonic_ns()
             try:
                 self.status_pub.put(lambda seq: SessionStatus(
-                    stamp_ns=self.sim_progress_ns, seq=seq, state=state, reason=reason))
+                    stamp_ns=self.sim_progress_ns, seq=seq, state=state, reason=reason,
+                    session_id=self.setup.session_id))
             finally:                     # ended here even if the bus refused the status
                 if state in ENDED:
                     self.finished.set()
