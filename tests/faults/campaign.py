@@ -133,6 +133,15 @@ def fresh(log: Path) -> Path:
     return log
 
 
+def fresh_dir(d: Path) -> Path:
+    """An empty directory at ``d`` (nothing left by an earlier run of the same fault)."""
+    import shutil
+
+    shutil.rmtree(d, ignore_errors=True)
+    d.mkdir(parents=True)
+    return d
+
+
 def _until_size(path: Path, size: int, p, timeout_s: float = 120) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and (not path.exists() or path.stat().st_size < size):

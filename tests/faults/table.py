@@ -36,6 +36,11 @@ The unauthorised publisher runs on the secured bus (`--secure`: mutual TLS, the 
 default-deny ACL): its puts never reach a subscriber, so the session completes. Without
 `--secure` any process that reaches the bus can publish, and what it can do is bounded by
 the rows above (a malformed or second command faults the session).
+
+The last five rows are two sessions on one rig (`tests/faults/session_rows.py`): the row is
+session A's, which must complete untouched; B's refusal (exit 2, naming A's id, host and
+start) is checked before the row is made. "Two hosts" are two run directories on this one
+(two host locks), so that the router's `session/owner` alone must tell the sessions apart.
 """
 
 

@@ -22,6 +22,7 @@ import pytest
 from rpoemu.runtime.codec import encode
 from rpoemu.runtime.messages import WheelCommand
 from tests.faults import campaign as c
+from tests.faults import session_rows
 from tests.faults.evidence import Row, readable
 from tests.runtime.conftest import node_cli_args
 from tests.runtime.test_session import _SilentBaseController
@@ -92,6 +93,7 @@ EXPECTED = {
                                      r"backend\)"),
     "an unauthorised publisher on base/cmd (secured bus)": ("done", 0, "none",
                                                             r"trajectory complete"),
+    **session_rows.EXPECTED,
 }
 UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost"),
              "stale state (backend stalls 3 s)": (r"(base|stewart)_controller", "<a controller>")}
@@ -294,6 +296,7 @@ RUNS = {
     "SIGKILL router": _kill("router", router=True),
     "SIGINT (rpoemu node backend)": _interrupt_node,
     UNAUTHORISED: _unauthorised,
+    **session_rows.RUNS,
 }
 
 

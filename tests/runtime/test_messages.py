@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[2]
 UNIT = re.compile(r"_(m|rad|s|ns|A|V|N|N_m|m_s|rad_s|m_s2|rad_s2|m_s_rad_s|m_s2_rad_s2|m_rad"
                   r"|N_N_N_m)$")
 NOT_PHYSICAL = {"stamp_ns", "seq", "mode", "values", "state", "reason", "node", "kind", "text",
-                "source", "wall_ns"}
+                "source", "wall_ns", "session_id"}
 
 
 def test_checked_in_schemas_are_current():
