@@ -22,6 +22,7 @@ import pytest
 from rpoemu.runtime.codec import encode
 from rpoemu.runtime.messages import Heartbeat, SessionEvent, WheelCommand
 from tests.faults import campaign as c
+from tests.faults import session_rows
 from tests.faults.evidence import Row, readable
 from tests.runtime.conftest import node_cli_args
 from tests.runtime.test_session import _SilentBaseController
@@ -107,6 +108,7 @@ EXPECTED = {
     "SIGSTOP backend": ("faulted", 1, "none: the backend's process was frozen",
                         r"^backend silent: no heartbeat for 2 s \(its process or thread is "
                         r"stuck\)$"),
+    **session_rows.EXPECTED,
 }
 UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost"),
              "stale state (backend stalls 3 s)": (r"(base|stewart)_controller", "<a controller>")}
@@ -355,6 +357,7 @@ RUNS = {
     "SIGINT (rpoemu node backend)": _interrupt_node,
     **{f"SIGSTOP {role}": _freeze(role) for role in ("supervisor", "recorder", "backend")},
     UNAUTHORISED: _unauthorised,
+    **session_rows.RUNS,
 }
 
 
