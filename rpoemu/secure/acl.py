@@ -3,7 +3,11 @@ source of truth; ``rpoemu acl --rig NAME`` prints it): default deny; every role 
 subscribe to and receive everything of its rig, and put only its own keys; nobody holds a
 put grant on a wildcard (a grant on ``rpoemu/**`` would let a wildcard put past every
 deny: zenoh 1.10, tried). Subjects are the certificates' common names
-(:mod:`rpoemu.secure.pki`): one role per certificate, one subject per role."""
+(:mod:`rpoemu.secure.pki`): one subject per role, listing the common names of that role's
+certificates the lab's register holds and has not revoked (:mod:`rpoemu.secure.register`).
+A role without one has no subject at all: zenoh reads an empty subject as "anyone". The
+revoked names form a subject of their own, granted nothing and denied every put, so the
+router's log names them when they try (:mod:`rpoemu.secure.denials`)."""
 
 from __future__ import annotations
 
@@ -25,9 +29,13 @@ def put_grants(keys: Keys) -> dict[str, list[str]]:
     return grants
 
 
-def access_control(rig: str) -> dict:
-    """The ``access_control`` block of the router's Zenoh config for ``rig``."""
+def access_control(rig: str, granted: dict[str, list[str]] | None = None,
+                   revoked: list[str] | tuple[str, ...] = ()) -> dict:
+    """The ``access_control`` block of the router's Zenoh config for ``rig``: ``granted``
+    role -> the common names it holds (default: each role's own name, ``ROLE``; a lab's
+    router takes its register's), ``revoked`` the names refused."""
     keys = Keys(rig)
+    granted = {r: [r] for r in (*NODE_ROLES, OPERATOR)} if granted is None else granted
     everything = [keys.all]
     rules = [
         # what every role may do on the whole rig's keys: watch (subscribe, liveliness) and
@@ -40,15 +48,23 @@ def access_control(rig: str) -> dict:
     ]
     subjects, policies = [], []
     for role, puts in put_grants(keys).items():
+        if not granted.get(role):
+            continue                     # no certificate: no subject (empty = anyone)
         rules.append({"id": f"put_{role}", "permission": "allow", "flows": ["ingress"],
                       "messages": ["put"], "key_exprs": puts})
-        granted = ["watch", "deliver", f"put_{role}"]
+        rights = ["watch", "deliver", f"put_{role}"]
         if role != OPERATOR:         # a node announces itself; the operator only stops
             rules.append({"id": f"token_{role}", "permission": "allow",
                           "flows": ["ingress"], "messages": ["liveliness_token"],
                           "key_exprs": [keys.alive(role)]})
-            granted.append(f"token_{role}")
-        subjects.append({"id": role, "cert_common_names": [role]})
-        policies.append({"id": role, "rules": granted, "subjects": [role]})
+            rights.append(f"token_{role}")
+        subjects.append({"id": role, "cert_common_names": sorted(granted[role])})
+        policies.append({"id": role, "rules": rights, "subjects": [role]})
+    if revoked:
+        rules.append({"id": "refuse_revoked", "permission": "deny", "flows": ["ingress"],
+                      "messages": ["put"], "key_exprs": ["**"]})
+        subjects.append({"id": "revoked", "cert_common_names": sorted(revoked)})
+        policies.append({"id": "revoked", "rules": ["refuse_revoked"],
+                         "subjects": ["revoked"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}

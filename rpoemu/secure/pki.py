@@ -1,11 +1,16 @@
 """A lab's certificates for the secured bus (``rpoemu pki init DIR --rig NAME``): one CA and
-one certificate per node role, its common name the role (the ACL's subject,
-:mod:`rpoemu.secure.acl`). EC P-256 keys, SHA-256 signatures; every certificate names
-127.0.0.1 and localhost and the hosts given (``--host``), so that a TLS link verifies the
-router's name. Private keys are written 0600.
+one certificate per role, its common name ``ROLE.SERIAL12`` (the ACL's subject,
+:mod:`rpoemu.secure.acl`; one name per certificate, so that one can be revoked,
+:mod:`rpoemu.secure.register`). EC P-256 keys, SHA-256 signatures, private keys 0600.
 
-``DIR/pki.json`` records the rig and the roles: the router and the nodes read the rig's
-name from it, so the ACL and the certificates cannot disagree about it."""
+Only the router's certificate is a server certificate (extendedKeyUsage serverAuth, its
+names: 127.0.0.1, localhost and the ``--host`` given); every other role's is for client
+authentication alone (clientAuth, no names), so a node's or the operator's key cannot pose
+as the router: a client verifies the router's name and usage (zenoh's
+``verify_name_on_connect``, on by default; rustls/webpki checks serverAuth).
+
+``DIR/pki.json`` records the rig, the router's hosts and the register: the router and the
+nodes read the rig's name from it, so the ACL and the certificates cannot disagree."""
 
 from __future__ import annotations
 
@@ -17,12 +22,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rpoemu.errors import InputError, SecurityError
+from rpoemu.secure import register
 
 ROLES = ("supervisor", "reference", "base_controller", "stewart_controller", "backend",
          "recorder", "operator", "router")
 """One certificate each: the six node roles, an operator (e-stop), the router."""
 DEFAULT_DAYS = 365
 CA_DAYS = 3650
+SERVER_ROLE = "router"
+PKI_FILES = ("ca.pem", "ca.key", "pki.json", *(f"{r}.{x}" for r in ROLES for x in ("pem",
+                                                                                  "key")))
+"""What ``init`` writes: a directory holding any of them is a lab's (or a host's) already."""
 
 
 @dataclass(frozen=True)
@@ -84,49 +94,66 @@ def _load_ca(pki: Pki):
 
 def issue(pki: Pki, role: str, hosts: tuple[str, ...] = (), days: float = DEFAULT_DAYS,
           not_before: dt.datetime | None = None) -> Path:
-    """(Re)issue ``role``'s certificate from the directory's CA; returns its path. Tests give
-    ``not_before``/``days`` to make one that has expired."""
+    """(Re)issue ``role``'s certificate from the directory's CA and record it in the
+    register; returns its path. ``hosts``: the router's names besides 127.0.0.1 and
+    localhost (the router's certificate only; default the ones ``init`` was given). Tests
+    give ``not_before``/``days`` to make one that has expired."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.x509.oid import ExtendedKeyUsageOID
 
+    if hosts and role != SERVER_ROLE:
+        raise InputError("--host", f"names the router; the {role} certificate is for "
+                         "client authentication only and names no host")
     ca_cert, ca_key = _load_ca(pki)
     key = _ec()
     start = not_before or dt.datetime.now(dt.UTC) - dt.timedelta(minutes=5)
-    names: list[x509.GeneralName] = [x509.DNSName("localhost"),
-                                     x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
-    for h in hosts:
-        try:
-            names.append(x509.IPAddress(ipaddress.ip_address(h)))
-        except ValueError:
-            names.append(x509.DNSName(h))
-    cert = (x509.CertificateBuilder()
-            .subject_name(_name(role, pki.rig)).issuer_name(ca_cert.subject)
-            .public_key(key.public_key()).serial_number(x509.random_serial_number())
-            .not_valid_before(start).not_valid_after(start + dt.timedelta(days=days))
-            .add_extension(x509.SubjectAlternativeName(names), critical=False)
-            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
-                                                  ExtendedKeyUsageOID.CLIENT_AUTH]),
-                           critical=False)
-            .sign(ca_key, hashes.SHA256()))
+    serial = x509.random_serial_number()
+    cn = register.common_name(role, serial)
+    builder = (x509.CertificateBuilder()
+               .subject_name(_name(cn, pki.rig)).issuer_name(ca_cert.subject)
+               .public_key(key.public_key()).serial_number(serial)
+               .not_valid_before(start).not_valid_after(start + dt.timedelta(days=days))
+               .add_extension(x509.BasicConstraints(ca=False, path_length=None),
+                              critical=True))
+    if role == SERVER_ROLE:
+        hosts = hosts or tuple(register.read_meta(pki.dir).get("hosts", []))
+        names: list[x509.GeneralName] = [x509.DNSName("localhost"),
+                                         x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+        for h in hosts:
+            try:
+                names.append(x509.IPAddress(ipaddress.ip_address(h)))
+            except ValueError:
+                names.append(x509.DNSName(h))
+        builder = (builder.add_extension(x509.SubjectAlternativeName(names), critical=False)
+                   .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH]),
+                                  critical=False))
+    else:
+        builder = builder.add_extension(
+            x509.ExtendedKeyUsage([ExtendedKeyUsageOID.CLIENT_AUTH]), critical=False)
+    cert = builder.sign(ca_key, hashes.SHA256())
     _write_key(pki.key(role), key)
     _write_cert(pki.cert(role), cert)
+    register.record(pki.dir, register.Issued(cn, role, f"{serial:x}",
+                                             cert.not_valid_after_utc.isoformat()))
     return pki.cert(role)
 
 
 def init(directory: Path, rig: str, hosts: tuple[str, ...] = (), days: float = DEFAULT_DAYS
          ) -> Pki:
     """A new CA and every role's certificate in ``directory`` (created; refused when it
-    already holds a CA: a lab's CA is not overwritten by accident)."""
+    holds any PKI file: a lab's CA, or a host's ca.pem and certificate, is not overwritten,
+    nor a CA key written onto a host, by accident)."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
 
     if not rig or "/" in rig or "*" in rig:
         raise InputError("--rig", f"{rig!r}: a rig name, as in [rig] name (no / or *)")
-    if (directory / "ca.key").exists():
-        raise InputError(str(directory), "already holds a CA (ca.key): use another "
-                         "directory, or remove it first")
+    held = [f for f in PKI_FILES if (directory / f).exists()]
+    if held:
+        raise InputError(str(directory / held[0]), "already there: this directory holds "
+                         f"PKI files ({', '.join(held[:3])}{', ...' if held[3:] else ''}), a lab's CA or a host's "
+                         "certificates; init writes a new CA into a new directory only")
     directory.mkdir(parents=True, exist_ok=True)
     os.chmod(directory, 0o700)
     ca_key = _ec()
@@ -145,10 +172,10 @@ def init(directory: Path, rig: str, hosts: tuple[str, ...] = (), days: float = D
     _write_key(directory / "ca.key", ca_key)
     _write_cert(directory / "ca.pem", ca)
     pki = Pki(directory, rig)
+    register.write_meta(directory, {"rig": rig, "roles": list(ROLES), "hosts": list(hosts),
+                                    "certificates": []})
     for role in ROLES:
-        issue(pki, role, hosts, days)
-    (directory / "pki.json").write_text(json.dumps({"rig": rig, "roles": list(ROLES),
-                                                    "hosts": list(hosts)}, indent=2) + "\n")
+        issue(pki, role, hosts if role == SERVER_ROLE else (), days)
     return pki
 
 
@@ -198,9 +225,13 @@ def check_identity(pki: Pki, role: str, now: dt.datetime | None = None) -> None:
         raise SecurityError(f"{pki.cert(role)}: not valid before "
                             f"{cert.not_valid_before_utc:%Y-%m-%d %H:%M} UTC")
     cn = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
-    if not cn or cn[0].value != role:
-        raise SecurityError(f"{pki.cert(role)}: its common name is "
-                            f"{cn[0].value if cn else None!r}, not {role!r}")
+    name = cn[0].value if cn else None
+    if not isinstance(name, str) or name.split(".")[0] != role:
+        raise SecurityError(f"{pki.cert(role)}: its common name is {name!r}, not one of "
+                            f"role {role!r} ({role}.SERIAL)")
+    if name in register.names(pki.dir)[1]:
+        raise SecurityError(f"{pki.cert(role)}: {name} was revoked ({pki.dir / 'pki.json'}"
+                            f"); a new one: rpoemu pki issue DIR {role}")
     try:
         cert.verify_directly_issued_by(ca)
     except (ValueError, TypeError, InvalidSignature) as err:

@@ -13,6 +13,7 @@ import zenoh
 
 from rpoemu.errors import InputError
 from rpoemu.runtime.bus import port_of, zenoh_config
+from rpoemu.secure import register
 from rpoemu.secure.acl import access_control
 from rpoemu.secure.pki import Pki, check_identity
 
@@ -33,10 +34,13 @@ def _tls(cfg: zenoh.Config, pki: Pki, role: str, side: str) -> None:
         cfg.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
 
 
-def router_settings(rig: str, pki_dir: str, listen: list[str]) -> dict:
+def router_settings(rig: str, pki_dir: str, listen: list[str],
+                    names: tuple[dict[str, list[str]], list[str]] | None = None) -> dict:
     """The secured router's Zenoh configuration (what ``rpoemu acl --router-config`` writes
     to deploy/zenoh/secure/): listens by TLS with its certificate, asks each client for one
-    signed by the lab's CA, applies the ACL of ``rig``; scouting off."""
+    signed by the lab's CA, applies the ACL of ``rig`` for ``names`` (the register's
+    granted and revoked common names, :func:`rpoemu.secure.register.names`); scouting
+    off."""
     _tls_only(listen, "--listen")
     d = pki_dir.rstrip("/")
     return {"mode": "router", "listen": {"endpoints": listen},
@@ -46,12 +50,13 @@ def router_settings(rig: str, pki_dir: str, listen: list[str]) -> dict:
                 "root_ca_certificate": f"{d}/ca.pem", "enable_mtls": True,
                 "listen_certificate": f"{d}/router.pem",
                 "listen_private_key": f"{d}/router.key"}}},
-            "access_control": access_control(rig)}
+            "access_control": access_control(rig, *(names or (None,)))}
 
 
 def router_config(pki: Pki, listen: list[str]) -> zenoh.Config:
     """The router of ``pki``'s rig (``router_settings``), its certificate checked first."""
-    settings = router_settings(pki.rig, str(pki.dir.resolve()), listen)
+    settings = router_settings(pki.rig, str(pki.dir.resolve()), listen,
+                               register.names(pki.dir))
     check_identity(pki, "router")
     return zenoh.Config.from_json5(json.dumps(settings))
 

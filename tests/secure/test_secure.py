@@ -43,21 +43,36 @@ def router(lab):
 
 
 def test_pki_init_writes_a_ca_and_a_private_key_and_certificate_per_role(lab):
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
     ca = x509.load_pem_x509_certificate(lab.ca.read_bytes())
     assert (lab.dir / "ca.key").stat().st_mode & 0o777 == 0o600
+    names = set()
     for role in ROLES:
         cert = x509.load_pem_x509_certificate(lab.cert(role).read_bytes())
-        assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == role
+        cn = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value
+        assert re.fullmatch(rf"{role}\.[0-9a-f]{{12}}", cn), cn
+        assert f"{cert.serial_number:x}".startswith(cn.split(".")[1])
+        names.add(cn)
         cert.verify_directly_issued_by(ca)
-        san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
-        assert "127.0.0.1" in [str(ip) for ip in san.get_values_for_type(x509.IPAddress)]
+        usage = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
+        if role == "router":                 # the one server certificate, with its names
+            assert list(usage) == [ExtendedKeyUsageOID.SERVER_AUTH]
+            san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+            assert "127.0.0.1" in [str(ip) for ip in san.get_values_for_type(x509.IPAddress)]
+        else:                                # client authentication only, no host names
+            assert list(usage) == [ExtendedKeyUsageOID.CLIENT_AUTH]
+            with pytest.raises(x509.ExtensionNotFound):
+                cert.extensions.get_extension_for_class(x509.SubjectAlternativeName)
         assert lab.key(role).stat().st_mode & 0o777 == 0o600
-    assert json.loads((lab.dir / "pki.json").read_text())["rig"] == RIG
+    meta = json.loads((lab.dir / "pki.json").read_text())
+    assert meta["rig"] == RIG
+    assert {c["cn"] for c in meta["certificates"]} == names
 
 
 def test_a_second_init_into_the_same_directory_is_refused(lab, capsys):
     assert main(["pki", "init", str(lab.dir), "--rig", RIG]) == 2
-    assert "already holds a CA" in capsys.readouterr().err
+    assert "ca.pem: already there" in capsys.readouterr().err
 
 
 def _documented_publishers() -> dict[str, set[str]]:
