@@ -151,8 +151,9 @@ def init(directory: Path, rig: str, hosts: tuple[str, ...] = (), days: float = D
         raise InputError("--rig", f"{rig!r}: a rig name, as in [rig] name (no / or *)")
     held = [f for f in PKI_FILES if (directory / f).exists()]
     if held:
+        more = ", ..." if held[3:] else ""
         raise InputError(str(directory / held[0]), "already there: this directory holds "
-                         f"PKI files ({', '.join(held[:3])}{', ...' if held[3:] else ''}), a lab's CA or a host's "
+                         f"PKI files ({', '.join(held[:3])}{more}), a lab's CA or a host's "
                          "certificates; init writes a new CA into a new directory only")
     directory.mkdir(parents=True, exist_ok=True)
     os.chmod(directory, 0o700)

@@ -11,7 +11,7 @@ import socket
 import ssl
 
 from rpoemu.runtime.bus import port_of
-from rpoemu.secure.pki import Pki, SERVER_ROLE
+from rpoemu.secure.pki import SERVER_ROLE, Pki
 
 PROBE_S = 3.0
 
