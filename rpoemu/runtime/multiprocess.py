@@ -71,17 +71,27 @@ def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    denials = None
+    if secure:
+        from rpoemu.secure.denials import Denials
+
+        denials = Denials()               # what the ACL refuses, named in this output
+        denials.start()
     try:
-        session = zenoh.open(cfg)
-    except zenoh.ZError as err:
-        raise BusError(f"the router cannot listen on {endpoints_of(cfg, 'listen')}: {err}") \
-            from err
-    try:
-        where = listening_on(session) or endpoints_of(cfg, "listen")
-        print(f"rpoemu router listening on {json.dumps(where)}", flush=True)  # noqa: T201
-        stop.wait()
+        try:
+            session = zenoh.open(cfg)
+        except zenoh.ZError as err:
+            raise BusError(f"the router cannot listen on {endpoints_of(cfg, 'listen')}: "
+                           f"{err}") from err
+        try:
+            where = listening_on(session) or endpoints_of(cfg, "listen")
+            print(f"rpoemu router listening on {json.dumps(where)}", flush=True)  # noqa: T201
+            stop.wait()
+        finally:
+            session.close()
     finally:
-        session.close()
+        if denials is not None:
+            denials.stop()
     return 0
 
 
