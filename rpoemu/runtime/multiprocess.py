@@ -150,8 +150,8 @@ def run_node(args) -> int:
                 from rpoemu.secure.probe import presented
 
                 for found in filter(None, (presented(pki, names[0], e) for e in connect)):
-                    raise SecurityError(f"refused to link {names[0]} to an impostor: "
-                                        f"{found}") from err
+                    raise SecurityError(f"{names[0]} will not link to a server that is "
+                                        f"not this lab's router: {found}") from err
                 raise SecurityError(f"the router at {', '.join(connect)} refused the mutual "
                                     f"TLS link of {names[0]} (or is not there): its CA is "
                                     f"not {pki.ca}'s, or it revoked or expired this "

@@ -48,7 +48,8 @@ def presented(pki: Pki, role: str, endpoint: str) -> str | None:
     try:
         cert.verify_directly_issued_by(x509.load_pem_x509_certificate(pki.ca.read_bytes()))
     except (ValueError, TypeError, InvalidSignature):
-        why.append(f"not signed by {pki.ca}")
+        why.append(f"not signed by {pki.ca} (another lab's, or this host holds another "
+                   "lab's ca.pem)")
     try:
         usage = list(cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value)
     except x509.ExtensionNotFound:

@@ -52,7 +52,7 @@ def test_a_node_refuses_a_router_presenting_another_roles_certificate(lab, tmp_p
     finally:
         fake.close()
     assert r.returncode == 1, r.stdout + r.stderr
-    assert "impostor" in r.stderr, r.stderr
+    assert "will not link to a server that is not this lab's router" in r.stderr, r.stderr
     assert f"presented certificate '{posing_as}." in r.stderr, r.stderr
     assert "not a server certificate" in r.stderr, r.stderr
     assert took < 30, took                         # at start, not after a start timeout

@@ -165,7 +165,8 @@ def test_a_node_whose_link_is_refused_fails_at_start_with_the_cause(lab, router,
     where = tmp_path / "pki"
     if case == "rogue CA":
         pkis.init(where, RIG)                       # another lab's CA, same role names
-        expect = "refused the mutual TLS link of backend"
+        expect = "presented certificate 'router."      # the lab's router, to this host
+        expect_too = "not signed by"
     elif case == "wrong rig":
         pkis.init(where, "other-rig")
         expect = "are for rig 'other-rig'"
@@ -183,6 +184,8 @@ def test_a_node_whose_link_is_refused_fails_at_start_with_the_cause(lab, router,
     took = time.monotonic() - t0
     assert r.returncode == (2 if case == "wrong rig" else 1), r.stderr
     assert expect in r.stderr, r.stderr
+    if case == "rogue CA":
+        assert expect_too in r.stderr, r.stderr
     assert took < 20                              # at start, not after a start timeout
     assert not (tmp_path / "x.mcap").exists()
 
