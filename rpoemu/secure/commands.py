@@ -5,17 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
-import threading
-import time
 from pathlib import Path
 
 from rpoemu.cli_args import CONNECT_ENDPOINT, LISTEN_ENDPOINT, OUT_DIR, Number
-from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, InputError
+from rpoemu.errors import EXIT_OK, InputError
 
 ESTOP_WAIT_S = 5.0
-STOP_SEEN = ("stopping", "stopped", "faulted")
-"""Session states that confirm an e-stop was heard."""
 
 
 def _rig_name(text: str) -> str:
@@ -86,7 +81,10 @@ def add_commands(sub) -> None:
     acl.set_defaults(func=cmd_acl)
 
     es = sub.add_parser("estop", help="the operator's e-stop: stop a running session from "
-                        "any terminal, and say whether the session confirmed it")
+                        "any terminal, and say what became of it: exit 0 the session "
+                        "confirmed it, 1 a session is there and did not confirm in time, 3 no "
+                        "session (the router passed it, no supervisor there), 4 denied (the "
+                        "router did not pass it: a revoked or unknown certificate)")
     es.add_argument("--rig", required=True, type=_rig_name)
     es.add_argument("--connect", type=CONNECT_ENDPOINT, metavar="EP", help="the router "
                     "(default tcp/127.0.0.1:7447, or tls/127.0.0.1:7448 with --secure)")
@@ -162,16 +160,11 @@ def cmd_acl(args) -> int:
 
 
 def cmd_estop(args) -> int:
-    """Put an EStop, then wait for the session's status to say it is stopping or ended: a
-    denied or lost put is silent in Zenoh, so only the session's answer confirms it."""
-    import zenoh
-
-    from rpoemu.runtime.bus import Bus, zenoh_config
-    from rpoemu.runtime.keys import Keys
-    from rpoemu.runtime.messages import EStop, SessionStatus
+    """Put an EStop and tell what became of it (:mod:`rpoemu.secure.estop`)."""
+    from rpoemu.runtime.bus import zenoh_config
     from rpoemu.runtime.setup import DEFAULT_ROUTER
+    from rpoemu.secure.estop import send
 
-    keys = Keys(args.rig)
     if args.secure:
         from rpoemu.secure.pki import load
         from rpoemu.secure.tls import DEFAULT_SECURE_ROUTER, client_config
@@ -183,35 +176,6 @@ def cmd_estop(args) -> int:
         cfg = client_config(pki, "operator", [args.connect or DEFAULT_SECURE_ROUTER])
     else:
         cfg = zenoh_config("client", connect=[args.connect or DEFAULT_ROUTER])
-    seen: list[SessionStatus] = []
-    answered = threading.Event()
-
-    def on_status(msg: SessionStatus) -> None:
-        seen.append(msg)
-        if msg.state in STOP_SEEN:
-            answered.set()
-
-    try:
-        bus = Bus.open(cfg, link_timeout_s=args.timeout)
-    except BusError as err:
-        raise BusError(f"the e-stop could not reach the router: {err}") from err
-    try:
-        bus.subscribe(keys.status, SessionStatus, on_status, lambda *_: None)
-        source = f"operator@{socket.gethostname()}"
-        bus.publisher(keys.estop).put(lambda seq: EStop(stamp_ns=0, seq=seq, source=source,
-                                                        reason=args.reason))
-        t0 = time.monotonic()
-        answered.wait(args.timeout)
-    except zenoh.ZError as err:
-        raise BusError(f"the e-stop could not be sent: {err}") from err
-    finally:
-        bus.close()
-    if answered.is_set():
-        last = next(m for m in reversed(seen) if m.state in STOP_SEEN)
-        print(f"e-stop confirmed after {time.monotonic() - t0:.2f} s: session "
-              f"{last.state}: {last.reason}")
-        return EXIT_OK
-    print(f"e-stop sent to rig {args.rig!r}, but no session answered within "
-          f"{args.timeout:g} s: none is running there, or the router did not let the "
-          "e-stop through (a denied put is silent). Stop the motors another way.")
-    return EXIT_CHECK_FAILED
+    code, said = send(cfg, args.rig, args.reason, args.timeout)
+    print(said)
+    return code

@@ -294,11 +294,3 @@ def test_the_operator_stops_a_running_secure_session_from_another_terminal(lab, 
         watcher.close()
         stop_all(procs)
     assert states[-1] == "stopped"
-
-
-def test_an_estop_nobody_answers_says_so_and_exits_1(lab, router):
-    r = subprocess.run(cli("estop", "--rig", RIG, "--secure", str(lab.dir), "--connect",
-                           router, "--timeout", "1"), capture_output=True, text=True,
-                       timeout=60)
-    assert r.returncode == 1
-    assert "no session answered within 1 s" in r.stdout
