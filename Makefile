@@ -32,6 +32,8 @@ SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 test: $(STAMP)
 	@command -v chromium >/dev/null || { $(SUDO) apt-get update && \
 		$(SUDO) apt-get install -y --no-install-recommends chromium; }
+	@command -v systemd-analyze >/dev/null || { $(SUDO) apt-get update && \
+		$(SUDO) apt-get install -y --no-install-recommends systemd; }
 	$(BIN)/ruff check rpoemu tests bench examples
 	$(BIN)/pytest
 
