@@ -35,7 +35,9 @@ FOOT = """
 The unauthorised publisher runs on the secured bus (`--secure`: mutual TLS, the router's
 default-deny ACL): its puts never reach a subscriber, so the session completes. Without
 `--secure` any process that reaches the bus can publish, and what it can do is bounded by
-the rows above (a malformed or second command faults the session).
+the rows above (a malformed or second command faults the session). The router names each
+refused put (certificate, key) in its output; a revoked certificate is refused the same way,
+and a node refuses a router whose certificate is not the lab's router's (`deploy/README.md`).
 """
 
 
