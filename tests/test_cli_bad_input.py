@@ -26,6 +26,7 @@ POSITIONALS = {("rig", "check"): [str(REPO / "examples" / "rig.toml")], ("check"
                ("log", "recover"): ["x.mcap", "-o", "y.mcap"],
                ("export",): ["x.mcap", "-o", "d"], ("compare",): ["x.mcap", "y.mcap"],
                ("pki", "init"): ["d", "--rig", "lab"], ("pki", "issue"): ["d", "backend"],
+               ("pki", "revoke"): ["d", "backend"],
                ("acl",): ["--rig", "lab"], ("estop",): ["--rig", "lab"],
                ("view",): [TRAJ], ("log", "foxglove"): ["x.mcap", "-o", "y.mcap"],
                ("log", "scene"): ["x.mcap", "-o", "y.png"], ("replay",): ["x.mcap"],
@@ -55,7 +56,7 @@ def test_every_command_has_positionals_in_the_table():
     for name in COMMANDS:                           # what main builds one of, by name
         built = {p for p, _ in _commands(build_parser(name))}
         assert {p for p in POSITIONALS if p[0] == name} <= built, name
-        assert len(built) <= 4, (name, built)               # not all 24
+        assert len(built) <= 5, (name, built)               # not all 25
 
 
 def test_every_typed_option_uses_a_checking_type():
@@ -155,7 +156,8 @@ WRITING = {("run",): {"--out": "file"}, ("node",): {"--out": "file"},
            ("validate", "base"): {"--plots": "dir", "--json-out": "file"},
            ("validate", "stewart"): {"--plots": "dir", "--json-out": "file"},
            ("schema",): {"--out": "dir"}, ("pki", "init"): {"dir": "dir"},
-           ("pki", "issue"): {"dir": "dir"}, ("sweep",): {"--out": "dir"}}
+           ("pki", "issue"): {"dir": "dir"}, ("pki", "revoke"): {"dir": "dir"},
+           ("sweep",): {"--out": "dir"}}
 """Every argument a command writes to (a file or a directory); the rest only read."""
 OUTPUT_DESTS = {"out", "report", "plots", "json_out", "attitude_out"}
 

@@ -129,11 +129,6 @@ class Publisher:
         typically, 158 once in five measured joins). Node processes are not affected: the
         supervisor arms only once every node's token is up."""
 
-    @property
-    def matching(self) -> bool:
-        """Whether Zenoh knows of a subscriber for it now (through the router, a client)."""
-        return bool(self._pub.matching_status.matching)
-
     def put(self, build: Callable[[int], Message]) -> bytes:
         """``build(seq)`` returns the message; its bytes (``codec``) go on the bus (to other
         sessions while any subscribes) and are returned.

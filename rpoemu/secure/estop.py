@@ -55,9 +55,11 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
         bus.subscribe(keys.status, SessionStatus, on_status, lambda *_: None)
         echo.subscribe(keys.estop, EStop, on_echo, lambda *_: None)
         pub = bus.publisher(keys.estop)
+        probe = bus.session.declare_publisher(keys.estop)    # to read its matching status
         deadline = time.monotonic() + min(MATCH_WAIT_S, timeout_s)
-        while not pub.matching and time.monotonic() < deadline:
+        while not probe.matching_status.matching and time.monotonic() < deadline:
             time.sleep(0.02)
+        probe.undeclare()
         pub.put(lambda seq: EStop(stamp_ns=0, seq=seq, source=source, reason=reason))
         t0 = time.monotonic()
         answered.wait(timeout_s)
