@@ -11,7 +11,7 @@ import json
 
 import zenoh
 
-from rpoemu.errors import InputError
+from rpoemu.errors import InputError, SecurityError
 from rpoemu.runtime.bus import port_of, zenoh_config
 from rpoemu.secure import register
 from rpoemu.secure.acl import access_control
@@ -30,6 +30,8 @@ def _tls(cfg: zenoh.Config, pki: Pki, role: str, side: str) -> None:
     put = {"root_ca_certificate": str(pki.ca), "enable_mtls": True,
            f"{side}_certificate": str(pki.cert(role)),
            f"{side}_private_key": str(pki.key(role))}
+    if side == "connect":         # zenoh's default, said: the router's name is checked
+        put["verify_name_on_connect"] = True
     for k, v in put.items():
         cfg.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
 
@@ -55,8 +57,13 @@ def router_settings(rig: str, pki_dir: str, listen: list[str],
 
 def router_config(pki: Pki, listen: list[str]) -> zenoh.Config:
     """The router of ``pki``'s rig (``router_settings``), its certificate checked first."""
-    settings = router_settings(pki.rig, str(pki.dir.resolve()), listen,
-                               register.names(pki.dir))
+    names = register.names(pki.dir)
+    if not names[0]:
+        raise SecurityError(f"{pki.dir / 'pki.json'}: its register lists no certificate "
+                            "that is not revoked (or predates the register: certificates "
+                            "from before it are server certificates too; make new ones with "
+                            "rpoemu pki init into a new directory)")
+    settings = router_settings(pki.rig, str(pki.dir.resolve()), listen, names)
     check_identity(pki, "router")
     return zenoh.Config.from_json5(json.dumps(settings))
 

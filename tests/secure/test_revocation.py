@@ -121,3 +121,13 @@ def test_revoking_a_role_leaves_it_no_subject_not_an_empty_one(tmp_path, capsys)
     assert "operator" not in {p["id"] for p in acl["policies"]}
     assert main(["pki", "revoke", str(lab.dir), "0000000000"]) == 2
     assert "no certificate of that role" in capsys.readouterr().err
+
+
+def test_a_router_whose_register_grants_no_certificate_refuses_to_start(tmp_path, capsys):
+    lab = pkis.init(tmp_path / "lab", RIG)
+    roles = ("supervisor", "reference", "base_controller", "stewart_controller", "backend",
+             "recorder", "operator")
+    assert main(["pki", "revoke", str(lab.dir), *roles]) == 0
+    capsys.readouterr()
+    assert main(["router", "--secure", str(lab.dir), "--listen", "tls/127.0.0.1:0"]) == 1
+    assert "pki.json: its register lists no certificate" in capsys.readouterr().err
