@@ -14,7 +14,7 @@ import zenoh
 from rpoemu.errors import InputError, SecurityError
 from rpoemu.runtime.bus import port_of, zenoh_config
 from rpoemu.secure import register
-from rpoemu.secure.acl import access_control
+from rpoemu.secure.acl import NODE_ROLES, OPERATOR, access_control
 from rpoemu.secure.pki import Pki, check_identity
 
 DEFAULT_SECURE_ROUTER = "tls/127.0.0.1:7448"
@@ -58,7 +58,7 @@ def router_settings(rig: str, pki_dir: str, listen: list[str],
 def router_config(pki: Pki, listen: list[str]) -> zenoh.Config:
     """The router of ``pki``'s rig (``router_settings``), its certificate checked first."""
     names = register.names(pki.dir)
-    if not names[0]:
+    if not any(names[0].get(r) for r in (*NODE_ROLES, OPERATOR)):
         raise SecurityError(f"{pki.dir / 'pki.json'}: its register lists no certificate "
                             "that is not revoked (or predates the register: certificates "
                             "from before it are server certificates too; make new ones with "
