@@ -71,17 +71,27 @@ def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    denials = None
+    if secure:
+        from rpoemu.secure.denials import Denials
+
+        denials = Denials()               # what the ACL refuses, named in this output
+        denials.start()
     try:
-        session = zenoh.open(cfg)
-    except zenoh.ZError as err:
-        raise BusError(f"the router cannot listen on {endpoints_of(cfg, 'listen')}: {err}") \
-            from err
-    try:
-        where = listening_on(session) or endpoints_of(cfg, "listen")
-        print(f"rpoemu router listening on {json.dumps(where)}", flush=True)  # noqa: T201
-        stop.wait()
+        try:
+            session = zenoh.open(cfg)
+        except zenoh.ZError as err:
+            raise BusError(f"the router cannot listen on {endpoints_of(cfg, 'listen')}: "
+                           f"{err}") from err
+        try:
+            where = listening_on(session) or endpoints_of(cfg, "listen")
+            print(f"rpoemu router listening on {json.dumps(where)}", flush=True)  # noqa: T201
+            stop.wait()
+        finally:
+            session.close()
     finally:
-        session.close()
+        if denials is not None:
+            denials.stop()
     return 0
 
 
@@ -137,6 +147,11 @@ def run_node(args) -> int:
             if interrupts.signum is not None:
                 raise Interrupted(interrupts.signum, str(err)) from err
             if args.secure:
+                from rpoemu.secure.probe import presented
+
+                for found in filter(None, (presented(pki, names[0], e) for e in connect)):
+                    raise SecurityError(f"{names[0]} will not link to a server that is "
+                                        f"not this lab's router: {found}") from err
                 raise SecurityError(f"the router at {', '.join(connect)} refused the mutual "
                                     f"TLS link of {names[0]} (or is not there): its CA is "
                                     f"not {pki.ca}'s, or it revoked or expired this "

@@ -5,17 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
-import threading
-import time
 from pathlib import Path
 
 from rpoemu.cli_args import CONNECT_ENDPOINT, LISTEN_ENDPOINT, OUT_DIR, Number
-from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, BusError, InputError
+from rpoemu.errors import EXIT_OK, InputError
 
 ESTOP_WAIT_S = 5.0
-STOP_SEEN = ("stopping", "stopped", "faulted")
-"""Session states that confirm an e-stop was heard."""
 
 
 def _rig_name(text: str) -> str:
@@ -44,13 +39,13 @@ def add_commands(sub) -> None:
     pki_sub = pki.add_subparsers(dest="pki_command", required=True)
     init = pki_sub.add_parser("init", help="a CA and one certificate per role: "
                               + ", ".join(ROLES) + " (private keys 0600)")
-    init.add_argument("dir", type=OUT_DIR, help="a new directory (refused if it holds a CA "
-                      "already)")
+    init.add_argument("dir", type=OUT_DIR, help="a new directory (refused, exit 2, if it "
+                      "holds any PKI file: a lab's CA or a host's certificates)")
     init.add_argument("--rig", required=True, type=_rig_name, help="the rig's name ([rig] "
                       "name of its rig file): the ACL's key prefix")
     init.add_argument("--host", action="append", default=[], type=_host, metavar="HOST",
                       help="a name or address the router is reached by, besides 127.0.0.1 "
-                      "and localhost (repeatable)")
+                      "and localhost (repeatable; only the router's certificate names hosts)")
     init.add_argument("--days", type=Number(float, gt=0, unit="days"), default=DEFAULT_DAYS,
                       help=f"validity of the role certificates (default {DEFAULT_DAYS})")
     init.set_defaults(func=cmd_pki_init)
@@ -58,13 +53,25 @@ def add_commands(sub) -> None:
                              "expired), from the directory's CA")
     iss.add_argument("dir", type=OUT_DIR)
     iss.add_argument("role", choices=ROLES)
-    iss.add_argument("--host", action="append", default=[], type=_host, metavar="HOST")
+    iss.add_argument("--host", action="append", default=[], type=_host, metavar="HOST",
+                     help="router only: its names (default those of pki init)")
     iss.add_argument("--days", type=Number(float, gt=0, unit="days"), default=DEFAULT_DAYS)
     iss.set_defaults(func=cmd_pki_issue)
+    rev = pki_sub.add_parser("revoke", help="revoke certificates (a leaked key): the "
+                             "register in DIR/pki.json marks them, and the router's ACL, "
+                             "generated from it, then grants them nothing; copy pki.json "
+                             "to the router's host and restart the router")
+    rev.add_argument("dir", type=OUT_DIR)
+    rev.add_argument("which", nargs="+", metavar="SERIAL|ROLE|CN", help="a serial (8+ hex "
+                     "digits of it), a role (every certificate of it) or a common name")
+    rev.set_defaults(func=cmd_pki_revoke)
 
     acl = sub.add_parser("acl", help="print the router's access control for a rig (default "
                          "deny, one put grant per role and key), generated from the key table")
     acl.add_argument("--rig", required=True, type=_rig_name)
+    acl.add_argument("--pki", metavar="DIR", help="the lab's register (DIR/pki.json): the "
+                     "subjects are its certificates not revoked (without it: each role's "
+                     "bare name, which no certificate of rpoemu pki carries: a template)")
     acl.add_argument("--router-config", metavar="PKI_DIR", help="print the whole secured "
                      "router configuration instead, its certificates in PKI_DIR on the "
                      "router's host (deploy/zenoh/secure/router.json5)")
@@ -74,7 +81,10 @@ def add_commands(sub) -> None:
     acl.set_defaults(func=cmd_acl)
 
     es = sub.add_parser("estop", help="the operator's e-stop: stop a running session from "
-                        "any terminal, and say whether the session confirmed it")
+                        "any terminal, and say what became of it: exit 0 the session "
+                        "confirmed it, 1 a session is there and did not confirm in time, 3 no "
+                        "session (the router passed it, no supervisor there), 4 denied (the "
+                        "router did not pass it: a revoked or unknown certificate)")
     es.add_argument("--rig", required=True, type=_rig_name)
     es.add_argument("--connect", type=CONNECT_ENDPOINT, metavar="EP", help="the router "
                     "(default tcp/127.0.0.1:7447, or tls/127.0.0.1:7448 with --secure)")
@@ -104,35 +114,57 @@ def cmd_pki_issue(args) -> int:
     return EXIT_OK
 
 
+def cmd_pki_revoke(args) -> int:
+    from rpoemu.secure.pki import load
+    from rpoemu.secure.register import revoke
+
+    pki = load(args.dir)
+    gone = revoke(pki.dir, args.which)
+    for c in gone:
+        print(f"revoked {c.cn} ({c.role}, serial {c.serial})")
+    if not gone:
+        print("nothing new to revoke: already revoked")
+    print(f"now copy {pki.dir / 'pki.json'} to the router's host and restart its router "
+          "(systemctl restart rpoemu-router): until then it still grants them")
+    return EXIT_OK
+
+
 def cmd_acl(args) -> int:
     from rpoemu.secure.acl import access_control
+    from rpoemu.secure.pki import load
+    from rpoemu.secure.register import names
     from rpoemu.secure.tls import router_settings
 
     if args.listen and not args.router_config:
         raise InputError("--listen", "applies with --router-config only")
+    subjects = None
+    if args.pki:
+        pki = load(args.pki)
+        if pki.rig != args.rig:
+            raise InputError("--pki", f"{pki.dir} is the register of rig {pki.rig!r}")
+        subjects = names(pki.dir)
     if not args.router_config:
-        print(json.dumps({"access_control": access_control(args.rig)}, indent=2))
+        print(json.dumps({"access_control": access_control(args.rig, *(subjects or (None,)))},
+                         indent=2))
         return EXIT_OK
     settings = router_settings(args.rig, args.router_config,
-                               args.listen or ["tls/0.0.0.0:7448"])
-    print(f"// the secured router of rig {args.rig!r}: generated by rpoemu acl --rig "
-          f"{args.rig} --router-config {args.router_config}\n// (run it: zenohd -c this "
-          "file, or rpoemu router --secure DIR, which builds the same)")
+                               args.listen or ["tls/0.0.0.0:7448"], subjects)
+    made = " ".join(["rpoemu acl --rig", args.rig, *(["--pki", args.pki] if args.pki else []),
+                     "--router-config", args.router_config])
+    print(f"// the secured router of rig {args.rig!r}: generated by {made}\n// (run it: "
+          "zenohd -c this file, or rpoemu router --secure DIR, which builds the same)"
+          + ("" if args.pki else "\n// a template: its subjects are the bare role names; "
+             "a lab's is made with --pki DIR (its register of certificates)"))
     print(json.dumps(settings, indent=2))
     return EXIT_OK
 
 
 def cmd_estop(args) -> int:
-    """Put an EStop, then wait for the session's status to say it is stopping or ended: a
-    denied or lost put is silent in Zenoh, so only the session's answer confirms it."""
-    import zenoh
-
-    from rpoemu.runtime.bus import Bus, zenoh_config
-    from rpoemu.runtime.keys import Keys
-    from rpoemu.runtime.messages import EStop, SessionStatus
+    """Put an EStop and tell what became of it (:mod:`rpoemu.secure.estop`)."""
+    from rpoemu.runtime.bus import zenoh_config
     from rpoemu.runtime.setup import DEFAULT_ROUTER
+    from rpoemu.secure.estop import send
 
-    keys = Keys(args.rig)
     if args.secure:
         from rpoemu.secure.pki import load
         from rpoemu.secure.tls import DEFAULT_SECURE_ROUTER, client_config
@@ -144,35 +176,6 @@ def cmd_estop(args) -> int:
         cfg = client_config(pki, "operator", [args.connect or DEFAULT_SECURE_ROUTER])
     else:
         cfg = zenoh_config("client", connect=[args.connect or DEFAULT_ROUTER])
-    seen: list[SessionStatus] = []
-    answered = threading.Event()
-
-    def on_status(msg: SessionStatus) -> None:
-        seen.append(msg)
-        if msg.state in STOP_SEEN:
-            answered.set()
-
-    try:
-        bus = Bus.open(cfg, link_timeout_s=args.timeout)
-    except BusError as err:
-        raise BusError(f"the e-stop could not reach the router: {err}") from err
-    try:
-        bus.subscribe(keys.status, SessionStatus, on_status, lambda *_: None)
-        source = f"operator@{socket.gethostname()}"
-        bus.publisher(keys.estop).put(lambda seq: EStop(stamp_ns=0, seq=seq, source=source,
-                                                        reason=args.reason))
-        t0 = time.monotonic()
-        answered.wait(args.timeout)
-    except zenoh.ZError as err:
-        raise BusError(f"the e-stop could not be sent: {err}") from err
-    finally:
-        bus.close()
-    if answered.is_set():
-        last = next(m for m in reversed(seen) if m.state in STOP_SEEN)
-        print(f"e-stop confirmed after {time.monotonic() - t0:.2f} s: session "
-              f"{last.state}: {last.reason}")
-        return EXIT_OK
-    print(f"e-stop sent to rig {args.rig!r}, but no session answered within "
-          f"{args.timeout:g} s: none is running there, or the router did not let the "
-          "e-stop through (a denied put is silent). Stop the motors another way.")
-    return EXIT_CHECK_FAILED
+    code, said = send(cfg, args.rig, args.reason, args.timeout)
+    print(said)
+    return code
