@@ -24,10 +24,8 @@ from rpoemu.runtime.local_routes import LocalDelivery, LocalRoutes, Route
 from rpoemu.runtime.messages import Message
 from rpoemu.runtime.raw_tap import RAW_QUEUE, RawTap
 
-TX_QUEUE = {"transport/link/tx/queue/size/real_time": 16,
-            "transport/link/tx/queue/size/interactive_high": 16,
-            "transport/link/tx/queue/size/data": 16,
-            "transport/link/tx/queue/congestion_control/block/wait_before_close": 1_000_000}
+TX = {"queue": {"size": {"real_time": 16, "interactive_high": 16, "data": 16},
+                "congestion_control": {"block": {"wait_before_close": 1_000_000}}}}
 """Batches (64 KB each) a link queues per priority before a put's DROP delivery (keys.py)
 drops; Zenoh's default of 2 lost the reference node's first windows (a burst of ~200 KB)
 on a loaded host. Zenoh's own limit is 16. And how long (us) Zenoh's own blocking messages
@@ -40,8 +38,8 @@ def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] |
     """Listening on port 0 (any free port) turns on the session's read-only admin space, so
     that it can tell where it listens (``listening_on``)."""
     cfg = zenoh.Config()
-    for key, batches in TX_QUEUE.items():
-        cfg.insert_json5(key, str(batches))
+    for key, value in leaves("transport/link/tx", TX):
+        cfg.insert_json5(key, json.dumps(value))
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
@@ -50,6 +48,15 @@ def zenoh_config(mode: str, listen: list[str] | tuple = (), connect: list[str] |
     if any(port_of(e) == "0" for e in listen):
         cfg.insert_json5("adminspace/enabled", "true")
     return cfg
+
+
+def leaves(prefix: str, tree: dict):
+    """(key path, value) of every leaf of a nested config dict."""
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            yield from leaves(f"{prefix}/{k}", v)
+        else:
+            yield f"{prefix}/{k}", v
 
 
 def load_zenoh_config(path: str | Path) -> zenoh.Config:

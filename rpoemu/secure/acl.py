@@ -60,7 +60,7 @@ def access_control(rig: str, granted: dict[str, list[str]] | None = None,
                       "messages": ["put"], "key_exprs": puts})
         rights = ["watch", "deliver", f"put_{role}"]
         if role != OPERATOR:         # a node announces itself; the operator only stops
-            granted.append("owner_answer" if role == "supervisor" else "owner_ask")
+            rights.append("owner_answer" if role == "supervisor" else "owner_ask")
             rules.append({"id": f"token_{role}", "permission": "allow",
                           "flows": ["ingress"], "messages": ["liveliness_token"],
                           "key_exprs": [keys.alive(role)]})

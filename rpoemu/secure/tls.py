@@ -12,7 +12,7 @@ import json
 import zenoh
 
 from rpoemu.errors import InputError, SecurityError
-from rpoemu.runtime.bus import port_of, zenoh_config
+from rpoemu.runtime.bus import TX, port_of, zenoh_config
 from rpoemu.secure import register
 from rpoemu.secure.acl import NODE_ROLES, OPERATOR, access_control
 from rpoemu.secure.pki import Pki, check_identity
@@ -48,7 +48,7 @@ def router_settings(rig: str, pki_dir: str, listen: list[str],
     return {"mode": "router", "listen": {"endpoints": listen},
             "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
             "adminspace": {"enabled": any(port_of(e) == "0" for e in listen)},
-            "transport": {"link": {"tls": {
+            "transport": {"link": {"tx": TX, "tls": {
                 "root_ca_certificate": f"{d}/ca.pem", "enable_mtls": True,
                 "listen_certificate": f"{d}/router.pem",
                 "listen_private_key": f"{d}/router.key"}}},

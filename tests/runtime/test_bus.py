@@ -13,8 +13,9 @@ import zenoh
 from rpoemu.cli import main
 from rpoemu.errors import BusError, DeliveryError
 from rpoemu.runtime.bus import (
-    TX_QUEUE,
+    TX,
     Bus,
+    leaves,
     listening_on,
     load_zenoh_config,
     outgoing_links,
@@ -87,8 +88,8 @@ def test_deploy_configs_load_and_stay_on_loopback(role):
         json.loads(cfg.get_json("connect/endpoints"))
     assert eps and all(e.startswith("tcp/127.0.0.1:") for e in eps)
     assert json.loads(cfg.get_json("scouting/gossip/enabled")) is False
-    for key, batches in TX_QUEUE.items():         # the queues rpoemu's own configs set
-        assert json.loads(cfg.get_json(key)) == batches, key
+    for key, value in leaves("transport/link/tx", TX):   # what rpoemu's own configs set
+        assert json.loads(cfg.get_json(key)) == value, key
 
 
 @pytest.mark.parametrize("command", ["node", "router"])
