@@ -17,8 +17,8 @@ import zenoh
 from bench_session import multiprocess, ping_pong
 from timing import calibration_line
 
-from rpoemu.runtime.bus import zenoh_config
 from rpoemu.runtime.launch import start_router, stop_all
+from rpoemu.runtime.zenoh_setup import zenoh_config
 from rpoemu.secure import pki
 from rpoemu.secure.tls import client_config
 

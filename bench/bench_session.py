@@ -20,13 +20,13 @@ import zenoh
 from timing import calibration_line
 
 from rpoemu.runtime.analysis import summarize
-from rpoemu.runtime.bus import listening_on, zenoh_config
 from rpoemu.runtime.launch import start_nodes, stop_all
 from rpoemu.runtime.mcap_log import LogWriter
 from rpoemu.runtime.messages import BaseState
 from rpoemu.runtime.run import build_setup
 from rpoemu.runtime.session import run_embedded
 from rpoemu.runtime.setup import NODE_NAMES
+from rpoemu.runtime.zenoh_setup import listening_on, zenoh_config
 
 REPO = Path(__file__).resolve().parent.parent
 

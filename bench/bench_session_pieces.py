@@ -16,7 +16,7 @@ import zenoh
 
 from rpoemu.runtime import convert
 from rpoemu.runtime.backend import backend_class
-from rpoemu.runtime.bus import Bus, zenoh_config
+from rpoemu.runtime.bus import Bus
 from rpoemu.runtime.codec import encode
 from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
 from rpoemu.runtime.controllers.stewart_ct import StewartController
@@ -34,6 +34,7 @@ from rpoemu.runtime.run import build_setup
 from rpoemu.runtime.signals import LegCommand as LegSignal
 from rpoemu.runtime.signals import LegMode, WheelMode
 from rpoemu.runtime.signals import WheelCommand as WheelSignal
+from rpoemu.runtime.zenoh_setup import zenoh_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_session import args_for  # noqa: E402

@@ -20,15 +20,7 @@ import threading
 import zenoh
 
 from rpoemu.errors import BusError, InputError, Interrupted, SecurityError
-from rpoemu.runtime.bus import (
-    Bus,
-    endpoints_of,
-    listening_on,
-    load_zenoh_config,
-    node_config,
-    port_of,
-    zenoh_config,
-)
+from rpoemu.runtime.bus import Bus
 from rpoemu.runtime.clock import monotonic_ns, sleep_s
 from rpoemu.runtime.ending import (
     estop_here,
@@ -43,6 +35,14 @@ from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.nodes.base import ENDED
 from rpoemu.runtime.run import print_summary
 from rpoemu.runtime.setup import DEFAULT_ROUTER, NODE_NAMES
+from rpoemu.runtime.zenoh_setup import (
+    endpoints_of,
+    listening_on,
+    load_zenoh_config,
+    node_config,
+    port_of,
+    zenoh_config,
+)
 
 RECORDER_QUIET_S = 0.5
 AFTER_STOP_S = 15.0

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import zenoh
 
-from rpoemu.runtime.bus import Bus, zenoh_config
+from rpoemu.runtime.bus import Bus
 from rpoemu.runtime.clock import monotonic_ns
 from rpoemu.runtime.ending import (
     estop_here,
@@ -31,6 +31,7 @@ from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.nodes import node_class
 from rpoemu.runtime.session_claim import Claim, name_session
 from rpoemu.runtime.setup import BUS_LAYOUTS, NODE_NAMES, SessionSetup
+from rpoemu.runtime.zenoh_setup import zenoh_config
 
 DRAIN_QUIET_S = 0.3
 

@@ -161,8 +161,8 @@ def cmd_acl(args) -> int:
 
 def cmd_estop(args) -> int:
     """Put an EStop and tell what became of it (:mod:`rpoemu.secure.estop`)."""
-    from rpoemu.runtime.bus import zenoh_config
     from rpoemu.runtime.setup import DEFAULT_ROUTER
+    from rpoemu.runtime.zenoh_setup import zenoh_config
     from rpoemu.secure.estop import send
 
     if args.secure:

@@ -10,7 +10,7 @@ import ipaddress
 import socket
 import ssl
 
-from rpoemu.runtime.bus import port_of
+from rpoemu.runtime.zenoh_setup import port_of
 from rpoemu.secure.pki import SERVER_ROLE, Pki
 
 PROBE_S = 3.0

@@ -12,7 +12,7 @@ import json
 import zenoh
 
 from rpoemu.errors import InputError, SecurityError
-from rpoemu.runtime.bus import TX, port_of, zenoh_config
+from rpoemu.runtime.zenoh_setup import TX, port_of, zenoh_config
 from rpoemu.secure import register
 from rpoemu.secure.acl import NODE_ROLES, OPERATOR, access_control
 from rpoemu.secure.pki import Pki, check_identity

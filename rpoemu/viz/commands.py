@@ -23,13 +23,14 @@ LEAVING = "leaving the view (it only listens: the session goes on)"
 
 
 def run_view(args) -> int:
-    from rpoemu.runtime.bus import Bus, node_config
+    from rpoemu.runtime.bus import Bus
     from rpoemu.runtime.interrupts import Interrupts
     from rpoemu.runtime.messages import BaseState, PlatformState, SessionStatus
     from rpoemu.runtime.nodes.base import ENDED
     from rpoemu.runtime.request import RunRequest
     from rpoemu.runtime.run import build_setup
     from rpoemu.runtime.setup import DEFAULT_ROUTER
+    from rpoemu.runtime.zenoh_setup import node_config
     from rpoemu.viz.live import LiveServer
     from rpoemu.viz.recording import SceneRecorder
 

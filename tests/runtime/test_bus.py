@@ -12,17 +12,17 @@ import zenoh
 
 from rpoemu.cli import main
 from rpoemu.errors import BusError, DeliveryError
-from rpoemu.runtime.bus import (
+from rpoemu.runtime.bus import Bus
+from rpoemu.runtime.local_routes import LocalRoutes
+from rpoemu.runtime.messages import LegCommand, WheelCommand
+from rpoemu.runtime.zenoh_setup import (
     TX,
-    Bus,
     leaves,
     listening_on,
     load_zenoh_config,
     outgoing_links,
     zenoh_config,
 )
-from rpoemu.runtime.local_routes import LocalRoutes
-from rpoemu.runtime.messages import LegCommand, WheelCommand
 from tests.runtime.conftest import REPO, unused_endpoint
 
 KEY_STATE, KEY_CMD = "rpoemu/test/state", "rpoemu/test/cmd"

@@ -369,10 +369,11 @@ def test_a_backend_that_wakes_late_still_takes_the_commands_already_in(make_setu
     only a command that has not arrived is a deadline miss."""
     import zenoh
 
-    from rpoemu.runtime.bus import Bus, zenoh_config
+    from rpoemu.runtime.bus import Bus
     from rpoemu.runtime.clock import Pacer, monotonic_ns
     from rpoemu.runtime.messages import LegCommand, WheelCommand
     from rpoemu.runtime.nodes.backend import BackendNode
+    from rpoemu.runtime.zenoh_setup import zenoh_config
 
     session = zenoh.open(zenoh_config("peer"))
     bus = Bus(session, owns_session=False, inline=True)
@@ -406,8 +407,9 @@ def test_the_reference_node_keeps_the_plan_as_arrays_not_per_sample_objects(make
 
     import zenoh
 
-    from rpoemu.runtime.bus import Bus, zenoh_config
+    from rpoemu.runtime.bus import Bus
     from rpoemu.runtime.nodes.reference import ReferenceNode
+    from rpoemu.runtime.zenoh_setup import zenoh_config
 
     setup = make_setup(duration=20.0)                    # 20 001 periods
     session = zenoh.open(zenoh_config("peer"))

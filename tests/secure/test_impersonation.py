@@ -11,8 +11,8 @@ import time
 import pytest
 import zenoh
 
-from rpoemu.runtime.bus import listening_on, zenoh_config
 from rpoemu.runtime.launch import cli
+from rpoemu.runtime.zenoh_setup import listening_on, zenoh_config
 from rpoemu.secure import pki as pkis
 from tests.runtime.conftest import node_cli_args
 
