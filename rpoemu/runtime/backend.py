@@ -85,8 +85,9 @@ class Backend(ABC):
         return StopReport()
 
     def idle(self) -> None:  # noqa: B027 (optional hook)
-        """Called about every 0.1 s while a lockstep session waits for its commands: keep
-        what watches the loop alive (nothing moves meanwhile). Realtime never waits."""
+        """Called about every 0.1 s while a lockstep session waits for its commands, or a
+        realtime one for its first (its clock starts with them): keep what watches the loop
+        alive (nothing moves meanwhile). Realtime never waits once its clock runs."""
 
     def close(self) -> None:  # noqa: B027 (optional hook: nothing to release by default)
         """Release resources; idempotent."""

@@ -3,7 +3,10 @@
 Lockstep: publish the state of period k, wait for both commands stamped k, step. Nothing is
 ever substituted for a late command: it is waited for, up to the liveness deadline
 (``liveness_s`` of wall time), past which the session faults with the cause. Realtime: the
-same, paced by the wall clock; a command that is not in by the end of its period is a missed
+same, paced by the wall clock, which starts once period 0's commands are in (waited for as
+in lockstep: the first round trip's one-off costs -- each link's first message, each
+decoder's and controller's first call, a reference window that came late -- never count
+against a period); from then on a command that is not in by the end of its period is a missed
 command period and the previous one is reused; the loop itself waking more than one period
 late is an overrun; a period with either is a late period (the summary's words:
 :mod:`rpoemu.log.timing`). Realtime watchdog: commands missing for ``watchdog_periods``
@@ -153,7 +156,7 @@ class BackendNode(Node):
         q_b, v_b, q_m, qd_m = setup.initial_state()
         loop_t0 = monotonic_ns()
         self.publish(0, self.backend.start(q_b, v_b, q_m, qd_m))
-        pacer = None if setup.lockstep else Pacer(setup.period_ns)
+        pacer = None      # realtime: built once period 0's commands (or a stop) are in
         wheel = WheelSignal(WheelMode.DISABLED, np.zeros(6))
         leg = LegSignal(LegMode.CURRENT, np.zeros(6))
         missed = 0
@@ -168,6 +171,8 @@ class BackendNode(Node):
                 if err is not TEARDOWN:             # a fault: the supervisor hears it
                     self.event(err.kind, str(err))
                 estop = EStop(stamp_ns=stamp, seq=0, source=self.name, reason=str(err))
+            if pacer is None and not setup.lockstep:
+                pacer = Pacer(setup.period_ns)          # the realtime clock starts now
             if estop is not None:
                 return self._emergency_stop(k, estop, pacer, loop_t0)
             late = got_w is None or got_l is None
@@ -198,7 +203,8 @@ class BackendNode(Node):
 
     def _collect(self, stamp: int, pacer: Pacer | None, pending: dict):
         """Both commands for ``stamp`` (realtime: None for one not in by the period's end)
-        and an e-stop, if one came in.
+        and an e-stop, if one came in. Without a ``pacer`` (lockstep, and realtime's period
+        0 before its clock starts) they are waited for up to the liveness deadline.
         :raises WatchdogError: lockstep, a command not in within the liveness deadline; a
             malformed command; a second command for one period"""
         lockstep = pacer is None
@@ -257,7 +263,8 @@ class BackendNode(Node):
 
     def _late(self, stamp: int, pending: dict) -> WatchdogError:
         missing = [COMMAND_TYPES[t] for t in COMMAND_TYPES if (t, stamp) not in pending]
-        return WatchdogError("command_watchdog", f"lockstep: no {' and no '.join(missing)} for "
+        clock = "lockstep" if self.setup.lockstep else "realtime, before the clock started"
+        return WatchdogError("command_watchdog", f"{clock}: no {' and no '.join(missing)} for "
                              f"t = {stamp * 1e-9:.3f} s within the liveness deadline of "
                              f"{self.setup.liveness_s:g} s")
 

@@ -30,6 +30,9 @@ from rpoemu.runtime.signals import BaseReference as BaseRef
 from rpoemu.runtime.signals import PlatformReference as PlateRef
 
 FIRST_STATE_GRACE_S = 2.0
+"""How long a controller may wait for state 0, and then for state 1: hardware may enable its
+drives first, and a realtime backend starts its clock only once both controllers' commands
+for period 0 are in (the other controller's first round trip may take longer)."""
 
 
 class _ControllerNode(Node):
@@ -103,13 +106,14 @@ class _ControllerNode(Node):
         if self.session_state != "running" or self.tripped or self.had_last_state:
             return
         limit = self.setup.input_timeout_ns
-        if not self.computed:                 # hardware may enable its drives first
+        starting = self.sim_ns == 0           # no state past period 0 computed yet
+        if starting:
             limit = max(limit, FIRST_STATE_GRACE_S * 1e9)
         if monotonic_ns() - self.last_state_ns > limit:
             self.tripped = True
-            reason = (f"no state for {limit * 1e-9:g} s (lockstep)"
-                      if self.setup.lockstep else
-                      f"no state for {self.setup.watchdog_periods} periods")
+            reason = (f"no state for {limit * 1e-9:g} s (lockstep)" if self.setup.lockstep
+                      else f"no state for {limit * 1e-9:g} s (the session's start)"
+                      if starting else f"no state for {self.setup.watchdog_periods} periods")
             self.event("state_watchdog", reason)
             self.send_estop(reason)
 
