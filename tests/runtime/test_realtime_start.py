@@ -14,9 +14,12 @@ of them would buy fewer starts for the same time."""
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from rpoemu.runtime.launch import start_nodes, stop_all
+from rpoemu.runtime.nodes.controllers import StewartControllerNode
 from tests.runtime.conftest import node_cli_args
 
 GROUPS = ("supervisor,reference,base_controller,stewart_controller", "recorder,backend")
@@ -51,3 +54,32 @@ def test_realtime_multiprocess_sessions_start_every_time(tmp_path, peers):
     bad = [(i, codes, end) for i, (codes, end) in enumerate(ends)
            if set(codes.values()) != {0} or not end.startswith("session done")]
     assert not bad, f"{len(bad)} of {STARTS} realtime starts did not end done: {bad}"
+
+
+FIRST_COMPUTE_S = 0.5
+
+
+class _SlowFirstStewartController(StewartControllerNode):
+    """Its first command takes half a second (as a first call that loads or compiles
+    something would), every later one as usual."""
+
+    def compute(self, ref, state):
+        if self.sim_ns == 0:
+            time.sleep(FIRST_COMPUTE_S)
+        super().compute(ref, state)
+
+
+def test_a_slow_first_round_trip_does_not_count_against_the_realtime_clock(make_setup):
+    """Own sessions per node (``mesh``), so the Stewart controller's first command comes
+    half a second after state 0, in its own thread. The watchdogs are widened to 200
+    periods (as in test_session's realtime test: a loaded 2-core machine can stall a thread
+    20 ms), still far below that half second: the backend's clock starts only with period
+    0's commands, and the base controller, whose first command came at once, waits for
+    state 1 without tripping its state watchdog."""
+    from tests.runtime.test_session import _run_with
+
+    setup = make_setup(duration=1.0, realtime=True)
+    setup.watchdog_periods = 200
+    r = _run_with(setup, {"stewart_controller": _SlowFirstStewartController}, bus="mesh")
+    assert r.state == "done" and r.exit_code == 0, r.reason
+    assert not [e for e in r.events if "watchdog" in e["kind"]], r.events
