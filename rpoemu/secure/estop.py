@@ -1,9 +1,11 @@
 """``rpoemu estop``: the operator's e-stop, and what became of it. A denied or lost put is
 silent in Zenoh, so the answer is read from the bus: the session's status (``stopping``,
-``stopped``, ``faulted``: confirmed); else a second link of the same certificate that
-subscribed to the e-stop key tells whether the router passed the e-stop at all (it
-delivers it back only if its ACL let the put in, and this certificate's subscription);
-the supervisor's liveliness token and any status tell whether a session is there."""
+``stopped``, ``faulted``: confirmed), or the backend's own event that it brakes on this
+e-stop (confirmed, whatever the supervisor does: a frozen one says nothing); else a second
+link of the same certificate that subscribed to the e-stop key tells whether the router
+passed the e-stop at all (it delivers it back only if its ACL let the put in, and this
+certificate's subscription); the supervisor's liveliness token and any status tell whether a
+session is there."""
 
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
     from rpoemu.errors import BusError
     from rpoemu.runtime.bus import Bus
     from rpoemu.runtime.keys import Keys
-    from rpoemu.runtime.messages import EStop, SessionStatus
+    from rpoemu.runtime.messages import EStop, SessionEvent, SessionStatus
 
     keys = Keys(rig)
     seen: list[SessionStatus] = []
@@ -39,6 +41,13 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
     def on_status(msg: SessionStatus) -> None:
         seen.append(msg)
         if msg.state in STOP_SEEN:
+            answered.set()
+
+    braking: list[str] = []
+
+    def on_backend(msg: SessionEvent) -> None:
+        if msg.kind == "estop" and f"e-stop from {source} ({reason})" in msg.text:
+            braking.append(msg.text)
             answered.set()
 
     def on_echo(msg: EStop) -> None:
@@ -53,6 +62,7 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
     alive = False
     try:
         bus.subscribe(keys.status, SessionStatus, on_status, lambda *_: None)
+        bus.subscribe(keys.event("backend"), SessionEvent, on_backend, lambda *_: None)
         echo.subscribe(keys.estop, EStop, on_echo, lambda *_: None)
         pub = bus.publisher(keys.estop)
         probe = bus.session.declare_publisher(keys.estop)    # to read its matching status
@@ -73,9 +83,10 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
         echo.close()
         bus.close()
     if answered.is_set():
-        last = next(m for m in reversed(seen) if m.state in STOP_SEEN)
-        return EXIT_CONFIRMED, (f"e-stop confirmed after {time.monotonic() - t0:.2f} s: "
-                                f"session {last.state}: {last.reason}")
+        last = next((m for m in reversed(seen) if m.state in STOP_SEEN), None)
+        by = f"session {last.state}: {last.reason}" if last is not None else \
+            f"the backend: {braking[0]} (the supervisor did not answer)"
+        return EXIT_CONFIRMED, f"e-stop confirmed after {time.monotonic() - t0:.2f} s: {by}"
     if not echoed.is_set():
         return EXIT_DENIED, (f"e-stop DENIED on rig {rig!r}: the router did not pass it (not "
                              "even back to this terminal): it refused this certificate's put "
