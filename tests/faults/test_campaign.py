@@ -34,9 +34,9 @@ EXPECTED = {
                                  r"t = 0\.300 s within the liveness deadline of 1 s"),
     "stale command (realtime)": ("faulted", 1, "braked at 0 V",
                                  r"backend: command_watchdog: no command for 20 periods"),
-    "stale state (backend stalls 3 s)": ("faulted", 1, "braked at 0 V",
-                                         r"(base|stewart)_controller: state_watchdog: no state "
-                                         r"for 2 s \(lockstep\)"),
+    "a stalled backend loop (hangs 3 s, its token up)": (
+        "faulted", 1, "braked at 0 V", r"^backend silent: no heartbeat for 2 s \(its process "
+        r"or thread is stuck\)$"),
     "NaN on base/cmd": ("faulted", 1, "braked at 0 V",
                         r"backend: malformed_command: a malformed command: .*base/cmd: "
                         r"WheelCommand: a value that is not finite"),
@@ -110,11 +110,9 @@ EXPECTED = {
                         r"stuck\)$"),
     **session_rows.EXPECTED,
 }
-UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost"),
-             "stale state (backend stalls 3 s)": (r"(base|stewart)_controller", "<a controller>")}
+UNORDERED = {"SIGKILL router": (r"node \w+ lost|supervisor lost", "<a node> lost")}
 """Causes whose detail depends on an order nothing fixes: with the router gone, every
-node's token vanishes at once, and whichever the supervisor hears first is named; both
-controllers miss the stalled backend's states at the same time."""
+node's token vanishes at once, and whichever the supervisor hears first is named."""
 ROWS: dict[str, Row] = {}
 
 
@@ -270,6 +268,7 @@ lockstep), the braking (0.5 s), the recorder's quiet time, the teardown; and on 
 loaded host some margin. Today's code: the recorder's freeze ended it after 25-34 s, by the
 supervisor's own stuck thread; the backend's after ~21 s (the peer's lease)."""
 UNAUTHORISED = "an unauthorised publisher on base/cmd (secured bus)"
+STALLED = "a stalled backend loop (hangs 3 s, its token up)"
 
 
 def _unauthorised(tmp, make_setup):
@@ -324,9 +323,10 @@ RUNS = {
     "stale command (realtime)": _embedded(
         "stale command (realtime)", "stale-cmd-rt", "controller stops at 0.3 s",
         {"base_controller": _SilentBaseController}, duration=1.5, realtime=True),
-    "stale state (backend stalls 3 s)": _embedded(
-        "stale state (backend stalls 3 s)", "stale-state", "backend hangs at 0.3 s",
-        {"backend": c.StallingBackend}, duration=3.0),
+    # liveness 1.5 s: the controllers' state watchdog (2 liveness deadlines, 3 s) comes after
+    # the supervisor's beat deadline (2 s), which names the node that hangs
+    STALLED: _embedded(STALLED, "stale-state", "backend hangs at 0.3 s",
+                        {"backend": c.StallingBackend}, duration=3.0, liveness_s=1.5),
     "NaN on base/cmd": _rogue("NaN on base/cmd", _nan),
     "malformed bytes on base/cmd": _rogue("malformed bytes on base/cmd", _garbage),
     "a second publisher on base/cmd": _rogue("a second publisher on base/cmd", _second),

@@ -13,8 +13,9 @@ import zenoh
 from rpoemu.cli import main
 from rpoemu.errors import BusError, DeliveryError
 from rpoemu.runtime.bus import Bus
+from rpoemu.runtime.codec import encode
 from rpoemu.runtime.local_routes import LocalRoutes
-from rpoemu.runtime.messages import LegCommand, WheelCommand
+from rpoemu.runtime.messages import BaseReference, LegCommand, WheelCommand
 from rpoemu.runtime.zenoh_setup import (
     TX,
     leaves,
@@ -360,3 +361,79 @@ def test_local_routes_follow_declarations_and_a_failing_reader_stops_no_other():
         a.close()
         b.close()
         session.close()
+
+
+def test_every_key_is_put_as_docs_keys_md_says_and_none_blocks():
+    """The delivery table of docs/keys.md is the key table's (runtime/keys.py), and the
+    publishers the bus declares carry it: DROP for every key, the priority given."""
+    import re
+
+    from rpoemu.runtime.keys import TOPICS, Keys
+
+    doc = {m.group(1): (m.group(2), m.group(3) == "yes") for m in re.finditer(
+        r"^\| `([^`]+)` \| ([A-Z_]+) \| (yes|no) \|$",
+        (REPO / "docs" / "keys.md").read_text(), re.M)}
+    assert doc == {leaf: (d.priority, d.express) for leaf, (_, d) in TOPICS.items()}
+    keys = Keys("rig")
+    session = zenoh.open(zenoh_config("peer"))
+    bus = Bus(session, owns_session=False)
+    try:
+        for leaf in TOPICS:
+            key = f"{keys.prefix}/{leaf.replace('*', 'backend')}"
+            pub = bus.publisher(key)._pub
+            assert pub.congestion_control == zenoh.CongestionControl.DROP, key
+            assert pub.priority == getattr(zenoh.Priority, doc[leaf][0]), key
+    finally:
+        bus.close()
+        session.close()
+
+
+_FROZEN_SUBSCRIBER = """
+import time, zenoh
+from rpoemu.runtime.zenoh_setup import listening_on, zenoh_config
+s = zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"]))
+sub = s.declare_subscriber("rpoemu/rig/**", lambda sample: None)
+print(listening_on(s)[0], flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_put_does_not_block_on_a_frozen_subscriber():
+    """A peer that subscribes, then is frozen (SIGSTOP): its link fills, and with Zenoh's
+    BLOCK every later put waited on it (a frozen recorder stalled the backend's loop). Now
+    the puts go on: of 10000 reference windows of ~3.6 KB (36 MB, far past the kernel's
+    socket buffers and the link's queue) none takes 0.5 s (with BLOCK one waited Zenoh's
+    ``wait_before_close``, 5 s by default, then the link was closed)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    frozen = subprocess.Popen([sys.executable, "-c", _FROZEN_SUBSCRIBER],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        endpoint = frozen.stdout.readline().strip()
+        assert endpoint.startswith("tcp/127.0.0.1:"), endpoint
+        bus = Bus.open(zenoh_config("peer", connect=[endpoint]))
+        try:
+            pub = bus.publisher("rpoemu/rig/base/ref", BaseReference)
+            window = [[0.5, 0.25, 0.125]] * 50
+            msg = BaseReference(stamp_ns=0, seq=0, period_ns=1_000_000, pose_m_rad=window,
+                                velocity_m_s_rad_s=window, acceleration_m_s2_rad_s2=window)
+            assert len(encode(msg)) > 3000
+            deadline = time.monotonic() + 5.0
+            while not pub.remote and time.monotonic() < deadline:
+                time.sleep(0.01)
+            frozen.send_signal(signal.SIGSTOP)
+            slowest_s = 0.0
+            for _ in range(10000):
+                t0 = time.monotonic()
+                pub.put(lambda seq: msg)
+                slowest_s = max(slowest_s, time.monotonic() - t0)
+            assert slowest_s < 0.5, f"a put blocked {slowest_s:.2f} s on the frozen subscriber"
+        finally:
+            bus.close()
+    finally:
+        frozen.send_signal(signal.SIGCONT)
+        frozen.kill()
+        frozen.wait()
