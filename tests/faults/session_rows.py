@@ -13,13 +13,16 @@ def _refused(procs: dict, codes: dict) -> None:
         assert codes[g] == 2 and two.BUSY in p.output, (g, codes[g], p.output[-1500:])
 
 
-def busy_router(tmp, make_setup):
-    s = two.busy_router(c.fresh_dir(tmp / "busy-router"))
-    assert s.a_running_when_b_ended
-    _refused(s.b, s.codes_b)
-    return c.row_of_cli(BUSY_ROUTER, "B (2 processes, another host) on A's router once A "
-                        "runs: refused, exit 2", s.codes_a[two.CONTROL],
-                        s.a[two.CONTROL].output, s.logs[0])
+def _b_refused(name: str, scenario, stem: str, injected: str, reporter: str):
+    """A row of session A while B, started once A runs, is refused: ``scenario`` from
+    tests/runtime/two_sessions.py; ``reporter`` the process of A whose summary is the row."""
+    def run(tmp, make_setup):
+        s = scenario(c.fresh_dir(tmp / stem))
+        assert s.a_running_when_b_ended
+        _refused(s.b, s.codes_b)
+        return c.row_of_cli(name, injected, s.codes_a[reporter], s.a[reporter].output,
+                            s.logs[0])
+    return run
 
 
 def together(tmp, make_setup):
@@ -36,23 +39,6 @@ def together(tmp, make_setup):
                         runs[winner].output, log)
 
 
-def two_runs(tmp, make_setup):
-    s = two.two_runs(c.fresh_dir(tmp / "two-runs"))
-    assert s.a_running_when_b_ended
-    _refused(s.b, s.codes_b)
-    return c.row_of_cli(TWO_RUNS, "B: rpoemu run, same rig and host, once A runs: refused, "
-                        "exit 2", s.codes_a["run"], s.a["run"].output, s.logs[0])
-
-
-def two_meshes(tmp, make_setup):
-    s = two.two_meshes(c.fresh_dir(tmp / "two-meshes"))
-    assert s.a_running_when_b_ended
-    _refused(s.b, s.codes_b)
-    return c.row_of_cli(TWO_MESHES, "B: rpoemu run --bus mesh, same rig and host, once A "
-                        "(peer processes) runs: refused, exit 2", s.codes_a[two.CONTROL],
-                        s.a[two.CONTROL].output, s.logs[0])
-
-
 def foreign_status(tmp, make_setup):
     _, r = c.embedded(make_setup, "foreign-status", during=c.foreign_statuses, duration=3.0)
     return c.row_of_result(FOREIGN, "2 raw puts at 1 s: \"faulted\" of another id, of none",
@@ -64,6 +50,16 @@ TOGETHER = "two sessions started at once on one router"
 TWO_RUNS = "a second rpoemu run on one host"
 TWO_MESHES = "a second peer mesh on one host"
 FOREIGN = "statuses of another session on session/status"
-RUNS = {BUSY_ROUTER: busy_router, TOGETHER: together, TWO_RUNS: two_runs,
-        TWO_MESHES: two_meshes, FOREIGN: foreign_status}
+RUNS = {
+    BUSY_ROUTER: _b_refused(BUSY_ROUTER, two.busy_router, "busy-router", "B (2 processes, "
+                            "another host) on A's router once A runs: refused, exit 2",
+                            two.CONTROL),
+    TOGETHER: together,
+    TWO_RUNS: _b_refused(TWO_RUNS, two.two_runs, "two-runs", "B: rpoemu run, same rig and "
+                         "host, once A runs: refused, exit 2", "run"),
+    TWO_MESHES: _b_refused(TWO_MESHES, two.two_meshes, "two-meshes", "B: rpoemu run --bus "
+                           "mesh, same rig and host, once A (peer processes) runs: refused, "
+                           "exit 2", two.CONTROL),
+    FOREIGN: foreign_status,
+}
 EXPECTED = {name: ("done", 0, "none", r"trajectory complete") for name in RUNS}

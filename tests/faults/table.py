@@ -43,6 +43,18 @@ The five rows of two sessions on one rig (`tests/faults/session_rows.py`): the r
 session A's, which must complete untouched; B's refusal (exit 2, naming A's id, host and
 start) is checked before the row is made. "Two hosts" are two run directories on this one
 (two host locks), so that the router's `session/owner` alone must tell the sessions apart.
+
+The SIGSTOP rows freeze one node's process (lockstep, as peers, the default deadlines): its
+token stays up, so only its silence tells. The others end the session on it within the beat
+deadline (2 s of wall time in lockstep, 1 s in realtime: at the lockstep's pace that is
+several seconds of session time), brake and exit without waiting for it; then it resumes and
+ends too. A frozen backend cannot brake until it resumes ("none"; on CAN the drives'
+heartbeat consumer stops them, the CAN heartbeat row's mechanism); a frozen recorder's log
+ends at the freeze, and the fault is in the summary of the supervisor's process, which can
+still write. The forged rows put, mid-session, a payload that names another node on a
+node's own key (the only keys the secured router lets that node put): the supervisor takes
+the sender from the key and faults on the lie; before, a forged "finished" ended the session
+`done` after 123 of 4000 steps.
 """
 
 
