@@ -312,6 +312,17 @@ def _add_node(sub) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Exit 0 ok, 1 a check failed or the session did not complete, 2 bad input, 130/143 a
     session stopped by SIGINT/SIGTERM, 141 stdout closed early (``| head``)."""
+    code = _main(argv)
+    bus = sys.modules.get("rpoemu.runtime.bus")
+    if argv is None and bus is not None and bus.closing_left():
+        # a Zenoh session still closing (a frozen peer) would abort the interpreter's exit
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _main(argv: list[str] | None) -> int:
     _ARGV[:] = sys.argv[1:] if argv is None else argv
     # the application's choice, not the library's: canopen's own warnings repeat what our
     # errors say (a library import changes no other library's logging)

@@ -89,7 +89,20 @@ def close_within(session: zenoh.Session, timeout_s: float) -> bool:
     closer = threading.Thread(target=close, name="zenoh-close", daemon=True)
     closer.start()
     closer.join(timeout_s)
-    return not closer.is_alive()
+    if closer.is_alive():
+        LEFT_CLOSING.append(closer)
+        return False
+    return True
+
+
+LEFT_CLOSING: list[threading.Thread] = []
+"""Closes given up on. While one still runs inside Zenoh, the interpreter's own exit aborts
+(SIGABRT, "FATAL: exception not rethrown"): the command line ends the process at once
+instead (``rpoemu.cli.main``), with the exit code it meant."""
+
+
+def closing_left() -> bool:
+    return any(t.is_alive() for t in LEFT_CLOSING)
 
 
 class Bus:

@@ -432,8 +432,9 @@ def test_a_put_does_not_block_on_a_frozen_subscriber():
                 slowest_s = max(slowest_s, time.monotonic() - t0)
             assert slowest_s < 0.5, f"a put blocked {slowest_s:.2f} s on the frozen subscriber"
         finally:
+            frozen.kill()                # first: a close would wait on the frozen link
+            frozen.wait()
             bus.close()
     finally:
-        frozen.send_signal(signal.SIGCONT)
         frozen.kill()
         frozen.wait()
