@@ -38,8 +38,10 @@ def test_a_state_watchdog_fault_counts_as_a_deadline_miss(make_setup, capsys, tm
     watchdogs fault the session; the backend then brakes and reports its counts (lockstep:
     no period late). The trips are the deadline misses, in the summary, its print and
     analyze's timing, and a requirement of none fails."""
+    # liveness 0.75 s: the state watchdog (1.5 s) comes before the supervisor's beat deadline
+    # (2 s), which would name the silent backend instead
     setup, r = campaign.embedded(make_setup, "stall", {"backend": campaign.StallingBackend},
-                                 duration=3.0)
+                                 duration=3.0, liveness_s=0.75)
     assert r.state == "faulted" and "state_watchdog" in r.reason, r.reason
     trips = _watchdog_events(r.mcap)
     assert trips and {kind for _, kind in trips} == {"state_watchdog"}
@@ -67,7 +69,7 @@ def test_a_backend_hung_until_the_end_is_counted_too(make_setup, capsys):
     """The backend hangs for good at 0.3 s (the teardown frees it): the controllers' state
     watchdogs trip and the summary counts them, whatever the backend's own counts say."""
     setup = make_setup(duration=3.0)
-    setup.liveness_s, setup.end_timeout_s = 1.0, 2.0
+    setup.liveness_s, setup.end_timeout_s = 0.75, 2.0      # the state watchdog first (1.5 s)
     r = _run_with(setup, {"backend": _StalledBackend})
     assert r.state == "faulted"
     trips = _watchdog_events(r.mcap)
