@@ -36,6 +36,22 @@ class Sessions:
     router: Proc | None = None
 
 
+_RAN: dict[str, Sessions] = {}
+
+
+def once(scenario):
+    """Each scenario runs once per test session, whichever asks first (the tests or the fault
+    campaign; its logs stay in that first caller's tmp directory): ~30-60 s of real
+    processes each, and the same facts to check."""
+    def run(tmp: Path) -> Sessions:
+        if scenario.__name__ not in _RAN:
+            _RAN[scenario.__name__] = scenario(tmp)
+        return _RAN[scenario.__name__]
+    run.__name__ = run.__qualname__ = scenario.__name__
+    run.__doc__ = scenario.__doc__
+    return run
+
+
 def host(tmp: Path, name: str) -> dict:
     d = tmp / f"host-{name}"
     d.mkdir(exist_ok=True)
@@ -68,6 +84,7 @@ def _wait_all(procs: dict[str, Proc], timeout_s: float) -> dict[str, int]:
     return {g: p.wait(timeout_s) for g, p in procs.items() if g != "router"}
 
 
+@once
 def busy_router(tmp: Path, duration: float = 30.0) -> Sessions:
     """A (two processes, host A) runs through a router; once its log grows, B (the same
     two processes, host B) starts on that router."""
@@ -88,6 +105,7 @@ def busy_router(tmp: Path, duration: float = 30.0) -> Sessions:
                   "router": router})
 
 
+@once
 def together(tmp: Path, duration: float = 3.0) -> Sessions:
     """A and B (hosts A and B) started at the same moment on one router."""
     router, endpoint = start_router()
@@ -111,7 +129,8 @@ def _run(out: Path, duration: float, popen: dict, *extra: str) -> Proc:
         **popen))
 
 
-def two_runs(tmp: Path, duration: float = 100.0) -> Sessions:
+@once
+def two_runs(tmp: Path, duration: float = 40.0) -> Sessions:
     """Two embedded ``rpoemu run`` of the example rig on one host, B once A's log grows."""
     logs = (tmp / "run-a.mcap", tmp / "run-b.mcap")
     a = {"run": _run(logs[0], duration, host(tmp, "one"))}
@@ -128,6 +147,7 @@ def two_runs(tmp: Path, duration: float = 100.0) -> Sessions:
         stop_all({"a": a["run"], **{f"b {g}": p for g, p in b.items()}})
 
 
+@once
 def two_meshes(tmp: Path, duration: float = 30.0) -> Sessions:
     """Two router-less meshes of peers on one host: A of node processes, B, once A's log
     grows, ``rpoemu run --bus mesh`` (every node its own peer session)."""
