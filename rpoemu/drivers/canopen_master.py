@@ -4,8 +4,8 @@ heartbeat beats only while that exchange is alive (master_heartbeat.py).
 
 Configuration uses canopen (SDO, NMT, EMCY); the cyclic path packs and unpacks PDO frames with
 precompiled structs on python-can directly, because canopen's per-variable PDO path costs
-~75 us of CPU per frame (library notes §3). Every failure is a typed rpoemu error raised
-``from`` the library's own.
+~75 us of CPU per frame (measured: docs/benchmarks.md, "The CAN backend"). Every failure is
+a typed rpoemu error raised ``from`` the library's own.
 """
 
 from __future__ import annotations

@@ -38,7 +38,8 @@ IP_POSITION = Entry(0x60C1, 1, "i")      # interpolation data record, first set 
 
 FEEDBACK = (STATUSWORD, POSITION_ACTUAL, CURRENT_ACTUAL)
 
-# CiA 402 mode numbers (0x6060); the SmartMotor reports the same in RMODE (notes §3)
+# CiA 402 mode numbers (0x6060); the SmartMotor reports the same in RMODE (CiA 402
+# object 0x6060; Animatics' Class 5 CANopen guide: docs/sources.md)
 MODE_NUMBERS = {"profile_velocity": 3, "profile_torque": 4, "interpolated_position": 7,
                 "cyclic_torque": 10}
 

@@ -1,4 +1,5 @@
-"""SmartMotor raw units <-> SI: the only module that knows drive units (notes §3).
+"""SmartMotor raw units <-> SI: the only module that knows drive units (docs/sources.md:
+Animatics' Class 5 SmartMotor Developer's Guide).
 
 Class 5 SmartMotor (Dev. Guide): encoder resolution RES counts per motor turn (4000 in the
 guide's example), servo sample rate PID2 = 8 kHz; velocity VT = counts/sample x 65536; torque

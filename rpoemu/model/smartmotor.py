@@ -1,4 +1,5 @@
-"""SmartMotor SM2315DT electrical model and its own velocity servo (notes §3).
+"""SmartMotor SM2315DT electrical model and its own velocity servo (docs/sources.md:
+Animatics' SM2315DT data sheet and Class 5 Developer's Guide).
 
 Torque mode (MT) on these D-style motors is an open-loop PWM duty, not a regulated torque:
 the command T in [-counts, counts] sets the winding voltage V = T/counts * V_bus. The current

@@ -1,4 +1,5 @@
-"""Clohessy-Wiltshire (Hill) relative motion about a circular target orbit (notes §5.1).
+"""Clohessy-Wiltshire (Hill) relative motion about a circular target orbit (Clohessy and
+Wiltshire 1960; Vallado, Fundamentals of Astrodynamics, ch. 6: docs/sources.md).
 
 Frame L = RTN: x radial, y along-track, z orbit normal; X = [x, y, z, xd, yd, zd].
   xdd - 2 n yd - 3 n^2 x = f_x,   ydd + 2 n xd = f_y,   zdd + n^2 z = f_z

@@ -1,5 +1,6 @@
 """Reference frames: local orbital frames as rotations into L = RTN, inertial frames, and
-the relative state of a chaser from two absolute ephemerides (notes §5.1)."""
+the relative state of a chaser from two absolute ephemerides (Vallado, Fundamentals of
+Astrodynamics, ch. 3 and 6; CCSDS 502.0-B OEM frames: docs/sources.md)."""
 
 from __future__ import annotations
 

@@ -6,7 +6,8 @@ drive does and LocalNode does not: the controlword state machine, the mode of op
 the synchronous TPDOs. The PDO layout is compiled from the object dictionary's own
 communication and mapping records (0x1400/0x1600, 0x1800/0x1A00), so a master that remaps them
 over SDO changes what the drive sends. The cyclic path reads and writes the data store
-directly: canopen's per-variable PDO path costs ~75 us per frame (library notes §3).
+directly: canopen's per-variable PDO path costs ~75 us per frame (docs/benchmarks.md, "The
+CAN backend").
 """
 
 from __future__ import annotations
