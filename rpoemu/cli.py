@@ -70,11 +70,17 @@ def _cmd_router(args: argparse.Namespace) -> int:
                          "router's is built from the PKI directory (see rpoemu acl)")
     from rpoemu.runtime.setup import DEFAULT_ROUTER
 
+    if args.rt_priority is not None:
+        from rpoemu.runtime.request import check_rt_priority
+
+        check_rt_priority(args.rt_priority, realtime=True)
     if args.secure:
         from rpoemu.secure.tls import DEFAULT_SECURE_ROUTER
 
-        return run_router(args.listen or DEFAULT_SECURE_ROUTER, secure=args.secure)
-    return run_router(args.listen or DEFAULT_ROUTER, args.zenoh_config)
+        return run_router(args.listen or DEFAULT_SECURE_ROUTER, secure=args.secure,
+                          rt_priority=args.rt_priority)
+    return run_router(args.listen or DEFAULT_ROUTER, args.zenoh_config,
+                      rt_priority=args.rt_priority)
 
 
 def _node_names(text: str) -> tuple[str, ...]:
@@ -138,6 +144,9 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                    help="backend name (default sim)")
     p.add_argument("--realtime", action="store_true",
                    help="pace by the wall clock at the control rate (default: lockstep)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="realtime: run the session at SCHED_FIFO priority N (1-99) once it "
+                   "starts (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= N)")
     p.add_argument("--plant-rate", type=POSITIVE_HZ, default=None, metavar="HZ",
                    help="simulated plant's integration rate, an integer multiple of the "
                    "control rate (default: the session's [sim] or the rig's)")
@@ -274,6 +283,9 @@ def _add_router(sub) -> None:
     rtr.add_argument("--secure", metavar="DIR", help="mutual TLS with the lab's "
                      "certificates in DIR (rpoemu pki init) and the default-deny ACL of its "
                      "rig; listens on tls/127.0.0.1:7448 unless --listen says otherwise")
+    rtr.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                     help="forward at SCHED_FIFO priority N (1-99), as a realtime session's "
+                     "nodes do (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= N)")
     rtr.set_defaults(func=_cmd_router)
 
 

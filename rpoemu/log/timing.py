@@ -2,12 +2,12 @@
 words"), from the backend's end counts and the session's events:
 
 - ``missed_command_periods``: realtime periods the backend stepped without that period's
-  commands (late or missing: the previous ones held, zero torque once the command watchdog
-  trips). Lockstep has none: it waits for them, up to the liveness deadline.
+  commands (late or missing: the newest that came applied instead, zero torque once the
+  command watchdog trips). Lockstep has none: it waits for them, up to the liveness deadline.
 - ``overruns``: realtime periods whose loop woke more than one period late (the machine's
   scheduling). Lockstep has none: nothing paces it.
 - ``watchdog_trips``: the watchdogs that fired, any node's: the backend's command watchdog
-  (realtime: no commands for ``watchdog_periods`` periods in a row; lockstep: none within the
+  (realtime: no command newer than ``watchdog_periods`` periods; lockstep: none within the
   liveness deadline) and the controllers' state watchdogs. Each ends the session.
 - ``deadline_misses``: every deadline the session missed: each period with a missed command
   or an overrun (once, ``late_periods``), plus each watchdog trip. 0 means every period met

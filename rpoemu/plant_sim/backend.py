@@ -15,6 +15,7 @@ BRAKE_STIFFNESS_N_PER_M = 1.0e5
 
 class SimBackend(Backend):
     name = "sim"
+    step_is_io = False          # a computation: realtime steps it once the commands are in
 
     def __init__(self, rig: RigConfig, plant_rate_Hz: float | None = None) -> None:
         if plant_rate_Hz is not None:

@@ -57,6 +57,11 @@ class Backend(ABC):
     """Its own options (none by default); a plugin backend sets its subclass here."""
     notices: list[str] | tuple[str, ...] = ()
     """Things ``prepare`` did that belong in the log (e.g. a fault reset at boot)."""
+    step_is_io = True
+    """Its ``step`` talks to hardware when called (the drives' SYNC), so a realtime loop
+    calls it at the start of the period. False for a computation (the simulated plant): the
+    loop steps as soon as the period's commands are in and publishes the state at the next
+    period's start, so the step's time is not taken out of the next round trip."""
 
     @classmethod
     def from_setup(cls, setup) -> Backend:

@@ -55,3 +55,36 @@ class Pacer:
 
 def sleep_s(seconds: float) -> None:
     time.sleep(seconds)
+
+
+RT_PRIORITY_MAX = 99           # sched(7): SCHED_FIFO priorities are 1 (low) to 99 (high)
+_APPLIED: list[int] = []
+
+
+def check_realtime_priority(priority: int) -> None:
+    """That this process may run at SCHED_FIFO ``priority``: tried on the calling thread
+    and given back at once (before anything starts).
+    :raises OSError: without the right (CAP_SYS_NICE, or RLIMIT_RTPRIO >= ``priority``)"""
+    import os
+
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def realtime_priority(priority: int) -> None:
+    """SCHED_FIFO at ``priority`` for every thread of this process (threads it starts later
+    inherit it); once per process. Called when the work before the session (imports,
+    compilation, planning) is done: a FIFO thread is never time-sliced against its peers,
+    so one compiling at that priority would hold a core from the others.
+    :raises OSError: without the right (CAP_SYS_NICE, or RLIMIT_RTPRIO >= ``priority``)"""
+    import os
+
+    if _APPLIED:
+        return
+    param = os.sched_param(priority)
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+        except ProcessLookupError:        # a thread that ended meanwhile
+            continue
+    _APPLIED.append(priority)

@@ -107,15 +107,17 @@ def start_router(extra: Sequence[str] = (), secure: str | None = None, **popen
 
 
 def start_nodes(groups: Sequence[str], args_of, peers: bool, popen_of=lambda group: {},
-                secure: str | None = None) -> dict[str, Proc]:
+                secure: str | None = None, router_args: Sequence[str] = ()
+                ) -> dict[str, Proc]:
     """One ``rpoemu node GROUP`` process per group, keyed by group (and "router" through a
     router). ``args_of(group)`` gives its arguments after the group's name;
     ``popen_of(group)`` extra ``Popen`` arguments (e.g. ``preexec_fn``); ``secure`` a PKI
-    directory (through a secured router, each node with its certificate)."""
+    directory (through a secured router, each node with its certificate); ``router_args``
+    the router's own (e.g. ``--rt-priority``)."""
     procs: dict[str, Proc] = {}
     try:
         if not peers:
-            procs["router"], endpoint = start_router(secure=secure)
+            procs["router"], endpoint = start_router(router_args, secure=secure)
             extra = ["--secure", secure] if secure else []
             for g in groups:
                 procs[g] = _node(g, [*args_of(g), "--connect", endpoint, *extra], popen_of(g))

@@ -50,9 +50,11 @@ AFTER_STOP_S = 15.0
 end."""
 
 
-def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = None) -> int:
+def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = None,
+               rt_priority: int | None = None) -> int:
     """Until SIGINT or SIGTERM; prints where it listens (the port the kernel chose, for
-    port 0). ``secure``: a PKI directory (mutual TLS, the ACL of its rig).
+    port 0). ``secure``: a PKI directory (mutual TLS, the ACL of its rig); ``rt_priority``:
+    SCHED_FIFO for its threads (checked by the caller).
     :raises BusError: when it cannot listen there"""
     from rpoemu.errors import BusError
 
@@ -77,6 +79,10 @@ def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = 
 
         denials = Denials()               # what the ACL refuses, named in this output
         denials.start()
+    if rt_priority:                       # before Zenoh's threads start: they inherit it
+        from rpoemu.runtime.clock import realtime_priority
+
+        realtime_priority(rt_priority)
     try:
         try:
             session = zenoh.open(cfg)

@@ -12,7 +12,7 @@ from pathlib import Path
 from rpoemu.errors import InputError
 
 GENERIC = ("trajectory", "rig", "session", "attitude", "target", "format", "backend",
-           "base_controller", "realtime", "plant_rate", "duration", "out")
+           "base_controller", "realtime", "rt_priority", "plant_rate", "duration", "out")
 
 
 @dataclass
@@ -31,6 +31,9 @@ class RunRequest:
     typed and checked by its :class:`~rpoemu.runtime.backend_options.BackendOptions`."""
     base_controller: str | None = None
     realtime: bool = False
+    rt_priority: int | None = None
+    """Realtime: SCHED_FIFO at this priority (1-99) for the session's processes once it
+    runs (docs/benchmarks.md: what it does to missed periods under load)."""
     plant_rate: float | None = None
     duration: float | None = None
     out: str | Path = "out/session.mcap"
@@ -55,6 +58,8 @@ class RunRequest:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(flag, f"{v!r}: expected a finite number > 0")
+        if self.rt_priority is not None:
+            check_rt_priority(self.rt_priority, self.realtime)
         if self.backend not in backend_names():
             raise InputError("--backend", f"unknown backend {self.backend!r}; known: "
                              f"{', '.join(backend_names())}")
@@ -98,3 +103,25 @@ class RunRequest:
                                v if isinstance(v, (str, int, float, bool, type(None))) else str(v)
                                for k, v in out["backend_args"].items()}
         return out
+
+
+def check_rt_priority(priority: object, realtime: bool) -> None:
+    """``--rt-priority``: an integer of SCHED_FIFO's range, for a realtime session, that this
+    process may take. :raises InputError: else"""
+    from rpoemu.runtime.clock import RT_PRIORITY_MAX, check_realtime_priority
+
+    if isinstance(priority, bool) or not isinstance(priority, int) or \
+            not 1 <= priority <= RT_PRIORITY_MAX:
+        raise InputError("--rt-priority", f"{priority!r}: expected an integer from 1 to "
+                         f"{RT_PRIORITY_MAX} (SCHED_FIFO's priorities)")
+    if not realtime:
+        raise InputError("--rt-priority", "needs --realtime: a lockstep session runs as fast "
+                         "as it can, and at a realtime priority would take a whole core from "
+                         "everything else")
+    try:
+        check_realtime_priority(priority)
+    except OSError as err:
+        raise InputError("--rt-priority", f"{priority}: this process may not use SCHED_FIFO "
+                         f"({err.strerror}): run it with CAP_SYS_NICE (systemd: "
+                         "AmbientCapabilities=CAP_SYS_NICE) or an RLIMIT_RTPRIO of at least "
+                         f"{priority} (ulimit -r; systemd: LimitRTPRIO=)") from err

@@ -114,6 +114,7 @@ def build_setup(request: RunRequest):
         base_controller_given=bool(request.base_controller))
     out = writable_output(request.out)
     setup = SessionSetup(rig, session, plan, lockstep=not request.realtime,
+                         rt_priority=request.rt_priority,
                          backend=request.backend, plant_rate_Hz=plant_rate,
                          scene=request.scene,
                          metadata=session_metadata(request, out, plant_rate,

@@ -44,8 +44,12 @@ class SessionSetup:
     lockstep: bool = True
     backend: str = "sim"
     plant_rate_Hz: float | None = None
+    rt_priority: int | None = None
+    """Realtime: SCHED_FIFO at this priority for each node process once the session runs
+    (``clock.realtime_priority``)."""
     watchdog_periods: int = 20
-    """Realtime: commands or state missing this many periods in a row trip a watchdog."""
+    """Realtime: no command newer than this many periods (the backend), or no state for
+    this many (a controller), trips a watchdog."""
     liveness_s: float = 10.0
     """Lockstep: how long (wall clock) a node waits for an input before it faults the session
     with the cause. Nothing is substituted meanwhile (a late command is waited for), so the

@@ -33,7 +33,8 @@ EXPECTED = {
                                  r"backend: command_watchdog: lockstep: no WheelCommand for "
                                  r"t = 0\.300 s within the liveness deadline of 1 s"),
     "stale command (realtime)": ("faulted", 1, "braked at 0 V",
-                                 r"backend: command_watchdog: no command for 20 periods"),
+                                 r"backend: command_watchdog: no command newer than 20 "
+                                 r"periods at t = 0\.319 s"),
     "a stalled backend loop (hangs 3 s, its token up)": (
         "faulted", 1, "braked at 0 V", r"^backend silent: no heartbeat for 2 s \(its process "
         r"or thread is stuck\)$"),

@@ -7,10 +7,13 @@ same, paced by the wall clock, which starts once period 0's commands are in (wai
 in lockstep: the first round trip's one-off costs -- each link's first message, each
 decoder's and controller's first call, a reference window that came late -- never count
 against a period); from then on a command that is not in by the end of its period is a missed
-command period and the previous one is reused; the loop itself waking more than one period
-late is an overrun; a period with either is a late period (the summary's words:
-:mod:`rpoemu.log.timing`). Realtime watchdog: commands missing for ``watchdog_periods``
-periods in a row -> zero wheel torque and legs held, reported. A malformed command, or two
+command period, and the newest command that did come is applied instead (one that came late,
+else the one before: as a drive applies the newest it has); the loop itself waking more than
+one period late is an overrun; a period with either is a late period (the summary's words:
+:mod:`rpoemu.log.timing`). A simulated plant (``Backend.step_is_io`` False) is stepped as
+soon as the commands are in, and its state published at the next period's start. Realtime
+watchdog: no command newer than ``watchdog_periods`` periods -> zero wheel torque and legs
+held, reported. A malformed command, or two
 for one period (a second publisher on a command key), faults the session. An e-stop, or the
 supervisor's liveliness token vanishing mid-session -> the backend's safe command within one
 period, ``stop_duration_s`` of braking (paced at the control period in realtime), then the
@@ -44,6 +47,7 @@ IDLE_NS = 100_000_000
 """While a lockstep period waits for its commands, the backend's hardware is kept alive and
 its heartbeat goes on this often (wall clock)."""
 COMMAND_TYPES = {"wheel": "WheelCommand", "leg": "LegCommand"}
+COMMAND_SIGNALS = {"wheel": convert.wheel_command, "leg": convert.leg_command}
 TEARDOWN = WatchdogError("teardown", "the session is being torn down")
 """Not a fault: the process ends the session (it brakes all the same)."""
 
@@ -157,67 +161,72 @@ class BackendNode(Node):
         loop_t0 = monotonic_ns()
         self.publish(0, self.backend.start(q_b, v_b, q_m, qd_m))
         pacer = None      # realtime: built once period 0's commands (or a stop) are in
-        wheel = WheelSignal(WheelMode.DISABLED, np.zeros(6))
-        leg = LegSignal(LegMode.CURRENT, np.zeros(6))
-        missed = 0
+        held = {"wheel": WheelSignal(WheelMode.DISABLED, np.zeros(6)),
+                "leg": LegSignal(LegMode.CURRENT, np.zeros(6))}
+        fresh = dict.fromkeys(COMMAND_TYPES, -1)
+        """Per command, the period of the newest one applied: the watchdog judges its age."""
         pending: dict[tuple[str, int], object] = {}
+        ahead = not self.backend.step_is_io
         for k in range(setup.steps):
             stamp = k * setup.period_ns
             try:
                 if self.stop_flag.is_set():
                     raise TEARDOWN
-                got_w, got_l, estop = self._collect(stamp, pacer, pending)
+                got, estop = self._collect(stamp, pacer, pending, fresh)
             except WatchdogError as err:
                 if err is not TEARDOWN:             # a fault: the supervisor hears it
                     self.event(err.kind, str(err))
-                estop = EStop(stamp_ns=stamp, seq=0, source=self.name, reason=str(err))
+                got, estop = {}, EStop(stamp_ns=stamp, seq=0, source=self.name,
+                                       reason=str(err))
             if pacer is None and not setup.lockstep:
                 pacer = Pacer(setup.period_ns)          # the realtime clock starts now
             if estop is not None:
                 return self._emergency_stop(k, estop, pacer, loop_t0)
-            late = got_w is None or got_l is None
-            if not late:
-                missed = 0
-                wheel, leg = convert.wheel_command(got_w), convert.leg_command(got_l)
-                self._applied(stamp)
-            else:                                   # realtime only: lockstep waits
-                missed += 1
+            late = any(m.stamp_ns != stamp for m in got.values()) or len(got) < len(fresh)
+            for topic, msg in got.items():     # realtime: a late one is still the newest
+                fresh[topic] = msg.stamp_ns // setup.period_ns
+                self._used[topic].add(msg.stamp_ns)
+                held[topic] = COMMAND_SIGNALS[topic](msg)
+            self._forget_used(stamp)
+            wheel, leg = held["wheel"], held["leg"]
+            if late:                                # realtime only: lockstep waits
                 self.stats["missed_command_periods"] += 1
-                if missed == setup.watchdog_periods:
-                    self.event("command_watchdog", f"no command for {missed} periods at "
+                age = k - min(fresh.values())
+                if age == setup.watchdog_periods:
+                    self.event("command_watchdog", f"no command newer than {age} periods at "
                                f"t = {stamp * 1e-9:.3f} s: zero wheel torque, legs held")
-                if missed >= setup.watchdog_periods:
+                if age >= setup.watchdog_periods:
                     wheel = WheelSignal(WheelMode.DISABLED, np.zeros(6))
                     leg = self.backend.safe_command()[1] if leg.mode != LegMode.LOCKED else leg
+            state = self.backend.step(wheel, leg) if ahead or pacer is None else None
             if pacer is not None:
                 woke = self._late_ns[k] = pacer.wait(k + 1)
                 overrun = bool(woke > setup.period_ns)
                 self.stats["overruns"] += overrun
                 late = late or overrun
             self.stats["late_periods"] += late
-            self.publish(k + 1, self.backend.step(wheel, leg))
+            self.publish(k + 1, state if state is not None else self.backend.step(wheel, leg))
             self.stats["steps"] += 1
             self._beat(due=pacer is None and (k + 1) % LOCKSTEP_BEAT_PERIODS == 0)
         return "finished", self._final_stats(loop_wall_s=(monotonic_ns() - loop_t0) * 1e-9,
                                              states_published=setup.steps + 1)
 
-    def _collect(self, stamp: int, pacer: Pacer | None, pending: dict):
-        """Both commands for ``stamp`` (realtime: None for one not in by the period's end)
-        and an e-stop, if one came in. Without a ``pacer`` (lockstep, and realtime's period
-        0 before its clock starts) they are waited for up to the liveness deadline.
+    def _collect(self, stamp: int, pacer: Pacer | None, pending: dict, fresh: dict[str, int]
+                 ) -> tuple[dict[str, object], EStop | None]:
+        """The commands to apply for ``stamp``, by topic, and an e-stop if one came in.
+        Without a ``pacer`` (lockstep, and realtime's period 0 before its clock starts) both
+        are waited for up to the liveness deadline. Realtime, at the period's end: each
+        topic's command for ``stamp``, else the newest later-than-``fresh`` one that came
+        late (a drive applies the newest command it has), else none.
         :raises WatchdogError: lockstep, a command not in within the liveness deadline; a
             malformed command; a second command for one period"""
         lockstep = pacer is None
+        period = self.setup.period_ns
         deadline = monotonic_ns() + round(self.setup.liveness_s * 1e9) if lockstep else \
-            pacer.t0 + (stamp // self.setup.period_ns + 1) * self.setup.period_ns
+            pacer.t0 + (stamp // period + 1) * period
         while True:
-            w, leg = pending.pop(("wheel", stamp), None), pending.pop(("leg", stamp), None)
-            if w is not None and leg is not None:
-                return w, leg, None
-            if w is not None:
-                pending[("wheel", stamp)] = w
-            if leg is not None:
-                pending[("leg", stamp)] = leg
+            if all((t, stamp) in pending for t in COMMAND_TYPES):
+                return self._newest(stamp, pending), None
             now = monotonic_ns()
             timeout_ns = min(deadline - now, IDLE_NS) if lockstep else deadline - now
             try:                        # past the deadline, still take what is already in
@@ -228,8 +237,7 @@ class BackendNode(Node):
                     raise TEARDOWN from None
                 if not lockstep:
                     if timeout_ns <= 0:
-                        return (pending.pop(("wheel", stamp), None),
-                                pending.pop(("leg", stamp), None), None)
+                        return self._newest(stamp, pending), None
                     continue
                 if monotonic_ns() >= deadline:
                     raise self._late(stamp, pending) from None
@@ -237,26 +245,39 @@ class BackendNode(Node):
                 self._beat()
                 continue
             if topic == "estop":
-                return None, None, msg
+                return {}, msg
             if topic == "status" and msg.state in ENDED:     # the e-stop's second line
-                return None, None, EStop(stamp_ns=stamp, seq=0, source="supervisor",
-                                         reason=f"session {msg.state}: {msg.reason}")
+                return {}, EStop(stamp_ns=stamp, seq=0, source="supervisor",
+                                 reason=f"session {msg.state}: {msg.reason}")
             if topic in COMMAND_TYPES:
                 if (topic, msg.stamp_ns) in pending or msg.stamp_ns in self._used[topic] \
                         or (lockstep and msg.stamp_ns < stamp):
                     raise WatchdogError("command_conflict", f"two {COMMAND_TYPES[topic]}s for "
                                         f"t = {msg.stamp_ns * 1e-9:.3f} s: a second publisher "
                                         "on a command key")
-                if msg.stamp_ns >= stamp:        # realtime: a late one's period has passed
+                if msg.stamp_ns > fresh[topic] * period:     # realtime: not older than applied
                     pending[(topic, msg.stamp_ns)] = msg
             elif topic == "_bad_command":
                 raise WatchdogError("malformed_command", f"a malformed command: {msg}")
             elif topic == "_malformed":
                 self.event("malformed", msg)
 
-    def _applied(self, stamp: int) -> None:
+    @staticmethod
+    def _newest(stamp: int, pending: dict) -> dict[str, object]:
+        """Per topic its command for ``stamp``, else (realtime) the newest late one; taken out
+        of ``pending`` with every older one, which can never apply (``pending`` holds only
+        commands newer than the ones applied)."""
+        got = {}
+        for topic in COMMAND_TYPES:
+            stamps = [s for (t, s) in pending if t == topic and s <= stamp]
+            if stamps:
+                got[topic] = pending[(topic, max(stamps))]
+                for s in stamps:
+                    del pending[(topic, s)]
+        return got
+
+    def _forget_used(self, stamp: int) -> None:
         for used in self._used.values():
-            used.add(stamp)
             if len(used) > 2 * USED_KEPT:          # keep the recent ones only
                 cut = stamp - USED_KEPT * self.setup.period_ns
                 used.difference_update([s for s in used if s < cut])

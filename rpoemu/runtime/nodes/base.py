@@ -11,7 +11,7 @@ import traceback
 
 from rpoemu.errors import BusError, RpoemuError
 from rpoemu.runtime.bus import Bus
-from rpoemu.runtime.clock import monotonic_ns, wall_ns
+from rpoemu.runtime.clock import monotonic_ns, realtime_priority, wall_ns
 from rpoemu.runtime.messages import EStop, Heartbeat, Message, SessionEvent, SessionStatus
 from rpoemu.runtime.setup import SessionSetup
 
@@ -137,8 +137,10 @@ class Node:
             self.session_reason = LOST if lost else msg.reason
         if lost:
             self.supervisor_lost()
-        else:
-            self.inbox.put(("status", msg))
+            return
+        if msg.state == "running" and self.setup.rt_priority and not self.setup.lockstep:
+            realtime_priority(self.setup.rt_priority)   # checked at the start: permitted
+        self.inbox.put(("status", msg))
 
     def _on_supervisor_token(self, key: str, alive: bool) -> None:
         with self._state_lock:

@@ -16,7 +16,11 @@ from rpoemu.runtime.messages import BaseReference, Heartbeat, PlatformReference
 from rpoemu.runtime.nodes.base import LOCKSTEP_BEAT_PERIODS, Node
 
 AHEAD_LOCKSTEP = 4 * LOCKSTEP_BEAT_PERIODS   # periods past the backend's last heartbeat
-AHEAD_REALTIME = 20        # periods past the wall clock
+AHEAD_REALTIME_S = 0.5
+"""Realtime: how far past the wall clock the windows go. The plan is known, so a lead costs
+only the controllers' memory of a few windows; at 20 periods (20 ms at 1 kHz) a reference
+process that the host held up that long starved both controllers (the realtime start's
+"no command for 20 periods")."""
 WINDOW_PERIODS = 50
 """Periods per reference message: one put, delivery and log record per 50 periods instead
 of one per period took the embedded lockstep session from ~94 to ~82 us per period
@@ -34,7 +38,8 @@ class ReferenceNode(Node):
         self.plate = self.setup.plate_reference()
         self.k = 0
         self.seen = -1
-        self.ahead = AHEAD_LOCKSTEP if self.setup.lockstep else AHEAD_REALTIME
+        self.ahead = AHEAD_LOCKSTEP if self.setup.lockstep else \
+            round(AHEAD_REALTIME_S * 1e9 / self.setup.period_ns)
         if not self.setup.lockstep:
             self.poll_s = 0.002
         self.started_ns = None
