@@ -18,7 +18,7 @@ from timing import per_step_us
 
 from rpoemu.plant_sim.base_plant import BasePlant
 from rpoemu.rig import RigConfig, default_rig_path, load_rig
-from rpoemu.runtime.signals import BaseMeasurement, BaseReference
+from rpoemu.signals import BaseMeasurement, BaseReference
 from rpoemu.validation.base_scenarios import CONTROLLERS, TrackingCase, track
 
 

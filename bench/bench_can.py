@@ -27,7 +27,7 @@ import numpy as np
 from rpoemu.drivers.can_backend import CanBackend
 from rpoemu.runtime.clock import Pacer
 from rpoemu.runtime.run import build_setup
-from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+from rpoemu.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
 REPO = Path(__file__).resolve().parent.parent
 TICK = os.sysconf("SC_CLK_TCK")

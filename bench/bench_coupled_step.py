@@ -16,11 +16,11 @@ import msgspec
 import numpy as np
 from timing import per_step_us
 
+from rpoemu.control.base_dynamic import DynamicBaseController
+from rpoemu.control.stewart_ct import StewartController
 from rpoemu.plant_sim.coupled_plant import CoupledPlant
 from rpoemu.rig import RigConfig, default_rig_path, load_rig
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
-from rpoemu.runtime.controllers.stewart_ct import StewartController
-from rpoemu.runtime.signals import (
+from rpoemu.signals import (
     BaseMeasurement,
     BaseReference,
     PlatformMeasurement,

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from rpoemu.backend import backend_class
+from rpoemu.control.base_dynamic import DynamicBaseController
+from rpoemu.control.stewart_ct import StewartController
 from rpoemu.runtime import convert
-from rpoemu.runtime.backend import backend_class
 from rpoemu.runtime.bus import Bus
 from rpoemu.runtime.codec import encode
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
-from rpoemu.runtime.controllers.stewart_ct import StewartController
 from rpoemu.runtime.local_routes import LocalRoutes
 from rpoemu.runtime.mcap_log import LogWriter
 from rpoemu.runtime.messages import (
@@ -31,10 +31,10 @@ from rpoemu.runtime.messages import (
 )
 from rpoemu.runtime.nodes.reference import WINDOW_PERIODS
 from rpoemu.runtime.run import build_setup
-from rpoemu.runtime.signals import LegCommand as LegSignal
-from rpoemu.runtime.signals import LegMode, WheelMode
-from rpoemu.runtime.signals import WheelCommand as WheelSignal
 from rpoemu.runtime.zenoh_setup import zenoh_config
+from rpoemu.signals import LegCommand as LegSignal
+from rpoemu.signals import LegMode, WheelMode
+from rpoemu.signals import WheelCommand as WheelSignal
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_session import args_for  # noqa: E402

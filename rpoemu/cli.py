@@ -101,8 +101,8 @@ def _cmd_gen(args: argparse.Namespace) -> int:
 
 
 def _cmd_can_budget(args: argparse.Namespace) -> int:
+    from rpoemu.control import base_controller_class, base_controllers
     from rpoemu.drivers.can_config import budgets, with_wheel_modes
-    from rpoemu.runtime.controllers import base_controller_class, base_controllers
 
     rig = load_rig(args.rig)
     if rig.can is None:
@@ -127,8 +127,8 @@ def _cmd_rig_check(args: argparse.Namespace) -> int:
 def _add_session_arguments(p: argparse.ArgumentParser) -> None:
     """What ``run`` and ``node`` share: the files, the backend and the clock."""
     add_plan_arguments(p)
-    from rpoemu.runtime.backend import backend_names, backend_options
-    from rpoemu.runtime.controllers import base_controllers
+    from rpoemu.backend import backend_names, backend_options
+    from rpoemu.control import base_controllers
 
     p.add_argument("--base-controller", choices=list(base_controllers()), default=None,
                    help="the base's controller (default: the session's [control] base, "

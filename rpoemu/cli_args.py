@@ -93,28 +93,6 @@ LISTEN_ENDPOINT = Endpoint(listen=True)
 CONNECT_ENDPOINT = Endpoint(listen=False)
 
 
-class Drill:
-    """``KIND:TARGET[@SECONDS]`` for ``--can-fault``; the target is checked against the rig
-    and the time against the plan later, before anything opens."""
-
-    __name__ = "fault drill"
-
-    def __call__(self, text: str):
-        from rpoemu.drivers.sim_drives.fault_drill import FaultDrill
-        from rpoemu.errors import ConfigError
-
-        try:
-            return FaultDrill.parse(text)
-        except ConfigError as err:
-            raise argparse.ArgumentTypeError(err.reason) from None
-
-    def bad_examples(self) -> list[str]:
-        return ["emcy", "bogus:wheel1", "emcy:wheel1@-1", "emcy:wheel1@x", "emcy:wheel1@nan"]
-
-
-DRILL = Drill()
-
-
 def output_problem(path: str | Path, directory: bool = False) -> str | None:
     """Why a command could not write ``path`` (a file, or with ``directory`` a directory it
     makes or fills), None if it can; nothing is left behind. A missing directory counts as

@@ -2,7 +2,7 @@
 entry point, so a lab's own backend, controller or trajectory reader is a package of its own
 (as pytest finds its plugins).
 
-Groups: ``rpoemu.backends`` (name -> a :class:`~rpoemu.runtime.backend.Backend` subclass),
+Groups: ``rpoemu.backends`` (name -> a :class:`~rpoemu.backend.Backend` subclass),
 ``rpoemu.controllers`` (``base.NAME`` or ``platform.NAME`` -> a controller class),
 ``rpoemu.readers`` (format name -> a :class:`~rpoemu.traj.formats.base.TrajectoryReader`
 subclass; files named ``*.NAME`` are read by it). A row is ``(module, attribute)``: nothing

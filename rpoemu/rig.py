@@ -25,9 +25,10 @@ from rpoemu.config_io import (
     plausible,
     read_config_text,
 )
-from rpoemu.drivers.can_config import CanConfig
-from rpoemu.drivers.can_config import problems as can_problems
 from rpoemu.errors import ConfigError
+from rpoemu.registry import load_row
+from rpoemu.rig_can import CanConfig
+from rpoemu.rig_can import problems as can_problems
 
 
 def _vector(n: int, lo: float, hi: float):
@@ -300,7 +301,20 @@ def _physical_checks(cfg: RigConfig) -> list[tuple[str, str]]:
         if abs(sr - round(sr)) > 1e-9 and abs(1 / sr - round(1 / sr)) > 1e-9:
             problems.append((f"{name}.motor.servo_rate_Hz",
                              "must divide or be a multiple of simulation.plant_rate_Hz"))
-    return problems + _platform_checks(cfg) + (can_problems(cfg.can) if cfg.can else [])
+    return problems + _platform_checks(cfg) + _section_checks(cfg)
+
+
+SECTION_CHECKS: dict[str, tuple[str, str]] = {"can": ("rpoemu.drivers.can_config", "problems")}
+"""A section's checks against its backend's own tables (the drives' PDO layouts, their EDS
+files), by name like the backends' rows: the rig holds plain typed config, and a backend's
+tables load only to check a rig that has its section."""
+
+
+def _section_checks(cfg: RigConfig) -> list[tuple[str, str]]:
+    if cfg.can is None:
+        return []
+    tables = load_row(SECTION_CHECKS["can"], "the [can] section's checks")
+    return can_problems(cfg.can) + tables(cfg.can)
 
 
 def _platform_checks(cfg: RigConfig) -> list[tuple[str, str]]:

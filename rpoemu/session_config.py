@@ -5,7 +5,7 @@ Validated like the rig file (file, key, line)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import msgspec
 
@@ -13,10 +13,24 @@ from rpoemu.config_io import Strict, convert_toml, find_line, plausible, read_co
 from rpoemu.errors import ConfigError
 from rpoemu.rig import ControlRate, PlantRate  # the rates' ranges: one declaration
 
+if TYPE_CHECKING:
+    import numpy as np
+
 LabLength = Annotated[float, plausible(-100.0, 100.0)]
 """A place in the lab: within 100 m of its origin (ex. a 7 m x 10 m floor; a hangar's 50 m)."""
 Pair = Annotated[list[LabLength], msgspec.Meta(min_length=2, max_length=2)]
 AXIS = r"^[+-](R|T|N)$"
+_AXIS = {"R": 0, "T": 1, "N": 2}
+
+
+def axis_matrix(axes: list[str]) -> np.ndarray:
+    """A (3x3) with v_lab = A v_RTN for axes like ["+T", "+R", "-N"] (:class:`Lab`)."""
+    import numpy as np  # here: loading a session needs no numpy until it is checked
+
+    A = np.zeros((3, 3))
+    for row, a in enumerate(axes):
+        A[row, _AXIS[a[1]]] = 1.0 if a[0] == "+" else -1.0
+    return A
 
 
 class Lab(Strict):
@@ -71,7 +85,7 @@ class Sim(Strict):
 
 
 class Control(Strict):
-    """Which controllers run the session, by name (rpoemu/runtime/controllers: the registry);
+    """Which controllers run the session, by name (rpoemu/control: the registry);
     ``rpoemu run --base-controller NAME`` overrides ``base``."""
 
     base: str = "dynamic"
@@ -136,8 +150,6 @@ def parse_session(text: str, path: str | Path = "<string>", *,
                           line=find_line(text, "lab.axes"))
     import numpy as np
 
-    from rpoemu.traj.lab_map import axis_matrix
-
     if np.linalg.det(axis_matrix(cfg.lab.axes)) < 0:
         raise ConfigError(path, "is left-handed (a mirror image); flip one sign",
                           key="lab.axes", line=find_line(text, "lab.axes"))
@@ -151,7 +163,7 @@ def parse_session(text: str, path: str | Path = "<string>", *,
     _check_docking(cfg.docking, path, text)
     if not controllers_known:
         return cfg
-    from rpoemu.runtime.controllers import base_controllers, platform_controllers
+    from rpoemu.control import base_controllers, platform_controllers
 
     for key, known in (("base", base_controllers()), ("platform", platform_controllers())):
         if getattr(cfg.control, key) not in known:

@@ -108,7 +108,7 @@ class SessionRunner:
         return self.root / path
 
     def __call__(self, trajectory, **kw) -> SessionRun:
-        from rpoemu.runtime.backend import backend_options
+        from rpoemu.backend import backend_options
         from rpoemu.runtime.request import RunRequest
         from rpoemu.runtime.run import build_setup, preflight_verdict
         from rpoemu.runtime.session import run_embedded

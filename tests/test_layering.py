@@ -11,8 +11,10 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parent.parent / "rpoemu"
 
 
-# what runs in lockstep and offline: no transport, no clock of the machine
-PURE = ("model", "plant_sim", "runtime/controllers", "validation", "traj")
+# what runs in lockstep and offline: no transport, no clock of the machine. The import-linter
+# contracts (pyproject.toml, tests/test_import_contracts.py) hold the same statically; this
+# imports them, so it sees what a registry row or a rig section loads by name too
+PURE = ("model", "plant_sim", "control", "backend", "validation", "traj")
 
 
 def test_controllers_and_models_import_neither_zenoh_nor_can():
@@ -35,7 +37,7 @@ def test_controllers_and_models_import_neither_zenoh_nor_can():
     on_disk = {".".join(("rpoemu",) + p.relative_to(PKG).with_suffix("").parts).removesuffix(
         ".__init__") for sub in PURE for p in (PKG / sub).rglob("*.py")}
     assert set(done) == on_disk
-    assert {"rpoemu.runtime.controllers.stewart_ct", "rpoemu.plant_sim.backend",
+    assert {"rpoemu.control.stewart_ct", "rpoemu.plant_sim.backend",
             "rpoemu.validation.stewart_report"} <= set(done)
 
 
@@ -64,7 +66,7 @@ def test_the_wall_clock_pattern_catches_every_way_of_reading_it():
 
 def test_no_wall_clock_in_models_plant_or_controllers():
     """Time in these layers is the integer-ns count they are given, never the machine's."""
-    for sub in ("model", "plant_sim", "runtime/controllers", "validation"):
+    for sub in ("model", "plant_sim", "control", "validation"):
         paths = list((PKG / sub).rglob("*.py"))
         assert paths, sub
         for path in paths:

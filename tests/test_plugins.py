@@ -15,12 +15,12 @@ from importlib.metadata import PackageNotFoundError, version
 import numpy as np
 import pytest
 
+from rpoemu.backend import backend_names
 from rpoemu.cli import main
+from rpoemu.control import base_controller_class, base_controllers
 from rpoemu.rig import load_rig
-from rpoemu.runtime.backend import backend_names
-from rpoemu.runtime.controllers import base_controller_class, base_controllers
 from rpoemu.runtime.mcap_log import read_log
-from rpoemu.runtime.signals import BaseMeasurement, BaseReference
+from rpoemu.signals import BaseMeasurement, BaseReference
 from rpoemu.traj.formats import reader_names
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.writers import write_csv

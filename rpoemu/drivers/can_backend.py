@@ -28,6 +28,7 @@ from pathlib import Path
 import can
 import numpy as np
 
+from rpoemu.backend import Backend, BackendState, StopReport
 from rpoemu.drivers.can_config import (
     WHEEL_MODE_OF,
     eds_path,
@@ -47,9 +48,8 @@ from rpoemu.errors import (
 )
 from rpoemu.model.stewart_dynamics import pack_platform
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.backend import Backend, BackendState, StopReport
 from rpoemu.runtime.clock import sleep_s
-from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+from rpoemu.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
 # Timing: the virtual drives answer SYNC k with the state at the end of period k (the sim
 # backend's contract). Real synchronous TPDOs sample at the SYNC, so on hardware the state

@@ -1,61 +1,23 @@
-"""Rig TOML ``[can]``: buses and drives of the hardware backend (typed, validated).
+"""What the drivers make of the rig's ``[can]`` (:mod:`rpoemu.rig_can`, plain typed config).
 
 A drive names its kind and CiA 402 mode; the cyclic PDO layout follows from those
-(:mod:`rpoemu.drivers.pdo_layout`), and so does the bus budget.
+(:mod:`rpoemu.drivers.pdo_layout`), and so does the bus budget. :func:`problems` checks the
+section against the drivers' tables (the layouts, the EDS files); the rig runs it by name.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
 
 import msgspec
 
-from rpoemu.config_io import ControlRate, Strict, plausible
 from rpoemu.drivers.bus_budget import BusBudget, DriveTraffic, budget
 from rpoemu.drivers.pdo_layout import LAYOUTS
-from rpoemu.runtime.signals import WheelMode
+from rpoemu.rig_can import CanConfig
+from rpoemu.signals import WheelMode
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"
 VIRTUAL = "virtual"
-
-
-class CanBus(Strict):
-    name: str
-    interface: str
-    """python-can interface: virtual, socketcan, pcan, kvaser, ..."""
-    channel: str
-    bitrate_bps: Annotated[int, plausible(10_000, 8_000_000)]
-    """ex. 1 Mbit/s; classic CAN runs 10 kbit/s-1 Mbit/s, CAN FD's data phase up to 8."""
-    load_limit: Annotated[float, plausible(0.05, 1.0)] = 0.70
-    """Share of the bus time a cycle may take (ex. 0.70: headroom for retransmissions)."""
-
-
-class CanDrive(Strict):
-    name: str
-    bus: str
-    node_id: Annotated[int, plausible(1, 127)]             # CANopen's node ids
-    kind: Literal["smartmotor", "leg"]
-    eds: str
-    """A path, or the name of a file in rpoemu/drivers/eds/."""
-    index: Annotated[int, plausible(0, 5)]
-    """Which wheel motor (0..5, the model's order) or leg (0..5) this drive is."""
-    mode: Literal["profile_torque", "profile_velocity", "interpolated_position",
-                  "cyclic_torque"] | None = None
-    """A leg drive names its own. A wheel (smartmotor) drive may leave it out: it then runs
-    in the mode of what the session's base controller commands (:data:`DEFAULT_WHEEL_MODE`),
-    so switching the controller needs no edit; given, it must be one of those."""
-
-
-class CanConfig(Strict):
-    rate_Hz: ControlRate
-    """Cycle (SYNC) rate of every bus; the session's control rate must equal it."""
-    bus: list[CanBus]
-    drive: list[CanDrive]
-    heartbeat_ms: Annotated[int, plausible(10, 1000)] = 50
-    """Drive heartbeat period; three missed periods fault the session."""
-    encoder_counts_per_rev: Annotated[int, plausible(1, 1_000_000)] = 4000
-    """SmartMotor encoder counts per motor turn (RES; ex. 4000, 20-bit encoders ~1 M)."""
 
 
 def eds_path(name: str) -> Path:
@@ -116,30 +78,15 @@ def budgets(cfg: CanConfig, rate_Hz: float | None = None) -> list[BusBudget]:
 
 
 def problems(cfg: CanConfig) -> list[tuple[str, str]]:
-    """Consistency checks: (dotted key, reason)."""
+    """The section against the drivers' tables (dotted key, reason): each drive's mode one
+    its kind offers, its EDS file present (the section's own checks: :mod:`rpoemu.rig_can`)."""
     out = []
-    names = [b.name for b in cfg.bus]
-    seen, roles = set(), set()
     for i, d in enumerate(cfg.drive):
         key = f"can.drive[{i}]"
-        if d.bus not in names:
-            out.append((f"{key}.bus", f"no bus named {d.bus!r}"))
-        if (d.bus, d.node_id) in seen:
-            out.append((f"{key}.node_id", f"node id {d.node_id} used twice on {d.bus}"))
-        seen.add((d.bus, d.node_id))
-        if (d.kind, d.index) in roles:
-            out.append((f"{key}.index", f"{d.kind} {d.index} has two drives"))
-        roles.add((d.kind, d.index))
-        if d.mode is None and d.kind != "smartmotor":
-            out.append((f"{key}.mode", f"a {d.kind} drive needs its mode (only a wheel drive's "
-                                       "follows the base controller)"))
-        elif d.mode is not None and (d.kind, d.mode) not in LAYOUTS:
+        if d.mode is not None and (d.kind, d.mode) not in LAYOUTS:
             offered = sorted(m for k, m in LAYOUTS if k == d.kind)
             out.append((f"{key}.mode", f"a {d.kind} drive has no mode {d.mode!r}; it offers "
                                        f"{', '.join(offered)}"))
         if not eds_path(d.eds).is_file():
             out.append((f"{key}.eds", f"no EDS file {d.eds!r} (nor in {EDS_DIR})"))
-    wheel_modes = {d.mode or "(the controller's)" for d in cfg.drive if d.kind == "smartmotor"}
-    if len(wheel_modes) > 1:
-        out.append(("can.drive", f"the wheel drives mix modes {sorted(wheel_modes)}"))
     return out

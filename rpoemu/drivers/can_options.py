@@ -6,11 +6,32 @@ Light: the drivers are imported only by the checks that need them."""
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
-from rpoemu.cli_args import DRILL
+from rpoemu.backend.options import BackendOptions, Option
 from rpoemu.errors import ConfigError, InputError, NotArmedError
-from rpoemu.runtime.backend_options import BackendOptions, Option
+
+
+class Drill:
+    """``KIND:TARGET[@SECONDS]`` for ``--can-fault``; the target is checked against the rig
+    and the time against the plan later, before anything opens."""
+
+    __name__ = "fault drill"
+
+    def __call__(self, text: str):
+        from rpoemu.drivers.sim_drives.fault_drill import FaultDrill
+
+        try:
+            return FaultDrill.parse(text)
+        except ConfigError as err:
+            raise argparse.ArgumentTypeError(err.reason) from None
+
+    def bad_examples(self) -> list[str]:
+        return ["emcy", "bogus:wheel1", "emcy:wheel1@-1", "emcy:wheel1@x", "emcy:wheel1@nan"]
+
+
+DRILL = Drill()
 
 
 class CanOptions(BackendOptions):

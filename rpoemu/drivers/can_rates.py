@@ -49,7 +49,7 @@ def _multiple(rate: float, of: float) -> bool:
 def resolve(request, rig, session):
     """The rig as this session runs it: wheel drives that name no mode in the base
     controller's. :raises ConflictError: every value that does not fit, and a set that does"""
-    from rpoemu.runtime.controllers import base_controller_class
+    from rpoemu.control import base_controller_class
 
     cfg = rig.can
     law = session.control.base

@@ -105,7 +105,7 @@ def _add_replay(sub) -> None:
                          "controllers (no plant, no bus), their commands against the recorded "
                          "(exit 1 beyond --tolerance)")
     rep.add_argument("log")
-    from rpoemu.runtime.controllers import base_controllers
+    from rpoemu.control import base_controllers
 
     rep.add_argument("--base-controller", choices=list(base_controllers()), default=None,
                      help="what another base law would have commanded on that run (open "

@@ -34,7 +34,7 @@ import numpy as np
 
 from rpoemu.log.accumulate import wrapped
 from rpoemu.log.frames import LabMap
-from rpoemu.traj.rotations import matrix_to_quat
+from rpoemu.model.rotations import matrix_to_quat
 
 AXES_RTN = ("R", "T", "N")
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rpoemu.traj.lab_map import axis_matrix
-from rpoemu.traj.rotations import euler_zyx_to_matrix
+from rpoemu.model.rotations import euler_zyx_to_matrix
+from rpoemu.session_config import axis_matrix
 
 
 @dataclass(frozen=True)

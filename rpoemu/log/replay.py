@@ -82,7 +82,7 @@ class Diff:
 
 
 def _controllers(rig, session, base_law: str | None):
-    from rpoemu.runtime.controllers import base_controller_class, platform_controller_class
+    from rpoemu.control import base_controller_class, platform_controller_class
 
     base = base_controller_class(base_law or session.control.base)(
         rig.controller_base_model, rig.base_controller)

@@ -197,7 +197,7 @@ def batch_margins(kin: PlatformKinematics, poses: np.ndarray, dt_s: float,
 
 def _legs_at(poses: np.ndarray, kin: PlatformKinematics):
     """(L (N,6), n (N,6,3), r (N,6,3)) for a batch of poses, vectorised."""
-    from rpoemu.traj.rotations import euler_zyx_to_matrix
+    from rpoemu.model.rotations import euler_zyx_to_matrix
 
     R = euler_zyx_to_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
     r = np.swapaxes(R @ kin.top_joints_m.T, 1, 2)

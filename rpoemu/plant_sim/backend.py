@@ -5,10 +5,10 @@ from __future__ import annotations
 import msgspec
 import numpy as np
 
+from rpoemu.backend import Backend, BackendState
 from rpoemu.plant_sim.coupled_plant import CoupledPlant, CoupledSample
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.backend import Backend, BackendState
-from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+from rpoemu.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
 BRAKE_STIFFNESS_N_PER_M = 1.0e5
 

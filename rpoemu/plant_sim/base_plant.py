@@ -21,7 +21,7 @@ from rpoemu.model.params import PackedBase, pack_base
 from rpoemu.model.small_linalg import matTvec, matvec, solve3
 from rpoemu.model.smartmotor import quantize_voltage, servo_step, wheel_torque, winding_current
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.signals import WheelMode
+from rpoemu.signals import WheelMode
 
 
 @njit(cache=True)

@@ -27,7 +27,7 @@ from rpoemu.model.stewart_dynamics import (
 )
 from rpoemu.plant_sim.base_plant import BaseSample, base_generalized_forces_into, motor_voltages
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.signals import LegMode, WheelMode
+from rpoemu.signals import LegMode, WheelMode
 
 
 @njit(cache=True, inline='always')

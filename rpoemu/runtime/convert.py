@@ -8,7 +8,7 @@ import numpy as np
 
 from rpoemu.errors import NonFiniteError
 from rpoemu.runtime import messages as m
-from rpoemu.runtime.signals import (
+from rpoemu.signals import (
     BaseMeasurement,
     BaseReference,
     LegCommand,
@@ -64,7 +64,7 @@ def base_measurement(s: m.BaseState) -> BaseMeasurement:
 
 
 def platform_state_msg(stamp_ns: int, seq: int, s) -> m.PlatformState:
-    """From a backend's state (:class:`~rpoemu.runtime.backend.BackendState`)."""
+    """From a backend's state (:class:`~rpoemu.backend.BackendState`)."""
     q_m, qd_m = _l(s.q_m), _l(s.qd_m)
     if not math.isfinite(sum(q_m) + sum(qd_m)):
         _refuse("PlatformState", stamp_ns, q_m, qd_m)

@@ -112,7 +112,7 @@ def run_node(args) -> int:
     supervisor, reference and both controllers): messages between them stay in the
     process, the rest crosses the link. The exit code is the session's outcome as this
     process saw it: 0 only for a completed session, 128 + N after signal N, else 1."""
-    from rpoemu.runtime.backend import backend_options
+    from rpoemu.backend import backend_options
     from rpoemu.runtime.request import RunRequest
     from rpoemu.runtime.run import build_setup, preflight_verdict, say_defaults
 

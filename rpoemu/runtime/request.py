@@ -28,7 +28,7 @@ class RunRequest:
     backend: str = "sim"
     backend_args: dict = field(default_factory=dict)
     """The chosen backend's own options by their dest (``{"can_interface": "virtual"}``),
-    typed and checked by its :class:`~rpoemu.runtime.backend_options.BackendOptions`."""
+    typed and checked by its :class:`~rpoemu.backend.options.BackendOptions`."""
     base_controller: str | None = None
     realtime: bool = False
     plant_rate: float | None = None
@@ -40,8 +40,8 @@ class RunRequest:
     """The command line as given, for the log (default: these fields)."""
 
     def __post_init__(self) -> None:
+        from rpoemu.backend import backend_names, backend_options
         from rpoemu.rig import default_rig_path
-        from rpoemu.runtime.backend import backend_names, backend_options
         from rpoemu.session_config import default_session_path
 
         self.trajectory = str(self.trajectory)
@@ -72,7 +72,7 @@ class RunRequest:
     def from_namespace(cls, args: argparse.Namespace, where: str = "") -> RunRequest:
         """From ``rpoemu run``/``node``'s parsed options. :raises InputError: an option of a
         backend that was not chosen (``where`` says why it cannot apply)"""
-        from rpoemu.runtime.backend import backend_names, backend_options
+        from rpoemu.backend import backend_names, backend_options
 
         own = {}
         for name in backend_names():

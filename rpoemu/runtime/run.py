@@ -13,10 +13,10 @@ from pathlib import Path
 import msgspec
 
 from rpoemu import __version__
+from rpoemu.backend import backend_options
 from rpoemu.cli_args import output_problem
 from rpoemu.errors import EXIT_CHECK_FAILED, EXIT_OK, InputError
 from rpoemu.rig import at_control_rate, load_rig
-from rpoemu.runtime.backend import backend_options
 from rpoemu.runtime.mcap_log import LOG_TIME_OFFSET
 from rpoemu.runtime.request import RunRequest
 from rpoemu.runtime.run_checks import check_duration, check_plant_rate
@@ -77,7 +77,7 @@ def truncate(plan: Plan, seconds: float) -> Plan:
 def build_setup(request: RunRequest):
     """Everything up to the session, nothing opened: exits 2 on bad input (files and
     options), 1 on an infeasible plan (the report says). The backend's own checks run here
-    (:class:`~rpoemu.runtime.backend_options.BackendOptions`), its arming comes later. (A
+    (:class:`~rpoemu.backend.options.BackendOptions`), its arming comes later. (A
     parsed command line is taken too, as ``rpoemu run`` would.)"""
     from rpoemu.runtime.setup import SessionSetup
 

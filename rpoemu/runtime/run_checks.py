@@ -1,7 +1,7 @@
 """The generic checks of ``rpoemu run`` and ``rpoemu node`` that need the files: a number that
 does not fit the session or the plan is bad input (exit 2, naming the option), found before
 anything opens or moves. The single numbers were checked when parsed (:mod:`rpoemu.cli_args`),
-a backend's own options by the backend (:mod:`rpoemu.runtime.backend_options`)."""
+a backend's own options by the backend (:mod:`rpoemu.backend.options`)."""
 
 from __future__ import annotations
 

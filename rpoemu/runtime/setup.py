@@ -7,10 +7,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rpoemu.model.rotations import matrix_to_euler_zyx
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.keys import Keys
 from rpoemu.session_config import SessionConfig
-from rpoemu.traj.rotations import matrix_to_euler_zyx
 
 if TYPE_CHECKING:        # the planner (ruckig, scipy, numba) only where a plan is made
     from rpoemu.traj.preflight import Plan

@@ -145,7 +145,7 @@ def _finish(n: float, t: np.ndarray, r: np.ndarray, v: np.ndarray) -> Approach:
 
 def target_pointing(r: np.ndarray) -> np.ndarray:
     """q_LB with body +y toward the target (-r), body +z along the orbit normal."""
-    from rpoemu.traj.rotations import matrix_to_quat
+    from rpoemu.model.rotations import matrix_to_quat
 
     norm = np.linalg.norm(r, axis=1)
     seen = np.flatnonzero(norm > 1e-12)

@@ -15,8 +15,7 @@ import msgspec
 import numpy as np
 
 from rpoemu.rig import RigConfig
-from rpoemu.session_config import Lab, SessionConfig
-from rpoemu.traj.lab_map import axis_matrix
+from rpoemu.session_config import Lab, SessionConfig, axis_matrix
 from rpoemu.traj.types import RelativeTrajectory
 
 

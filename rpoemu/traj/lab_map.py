@@ -8,18 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rpoemu.session_config import Lab
-from rpoemu.traj.rotations import quat_to_matrix
-
-_AXIS = {"R": 0, "T": 1, "N": 2}
-
-
-def axis_matrix(axes: list[str]) -> np.ndarray:
-    """A (3x3) with v_lab = A v_RTN for axes like ["+T", "+R", "-N"]."""
-    A = np.zeros((3, 3))
-    for row, a in enumerate(axes):
-        A[row, _AXIS[a[1]]] = 1.0 if a[0] == "+" else -1.0
-    return A
+from rpoemu.model.rotations import quat_to_matrix
+from rpoemu.session_config import Lab, axis_matrix
 
 
 @dataclass(frozen=True)

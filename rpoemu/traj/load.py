@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from rpoemu.errors import TrajectoryError
+from rpoemu.model.rotations import matrix_to_quat, quat_to_matrix
 from rpoemu.traj.formats import read_file
 from rpoemu.traj.frames import relative_state
 from rpoemu.traj.interpolate import hermite, lagrange, linear, slerp
-from rpoemu.traj.rotations import matrix_to_quat, quat_to_matrix
 from rpoemu.traj.segments import impulses_of
 from rpoemu.traj.types import AttitudeSeries, RelativeTrajectory, StateSeries
 

@@ -19,9 +19,9 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 from scipy.ndimage import uniform_filter1d
 
 from rpoemu.errors import RpoemuError
+from rpoemu.model.rotations import matrix_to_euler_zyx
 from rpoemu.session_config import Split
 from rpoemu.traj.lab_map import LabPoses
-from rpoemu.traj.rotations import matrix_to_euler_zyx
 
 
 class PlanningError(RpoemuError):

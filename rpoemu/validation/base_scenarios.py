@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 import msgspec
 import numpy as np
 
+from rpoemu.control import base_controller_class
 from rpoemu.model.asoc import constraint_matrix, kinetic_energy, null_space
 from rpoemu.plant_sim.base_plant import BasePlant, advance, advance_full_free
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.controllers import base_controller_class
-from rpoemu.runtime.signals import BaseMeasurement, BaseReference, WheelMode, wrap_angle
+from rpoemu.signals import BaseMeasurement, BaseReference, WheelMode, wrap_angle
 
 
 def without_friction(rig: RigConfig) -> RigConfig:

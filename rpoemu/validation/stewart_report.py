@@ -14,7 +14,7 @@ from rpoemu.model.stewart_dynamics import pack_platform, platform_terms
 from rpoemu.model.stewart_lagrange import lagrange_terms
 from rpoemu.plant_sim.coupled_plant import CoupledPlant
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.signals import LegMode, WheelMode
+from rpoemu.signals import LegMode, WheelMode
 from rpoemu.validation.base_scenarios import without_friction
 from rpoemu.validation.stewart_scenarios import (
     StewartCase,

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 import msgspec
 import numpy as np
 
+from rpoemu.control.base_dynamic import DynamicBaseController
+from rpoemu.control.stewart_ct import StewartController
 from rpoemu.plant_sim.coupled_plant import CoupledPlant
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
-from rpoemu.runtime.controllers.stewart_ct import StewartController
-from rpoemu.runtime.signals import (
+from rpoemu.signals import (
     BaseMeasurement,
     BaseReference,
     PlatformMeasurement,

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from rpoemu.control.base_dynamic import DynamicBaseController
 from rpoemu.plant_sim.base_plant import BasePlant
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
-from rpoemu.runtime.signals import BaseMeasurement, BaseReference
+from rpoemu.signals import BaseMeasurement, BaseReference
 from rpoemu.validation.base_scenarios import TrackingCase, track, without_friction
 
 CM, HALF_DEG = 0.01, math.radians(0.5)

@@ -21,10 +21,10 @@ from rpoemu.errors import ConfigError
 from rpoemu.log.docking import ContactWatch, Ports, judge
 from rpoemu.log.frames import LabMap
 from rpoemu.log.requirements import check, load_requirements
+from rpoemu.model.rotations import matrix_to_quat
 from rpoemu.rig import load_rig
 from rpoemu.session_config import Docking, load_session, parse_session
 from rpoemu.traj import cw
-from rpoemu.traj.rotations import matrix_to_quat
 from rpoemu.traj.writers import write_csv
 from tests.conftest import REPO
 from tests.log.rewrite import as_dict

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rpoemu.plant_sim.coupled_plant import CoupledPlant
-from rpoemu.runtime.signals import LegMode, WheelMode
+from rpoemu.signals import LegMode, WheelMode
 from rpoemu.validation.stewart_report import coupled_energy_drift
 
 

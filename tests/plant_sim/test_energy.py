@@ -10,7 +10,7 @@ from rpoemu.model.asoc import kinetic_energy, null_space
 from rpoemu.model.friction import friction_forces
 from rpoemu.model.params import pack_base
 from rpoemu.plant_sim.base_plant import BasePlant, advance_full_free
-from rpoemu.runtime.signals import WheelMode
+from rpoemu.signals import WheelMode
 from rpoemu.validation import base_scenarios
 from rpoemu.validation.base_scenarios import free_motion, without_friction
 

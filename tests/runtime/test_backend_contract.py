@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rpoemu.backend import Backend, backend_class, backend_names
 from rpoemu.errors import BackendNotAvailableError
-from rpoemu.runtime.backend import Backend, backend_class, backend_names
-from rpoemu.runtime.signals import LegCommand, LegMode, WheelMode
+from rpoemu.signals import LegCommand, LegMode, WheelMode
 from tests.runtime.conftest import REPO
 
 # one session both backends can run: the CAN backend's SYNC rate is 500 Hz

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rpoemu.runtime.backend import backend_class
-from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+from rpoemu.backend import backend_class
+from rpoemu.signals import LegCommand, LegMode, WheelCommand, WheelMode
 from tests.runtime.conftest import REPO, rig_with_wheel_mode
 
 TOL_IP = 2e-5         # set points quantised to whole encoder counts

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from rpoemu.cli import main
-from rpoemu.rig import load_rig
-from rpoemu.runtime.controllers import (
+from rpoemu.control import (
     base_controller_class,
     base_controllers,
     platform_controller_class,
     platform_controllers,
 )
-from rpoemu.runtime.signals import (
+from rpoemu.rig import load_rig
+from rpoemu.signals import (
     BaseMeasurement,
     BaseReference,
     PlatformMeasurement,

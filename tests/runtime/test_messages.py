@@ -100,10 +100,10 @@ def test_no_key_literal_outside_keys_module():
 def test_state_and_command_builders_refuse_what_json_cannot_carry(bad):
     """msgspec writes NaN and infinities as null; the builders refuse them, naming the type
     and the stamp, before anything is encoded or sent."""
+    from rpoemu.backend import BackendState
     from rpoemu.errors import NonFiniteError
     from rpoemu.runtime import convert
-    from rpoemu.runtime.backend import BackendState
-    from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+    from rpoemu.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
     ok6, bad6 = np.zeros(6), np.array([0.0, 1.0, bad, 0.0, 0.0, 0.0])
     q = np.zeros(12)

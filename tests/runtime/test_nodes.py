@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 import zenoh
 
+from rpoemu.control.base_dynamic import DynamicBaseController
 from rpoemu.runtime import convert
 from rpoemu.runtime.bus import Bus
-from rpoemu.runtime.controllers.base_dynamic import DynamicBaseController
 from rpoemu.runtime.messages import BaseReference, EStop, Heartbeat, SessionStatus, WheelCommand
 from rpoemu.runtime.nodes.backend import BackendNode
 from rpoemu.runtime.nodes.base import Node
 from rpoemu.runtime.nodes.controllers import BaseControllerNode
 from rpoemu.runtime.nodes.reference import AHEAD_LOCKSTEP, WINDOW_PERIODS, ReferenceNode
-from rpoemu.runtime.signals import BaseReference as BaseRef
 from rpoemu.runtime.zenoh_setup import zenoh_config
+from rpoemu.signals import BaseReference as BaseRef
 
 KEY = "rpoemu/rig/alive/supervisor"
 

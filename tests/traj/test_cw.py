@@ -59,7 +59,7 @@ def test_range_profile_stops_at_holds_and_respects_the_schedule():
 
 
 def test_target_pointing_attitude_looks_at_the_target():
-    from rpoemu.traj.rotations import quat_to_matrix
+    from rpoemu.model.rotations import quat_to_matrix
 
     r = np.array([[0.0, -20.0, 0.0], [-10.0, 0.0, 0.0], [-3.0, -4.0, 0.0]])
     R = quat_to_matrix(cw.target_pointing(r))
@@ -84,8 +84,8 @@ def test_gen_end_0_writes_an_approach_ending_at_the_port_at_speed(tmp_path):
     """Read back by rpoemu's own reader: the last state at the target, moving at the closing
     speed; the attitude there the approach's (body +y at the target), not a NaN."""
     from rpoemu.cli import main
+    from rpoemu.model.rotations import quat_to_matrix
     from rpoemu.traj.load import load_trajectory
-    from rpoemu.traj.rotations import quat_to_matrix
 
     for profile, axis in (("vbar", 1), ("rbar", 0)):
         oem = tmp_path / f"{profile}.oem"

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from rpoemu.errors import TrajectoryError
+from rpoemu.model.rotations import euler_zyx_to_quat, quat_conj, quat_to_matrix
 from rpoemu.traj.formats import READERS, SUFFIXES, read_file, reader_for, reader_names
 from rpoemu.traj.load import load_trajectory, sample_attitude, sample_positions
-from rpoemu.traj.rotations import euler_zyx_to_quat, quat_conj, quat_to_matrix
 from rpoemu.traj.writers import write_aem, write_csv, write_oem
 
 FIX = Path(__file__).parent / "fixtures"

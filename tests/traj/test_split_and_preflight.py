@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from rpoemu.errors import ConfigError
+from rpoemu.model.rotations import euler_zyx_to_quat
 from rpoemu.session_config import (
     default_session_path,
     load_session,
@@ -22,7 +23,6 @@ from rpoemu.session_config import (
 from rpoemu.traj.lab_map import axis_matrix, map_to_lab
 from rpoemu.traj.load import load_trajectory
 from rpoemu.traj.preflight import make_plan, preflight
-from rpoemu.traj.rotations import euler_zyx_to_quat
 from rpoemu.traj.split import plan_base
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"

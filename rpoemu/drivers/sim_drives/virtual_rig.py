@@ -25,13 +25,14 @@ import can
 import canopen
 import numpy as np
 
-from rpoemu.drivers.can_config import CanConfig, eds_path
+from rpoemu.backend import BackendState
+from rpoemu.drivers.can_config import eds_path
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec
 from rpoemu.drivers.sim_drives.drive402 import SimDrive402
 from rpoemu.drivers.sim_drives.fault_drill import FaultDrill
 from rpoemu.plant_sim.backend import SimBackend
-from rpoemu.runtime.backend import BackendState
-from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
+from rpoemu.rig_can import CanConfig
+from rpoemu.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
 EMCY_OVERCURRENT = 0x2310
 ENABLED, QUICK_STOP = "OPERATION ENABLED", "QUICK STOP ACTIVE"

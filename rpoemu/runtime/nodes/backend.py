@@ -25,15 +25,15 @@ import queue
 
 import numpy as np
 
+from rpoemu.backend import BackendState, StopReport, backend_class
 from rpoemu.errors import BusError, WatchdogError
 from rpoemu.runtime import convert
-from rpoemu.runtime.backend import BackendState, StopReport, backend_class
 from rpoemu.runtime.clock import Pacer, monotonic_ns
 from rpoemu.runtime.messages import BaseState, EStop, LegCommand, PlatformState, WheelCommand
 from rpoemu.runtime.nodes.base import ENDED, LOCKSTEP_BEAT_PERIODS, Node
-from rpoemu.runtime.signals import LegCommand as LegSignal
-from rpoemu.runtime.signals import LegMode, WheelMode
-from rpoemu.runtime.signals import WheelCommand as WheelSignal
+from rpoemu.signals import LegCommand as LegSignal
+from rpoemu.signals import LegMode, WheelMode
+from rpoemu.signals import WheelCommand as WheelSignal
 
 USED_KEPT = 5_000
 """Periods of applied stamps remembered: a second command for one of them is a conflict."""

@@ -12,9 +12,9 @@ from collections import deque
 
 import numpy as np
 
+from rpoemu.control import base_controller_class, platform_controller_class
 from rpoemu.runtime import convert
 from rpoemu.runtime.clock import monotonic_ns
-from rpoemu.runtime.controllers import base_controller_class, platform_controller_class
 from rpoemu.runtime.messages import (
     BaseReference,
     BaseState,
@@ -25,9 +25,9 @@ from rpoemu.runtime.messages import (
     WheelCommand,
 )
 from rpoemu.runtime.nodes.base import Node
-from rpoemu.runtime.signals import BaseMeasurement, PlatformMeasurement, ReferenceWindow
-from rpoemu.runtime.signals import BaseReference as BaseRef
-from rpoemu.runtime.signals import PlatformReference as PlateRef
+from rpoemu.signals import BaseMeasurement, PlatformMeasurement, ReferenceWindow
+from rpoemu.signals import BaseReference as BaseRef
+from rpoemu.signals import PlatformReference as PlateRef
 
 FIRST_STATE_GRACE_S = 2.0
 """How long a controller may wait for state 0, and then for state 1: hardware may enable its

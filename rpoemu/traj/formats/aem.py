@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rpoemu.errors import TrajectoryError
+from rpoemu.model.rotations import matrix_to_quat, quat_conj, quat_to_matrix
 from rpoemu.traj.formats.base import TrajectoryFile, TrajectoryReader
 from rpoemu.traj.formats.kvn import (
     check_choice,
@@ -30,7 +31,6 @@ from rpoemu.traj.formats.kvn import (
     require,
 )
 from rpoemu.traj.frames import INERTIAL, LOCAL_ORBITAL, TIME_SYSTEMS
-from rpoemu.traj.rotations import matrix_to_quat, quat_conj, quat_to_matrix
 from rpoemu.traj.segments import join_segments
 from rpoemu.traj.types import AttitudeSeries, Interpolation
 from rpoemu.traj.validate import check_unit_quaternions

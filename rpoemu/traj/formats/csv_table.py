@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from rpoemu.errors import TrajectoryError
+from rpoemu.model.rotations import euler_zyx_to_quat
 from rpoemu.traj.formats.base import TrajectoryFile, TrajectoryReader
-from rpoemu.traj.rotations import euler_zyx_to_quat
 from rpoemu.traj.types import AttitudeSeries, Interpolation, StateSeries
 from rpoemu.traj.validate import check_times, check_unit_quaternions
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from rpoemu.backend.options import BackendOptions, Option
 from rpoemu.cli_args import Number
 from rpoemu.plant_sim.backend import SimBackend
-from rpoemu.runtime.backend_options import BackendOptions, Option
 
 
 class NoisyOptions(BackendOptions):

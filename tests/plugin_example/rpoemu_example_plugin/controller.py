@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rpoemu.runtime.controllers.base_kinematic import KinematicBaseController
+from rpoemu.control.base_kinematic import KinematicBaseController
 
 GAIN_FACTOR = 0.5
 

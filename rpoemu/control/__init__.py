@@ -16,13 +16,13 @@ from typing import Protocol
 from rpoemu.registry import load_row, merged
 
 BASE_CONTROLLERS: dict[str, tuple[str, str]] = {
-    "dynamic": ("rpoemu.runtime.controllers.base_dynamic", "DynamicBaseController"),
-    "kinematic": ("rpoemu.runtime.controllers.base_kinematic", "KinematicBaseController"),
+    "dynamic": ("rpoemu.control.base_dynamic", "DynamicBaseController"),
+    "kinematic": ("rpoemu.control.base_kinematic", "KinematicBaseController"),
 }
 """Name -> (module, class) of the base's controllers: the paper's dynamic (Eq. 25, winding
 voltages) and kinematic (wheel speeds) laws."""
 PLATFORM_CONTROLLERS: dict[str, tuple[str, str]] = {
-    "computed_torque": ("rpoemu.runtime.controllers.stewart_ct", "StewartController"),
+    "computed_torque": ("rpoemu.control.stewart_ct", "StewartController"),
 }
 
 

@@ -20,7 +20,7 @@ from rpoemu.kernel_cache import njit
 from rpoemu.model.small_linalg import solve_inplace
 from rpoemu.model.stewart_dynamics import pack_platform, platform_terms
 from rpoemu.rig import PlatformController, PlatformParams
-from rpoemu.runtime.signals import LegCommand, LegMode, PlatformMeasurement, PlatformReference
+from rpoemu.signals import LegCommand, LegMode, PlatformMeasurement, PlatformReference
 
 
 @njit(cache=True)

@@ -18,7 +18,7 @@ from rpoemu.model.asoc_reduced import min_norm_wheel_torques
 from rpoemu.model.params import pack_base
 from rpoemu.model.smartmotor import voltage_for_torque
 from rpoemu.rig import BaseController, BaseParams
-from rpoemu.runtime.signals import BaseMeasurement, BaseReference, WheelCommand, WheelMode
+from rpoemu.signals import BaseMeasurement, BaseReference, WheelCommand, WheelMode
 
 
 @njit(cache=True)

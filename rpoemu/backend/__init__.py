@@ -4,7 +4,7 @@ A backend knows nothing of the bus; the backend node (:mod:`rpoemu.runtime.nodes
 handles keys, timing and watchdogs. Backends are chosen by name (lazy imports, like
 python-can's interfaces): the built-in ``BACKENDS`` and any installed distribution's
 ``rpoemu.backends`` entry point (:mod:`rpoemu.registry`). A backend's own command-line
-options and their checks are its :class:`~rpoemu.runtime.backend_options.BackendOptions`
+options and their checks are its :class:`~rpoemu.backend.options.BackendOptions`
 (``Backend.Options``; the built-ins' live in light modules, ``BACKEND_OPTIONS``, so that
 ``--help`` imports no drivers). Adding one is one module and its row; the contract test
 (``tests/runtime/test_backend_contract.py``) runs every registered backend.
@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rpoemu.backend.options import BackendOptions
 from rpoemu.errors import BackendNotAvailableError
 from rpoemu.registry import PluginError, load_row, merged
-from rpoemu.runtime.backend_options import BackendOptions
-from rpoemu.runtime.signals import LegCommand, WheelCommand
+from rpoemu.signals import LegCommand, WheelCommand
 
 
 @dataclass(slots=True)
@@ -129,7 +129,7 @@ def backend_class(name: str) -> type[Backend]:
         raise BackendNotAvailableError(str(err)) from err
     if not (isinstance(cls, type) and issubclass(cls, Backend)):
         raise BackendNotAvailableError(f"backend {name!r} ({rows[name][0]}:{rows[name][1]}) is "
-                                       "not a rpoemu.runtime.backend.Backend subclass")
+                                       "not a rpoemu.backend.Backend subclass")
     return cls
 
 

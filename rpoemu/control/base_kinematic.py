@@ -12,7 +12,7 @@ import numpy as np
 from rpoemu.model.asoc import null_space
 from rpoemu.model.params import pack_base
 from rpoemu.rig import BaseController, BaseParams
-from rpoemu.runtime.signals import (
+from rpoemu.signals import (
     BaseMeasurement,
     BaseReference,
     WheelCommand,
