@@ -35,6 +35,7 @@ test: $(STAMP)
 	@command -v systemd-analyze >/dev/null || { $(SUDO) apt-get update && \
 		$(SUDO) apt-get install -y --no-install-recommends systemd; }
 	$(BIN)/ruff check rpoemu tests bench examples
+	$(BIN)/lint-imports
 	$(BIN)/pytest
 
 demo: $(STAMP)
@@ -46,6 +47,7 @@ validate: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check rpoemu tests bench examples
+	$(BIN)/lint-imports
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_base_step.py
