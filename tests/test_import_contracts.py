@@ -48,6 +48,7 @@ def test_make_test_runs_the_contracts_before_pytest():
     assert lint and tests and lint[0] < tests[0], r.stdout
 
 
+PURE = "the pure layers import no transport and no CAN stack"
 CASES = [
     # (file, the import added, the contract it breaks, what the report names)
     ("plant_sim/base_plant.py", "from rpoemu.runtime import keys", "layers, top to bottom",
@@ -56,10 +57,8 @@ CASES = [
      "rpoemu.rig -> rpoemu.drivers.can_config"),
     ("session_config.py", "from rpoemu.traj import lab_map", "layers, top to bottom",
      "rpoemu.session_config -> rpoemu.traj.lab_map"),
-    ("model/friction.py", "import zenoh", "the pure layers import no transport and no CAN stack",
-     "rpoemu.model.friction -> zenoh"),
-    ("control/stewart_ct.py", "import canopen",
-     "the pure layers import no transport and no CAN stack", "rpoemu.control.stewart_ct -> canopen"),
+    ("model/friction.py", "import zenoh", PURE, "rpoemu.model.friction -> zenoh"),
+    ("control/stewart_ct.py", "import canopen", PURE, "rpoemu.control.stewart_ct -> canopen"),
     ("drivers/can_backend.py", "import matplotlib",
      "a session's path imports none of the analysis, live-view or sweep extras",
      "rpoemu.drivers.can_backend -> matplotlib"),
