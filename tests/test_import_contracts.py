@@ -53,6 +53,9 @@ CASES = [
     # (file, the import added, the contract it breaks, what the report names)
     ("plant_sim/base_plant.py", "from rpoemu.runtime import keys", "layers, top to bottom",
      "rpoemu.plant_sim.base_plant -> rpoemu.runtime.keys"),
+    ("plant_sim/coupled_plant.py", "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+     "    from rpoemu.runtime.setup import SessionSetup", "layers, top to bottom",
+     "rpoemu.plant_sim.coupled_plant -> rpoemu.runtime.setup"),           # annotations count
     ("rig.py", "from rpoemu.drivers import can_config", "layers, top to bottom",
      "rpoemu.rig -> rpoemu.drivers.can_config"),
     ("session_config.py", "from rpoemu.traj import lab_map", "layers, top to bottom",
