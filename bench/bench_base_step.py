@@ -16,10 +16,11 @@ import msgspec
 import numpy as np
 from timing import per_step_us
 
+from rpoemu.control import base_controller_class
 from rpoemu.plant_sim.base_plant import BasePlant
 from rpoemu.rig import RigConfig, default_rig_path, load_rig
 from rpoemu.signals import BaseMeasurement, BaseReference
-from rpoemu.validation.base_scenarios import CONTROLLERS, TrackingCase, track
+from rpoemu.validation.base_scenarios import TrackingCase, track
 
 
 def with_plant_rate(rig: RigConfig, hz: float) -> RigConfig:
@@ -29,7 +30,7 @@ def with_plant_rate(rig: RigConfig, hz: float) -> RigConfig:
 
 def measure(rig: RigConfig, controller: str, repeat: int) -> dict[str, float]:
     plant = BasePlant(rig)
-    ctrl = CONTROLLERS[controller](rig.controller_base_model, rig.base_controller)
+    ctrl = base_controller_class(controller)(rig.controller_base_model, rig.base_controller)
     sample = plant.reset(np.zeros(12), np.array([0.1, 0.05, 0.02]))
     ref = BaseReference(np.zeros(3), np.array([0.1, 0.05, 0.02]), np.zeros(3))
     meas = BaseMeasurement(sample.q, sample.qd)
