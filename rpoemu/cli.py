@@ -10,8 +10,6 @@ import os
 import sys
 from pathlib import Path
 
-import msgspec
-
 from rpoemu import __version__
 from rpoemu.cli_args import (
     CONNECT_ENDPOINT,
@@ -23,6 +21,7 @@ from rpoemu.cli_args import (
     POSITIVE_S,
     add_plan_arguments,
 )
+from rpoemu.cli_commands import COMMANDS, Subcommands, add_stubs
 from rpoemu.errors import (
     EXIT_BAD_INPUT,
     EXIT_CHECK_FAILED,
@@ -33,7 +32,6 @@ from rpoemu.errors import (
     RpoemuError,
     SessionBusyError,
 )
-from rpoemu.rig import default_rig_path, load_rig
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -101,7 +99,10 @@ def _cmd_gen(args: argparse.Namespace) -> int:
 
 
 def _cmd_can_budget(args: argparse.Namespace) -> int:
+    import msgspec
+
     from rpoemu.drivers.can_config import budgets, with_wheel_modes
+    from rpoemu.rig import load_rig
     from rpoemu.runtime.controllers import base_controller_class, base_controllers
 
     rig = load_rig(args.rig)
@@ -118,6 +119,8 @@ def _cmd_can_budget(args: argparse.Namespace) -> int:
 
 
 def _cmd_rig_check(args: argparse.Namespace) -> int:
+    from rpoemu.rig import load_rig
+
     rig = load_rig(args.rig)
     print(f"{args.rig}: rig {rig.rig.name!r} is valid"
           + (" (controllers use their own [base_model])" if rig.base_model else ""))
@@ -171,10 +174,6 @@ class Parser(argparse.ArgumentParser):
 _ARGV: list[str] = []
 
 
-COMMANDS = ("rig", "check", "run", "can-budget", "schema", "router", "node", "analyze", "log",
-            "export", "compare", "replay", "pki", "acl", "estop", "view", "sweep", "gen",
-            "validate")
-"""Every subcommand (tests/test_cli_bad_input.py checks this against the parser)."""
 _REGISTERED_ELSEWHERE = (          # (names, the module that adds their parsers, its function)
     (("pki", "acl", "estop"), "rpoemu.secure.commands", "add_commands"),
     (("view",), "rpoemu.viz.commands", "add_command"),
@@ -184,20 +183,24 @@ _REGISTERED_ELSEWHERE = (          # (names, the module that adds their parsers,
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """Every subcommand, or with ``command`` (the one being run) that one alone (or with the
-    few registered beside it, as ``pki``, ``acl`` and ``estop``): the others' parsers import
-    their modules, and ``run`` and ``node`` load every backend (the simulated
-    plant, its compiled kernels, any plugin's): most of ``rpoemu analyze``'s start-up."""
+    """Every subcommand (``command`` None), or with ``command`` (the one being run) that one
+    alone (or with the few registered beside it, as ``pki``, ``acl`` and ``estop``): the
+    others' parsers import their modules, and ``run`` and ``node`` every backend's options.
+    Any other ``command`` (none, as for ``--version``, or a typo): every command by name and
+    help only (:data:`~rpoemu.cli_commands.COMMANDS`), which imports none of them."""
     parser = Parser(prog="rpoemu", description=__doc__)
-    only = command if command in COMMANDS else None       # a typo: all, to list them
+    parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
+    action = parser.add_subparsers(dest="command", required=True)
+    if command is not None and command not in COMMANDS:
+        add_stubs(action)
+        return parser
+    only, sub = command, Subcommands(action)
 
     def wants(*names: str) -> bool:
         return only is None or only in names
 
-    parser.add_argument("--version", action="version", version=f"rpoemu {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
     if wants("rig"):
-        rig = sub.add_parser("rig", help="rig configuration tools")
+        rig = sub.add_parser("rig")
         rig_sub = rig.add_subparsers(dest="rig_command", required=True)
         check = rig_sub.add_parser("check", help="validate a rig TOML file (exit 2 if invalid)")
         check.add_argument("rig", help="rig TOML file")
@@ -209,8 +212,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     if wants("run"):
         _add_run(sub)
     if wants("can-budget"):
-        can = sub.add_parser("can-budget", help="CAN bus time per cycle with worst-case bit "
-                             "stuffing, per bus (exit 1 if a bus is over its load limit)")
+        from rpoemu.rig import default_rig_path
+
+        can = sub.add_parser("can-budget")
         can.add_argument("--rig", default=str(default_rig_path()), help="rig TOML with [can]")
         can.add_argument("--rate", type=POSITIVE_HZ, default=None, help="cycle rate to check "
                          "(default [can] rate_Hz)")
@@ -219,8 +223,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                          "(default dynamic: profile_torque; kinematic: profile_velocity)")
         can.set_defaults(func=_cmd_can_budget)
     if wants("schema"):
-        sch = sub.add_parser("schema", help="write the JSON Schema of every bus message, and "
-                             "the OMG IDL of those that travel as CDR")
+        sch = sub.add_parser("schema")
         sch.add_argument("--out", default="schemas", type=OUT_DIR, help="directory (default "
                          "schemas/)")
         sch.set_defaults(func=_cmd_schema)
@@ -233,8 +236,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
         add_log_commands(sub, only)
     if wants("gen"):
-        gen = sub.add_parser("gen", help="generate a Clohessy-Wiltshire approach (OEM + AEM "
-                             "or CSV)")
+        gen = sub.add_parser("gen")
         from rpoemu.traj.generate import add_arguments
 
         add_arguments(gen)
@@ -246,8 +248,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def _add_run(sub) -> None:
-    run = sub.add_parser("run", help="the main job: preflight, then a full emulation session "
-                         "on the bus, recorded to MCAP, with a tracking summary")
+    run = sub.add_parser("run")
     _add_session_arguments(run)
     from rpoemu.runtime.setup import BUS_LAYOUTS
 
@@ -265,8 +266,7 @@ def _add_run(sub) -> None:
 
 
 def _add_router(sub) -> None:
-    rtr = sub.add_parser("router", help="run a Zenoh router (loopback, scouting off) until "
-                         "interrupted")
+    rtr = sub.add_parser("router")
     rtr.add_argument("--listen", type=LISTEN_ENDPOINT, help="endpoint (default "
                      "tcp/127.0.0.1:7447; port 0: any free port, printed)")
     rtr.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh router "
@@ -278,9 +278,7 @@ def _add_router(sub) -> None:
 
 
 def _add_node(sub) -> None:
-    node = sub.add_parser("node", help="run one session node (or a group sharing one "
-                          "session) as a Zenoh client of a router or a peer of the other "
-                          "node processes")
+    node = sub.add_parser("node")
     from rpoemu.runtime.setup import NODE_NAMES
 
     node.add_argument("name", type=_node_names, metavar="NAME[,NAME...]",

@@ -5,8 +5,10 @@ entry point, so a lab's own backend, controller or trajectory reader is a packag
 Groups: ``rpoemu.backends`` (name -> a :class:`~rpoemu.runtime.backend.Backend` subclass),
 ``rpoemu.controllers`` (``base.NAME`` or ``platform.NAME`` -> a controller class),
 ``rpoemu.readers`` (format name -> a :class:`~rpoemu.traj.formats.base.TrajectoryReader`
-subclass; files named ``*.NAME`` are read by it). A row is ``(module, attribute)``: nothing
-is imported until its name is used.
+subclass; files named ``*.NAME`` are read by it), ``rpoemu.backend_options`` (a backend's
+name -> its :class:`~rpoemu.runtime.backend_options.BackendOptions` subclass in a module
+that imports nothing heavy, for ``--help``). A row is ``(module, attribute)``: nothing is
+imported until its name is used.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from importlib.metadata import entry_points
 
 from rpoemu.errors import RpoemuError
 
-GROUPS = ("rpoemu.backends", "rpoemu.controllers", "rpoemu.readers")
+GROUPS = ("rpoemu.backends", "rpoemu.backend_options", "rpoemu.controllers", "rpoemu.readers")
 
 
 class PluginError(RpoemuError):

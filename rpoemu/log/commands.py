@@ -50,9 +50,7 @@ def add_commands(sub, only: str | None = None) -> None:
 
 
 def _add_analyze(sub) -> None:
-    an = sub.add_parser("analyze", help="emulation fidelity (lab and orbital frame), tracking, "
-                        "effort, timing, events, docking verdict of one log (exit 1 if a "
-                        "requirement fails or the log is incomplete)")
+    an = sub.add_parser("analyze")
     an.add_argument("log", help="an rpoemu MCAP log (one cut short is read as far as it "
                     "goes, a damaged chunk skipped)")
     an.add_argument("--json", action="store_true", help="print one JSON object")
@@ -71,7 +69,7 @@ def _add_analyze(sub) -> None:
 
 
 def _add_log(sub) -> None:
-    log = sub.add_parser("log", help="log files: info, recover, foxglove, scene")
+    log = sub.add_parser("log")
     log_sub = log.add_subparsers(dest="log_command", required=True)
     info = log_sub.add_parser("info", help="channels, counts, rates, duration, provenance, "
                               "whether the file is complete")
@@ -101,9 +99,7 @@ def _add_log(sub) -> None:
 
 
 def _add_replay(sub) -> None:
-    rep = sub.add_parser("replay", help="the log's states and references through today's "
-                         "controllers (no plant, no bus), their commands against the recorded "
-                         "(exit 1 beyond --tolerance)")
+    rep = sub.add_parser("replay")
     rep.add_argument("log")
     from rpoemu.runtime.controllers import base_controllers
 

@@ -45,9 +45,7 @@ CROSS = ("delta.", "rel.", "state.", "physics.", "physics_identical")
 
 
 def add_command(sub) -> None:
-    cp = sub.add_parser("compare", help="two or more logs side by side: provenance, every "
-                        "metric with deltas, the state difference over time, and for lockstep "
-                        "runs of the same inputs whether the physics are identical")
+    cp = sub.add_parser("compare")
     cp.add_argument("logs", nargs="+", metavar="LOG", help="two or more rpoemu MCAP logs")
     cp.add_argument("--json", action="store_true", help="print one JSON object")
     cp.add_argument("--report", metavar="DIR", help="write an HTML report and figures",

@@ -56,9 +56,7 @@ align_mode.bad_examples = lambda: ["near", "grid:", "grid:1", "grid:0ms",  # typ
 
 
 def add_command(sub) -> None:
-    ex = sub.add_parser("export", help="the log as tables: one long table per channel "
-                        "(integer-nanosecond stamps, reference windows one row per sample) "
-                        "and, aligned, state, reference and error per stamp")
+    ex = sub.add_parser("export")
     ex.add_argument("log", help="an rpoemu MCAP log (one cut short as far as it goes, a damaged "
                     "chunk skipped)")
     ex.add_argument("--format", choices=list(FORMATS), default="parquet")

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rpoemu.errors import BackendNotAvailableError
-from rpoemu.registry import PluginError, load_row, merged
+from rpoemu.registry import PluginError, load_row, merged, plugin_rows
 from rpoemu.runtime.backend_options import BackendOptions
 from rpoemu.runtime.signals import LegCommand, WheelCommand
 
@@ -107,8 +107,11 @@ BACKENDS: dict[str, tuple[str, str]] = {
 BACKEND_OPTIONS: dict[str, tuple[str, str]] = {
     "can": ("rpoemu.drivers.can_options", "CanOptions"),
 }
-"""The built-ins' options, apart from their (heavy) modules."""
+"""The built-ins' options, apart from their (heavy) modules; a plugin declares its own by an
+``rpoemu.backend_options`` entry point (:data:`OPTIONS_GROUP`), so that ``--help`` imports
+none of its backend."""
 GROUP = "rpoemu.backends"
+OPTIONS_GROUP = "rpoemu.backend_options"
 
 
 def backend_names() -> list[str]:
@@ -130,13 +133,26 @@ def backend_class(name: str) -> type[Backend]:
     if not (isinstance(cls, type) and issubclass(cls, Backend)):
         raise BackendNotAvailableError(f"backend {name!r} ({rows[name][0]}:{rows[name][1]}) is "
                                        "not a rpoemu.runtime.backend.Backend subclass")
+    declared = plugin_rows(OPTIONS_GROUP).get(name)
+    if declared is not None and cls.Options is not _declared_options(name):
+        raise BackendNotAvailableError(
+            f"backend {name!r}: its class's Options ({cls.Options.__qualname__}) is not the "
+            f"one its {OPTIONS_GROUP} entry point declares ({declared[0]}:{declared[1]})")
     return cls
 
 
+def _declared_options(name: str) -> type[BackendOptions] | None:
+    """The options class a built-in's light module or a plugin's entry point declares."""
+    rows = merged(BACKEND_OPTIONS, OPTIONS_GROUP)
+    return load_row(rows[name], f"the options of backend {name!r}") if name in rows else None
+
+
 def backend_options(name: str) -> BackendOptions:
-    """The options of backend ``name`` (a plugin's: its class's ``Options``)."""
-    if name in BACKEND_OPTIONS:
-        return load_row(BACKEND_OPTIONS[name], f"the options of backend {name!r}")()
+    """The options of backend ``name``: declared apart from its module (a built-in's, or a
+    plugin's ``rpoemu.backend_options`` entry point), else its class's ``Options``."""
+    declared = _declared_options(name)
+    if declared is not None:
+        return declared()
     if name in BACKENDS:
         return BackendOptions()
     return backend_class(name).Options()

@@ -41,7 +41,12 @@ class RunRequest:
 
     def __post_init__(self) -> None:
         from rpoemu.rig import default_rig_path
-        from rpoemu.runtime.backend import backend_names, backend_options
+        from rpoemu.runtime.backend import (
+            BACKENDS,
+            backend_class,
+            backend_names,
+            backend_options,
+        )
         from rpoemu.session_config import default_session_path
 
         self.trajectory = str(self.trajectory)
@@ -59,6 +64,8 @@ class RunRequest:
             raise InputError("--backend", f"unknown backend {self.backend!r}; known: "
                              f"{', '.join(backend_names())}")
         self.backend_args = backend_options(self.backend).coerce(self.backend_args, self.backend)
+        if self.backend not in BACKENDS:     # a plugin's module imports and takes the options
+            backend_class(self.backend)      # it declared apart: checked before anything opens
 
     @classmethod
     def of(cls, trajectory, **kw) -> RunRequest:

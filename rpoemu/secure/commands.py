@@ -35,7 +35,7 @@ _host.bad_examples = lambda: ["", "a/b", "x y"]  # type: ignore[attr-defined]
 def add_commands(sub) -> None:
     from rpoemu.secure.pki import DEFAULT_DAYS, ROLES
 
-    pki = sub.add_parser("pki", help="a lab's certificates for the secured bus (mutual TLS)")
+    pki = sub.add_parser("pki")
     pki_sub = pki.add_subparsers(dest="pki_command", required=True)
     init = pki_sub.add_parser("init", help="a CA and one certificate per role: "
                               + ", ".join(ROLES) + " (private keys 0600)")
@@ -66,8 +66,7 @@ def add_commands(sub) -> None:
                      "digits of it), a role (every certificate of it) or a common name")
     rev.set_defaults(func=cmd_pki_revoke)
 
-    acl = sub.add_parser("acl", help="print the router's access control for a rig (default "
-                         "deny, one put grant per role and key), generated from the key table")
+    acl = sub.add_parser("acl")
     acl.add_argument("--rig", required=True, type=_rig_name)
     acl.add_argument("--pki", metavar="DIR", help="the lab's register (DIR/pki.json): the "
                      "subjects are its certificates not revoked (without it: each role's "
@@ -80,11 +79,7 @@ def add_commands(sub) -> None:
                      "every interface of the router's host)")
     acl.set_defaults(func=cmd_acl)
 
-    es = sub.add_parser("estop", help="the operator's e-stop: stop a running session from "
-                        "any terminal, and say what became of it: exit 0 the session "
-                        "confirmed it, 1 a session is there and did not confirm in time, 3 no "
-                        "session (the router passed it, no supervisor there), 4 denied (the "
-                        "router did not pass it: a revoked or unknown certificate)")
+    es = sub.add_parser("estop")
     es.add_argument("--rig", required=True, type=_rig_name)
     es.add_argument("--connect", type=CONNECT_ENDPOINT, metavar="EP", help="the router "
                     "(default tcp/127.0.0.1:7447, or tls/127.0.0.1:7448 with --secure)")

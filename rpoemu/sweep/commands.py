@@ -41,9 +41,7 @@ def cmd_sweep(args) -> int:
 def add_command(sub) -> None:
     from rpoemu.cli_args import OUT_DIR, Number
 
-    p = sub.add_parser("sweep", help="Monte Carlo over the rig's or session's values: every "
-                       "sample a lockstep session on Dask; a table and a report (exit 1 if a "
-                       "sample did not complete)")
+    p = sub.add_parser("sweep")
     p.add_argument("spec", help="SPEC.toml (examples/sweep/demo.toml)")
     p.add_argument("--out", required=True, metavar="DIR", type=OUT_DIR)
     p.add_argument("--workers", type=Number(int, ge=1, le=256), default=None, metavar="N",

@@ -14,9 +14,7 @@ from rpoemu.rig import load_rig
 
 
 def add_check(sub) -> None:
-    chk = sub.add_parser("check", help="preflight a trajectory: parse, map into the lab, split "
-                         "base/platform, check every sample (exit 0 feasible, 1 infeasible, "
-                         "2 bad input)")
+    chk = sub.add_parser("check")
     add_plan_arguments(chk)
     chk.add_argument("--json", action="store_true", help="print one JSON object")
     chk.add_argument("--fit", action="store_true", help="if the session's lab mapping does not "

@@ -79,7 +79,7 @@ def _add_report_arguments(p: argparse.ArgumentParser, duration: float, duration_
 
 
 def add_commands(sub) -> None:
-    val = sub.add_parser("validate", help="validation scenarios of the paper")
+    val = sub.add_parser("validate")
     val_sub = val.add_subparsers(dest="what", required=True)
     base = val_sub.add_parser(
         "base", help="paper §2.4: free-motion energy/constraints and dynamic vs kinematic "

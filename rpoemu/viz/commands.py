@@ -105,8 +105,7 @@ def run_view(args) -> int:
 def add_command(sub) -> None:
     from rpoemu.cli_args import CONNECT_ENDPOINT, PORT, POSITIVE_S, add_plan_arguments
 
-    v = sub.add_parser("view", help="serve a running multi-process session's scene to "
-                       "Foxglove (live), listening on the bus only")
+    v = sub.add_parser("view")
     add_plan_arguments(v, "the session's trajectory (for the planned paths)")
     v.add_argument("--connect", action="append", metavar="EP", type=CONNECT_ENDPOINT,
                    help="the router (default tcp/127.0.0.1:7447); repeatable")

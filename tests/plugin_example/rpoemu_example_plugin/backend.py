@@ -5,23 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rpoemu.cli_args import Number
 from rpoemu.plant_sim.backend import SimBackend
-from rpoemu.runtime.backend_options import BackendOptions, Option
-
-
-class NoisyOptions(BackendOptions):
-    title = "noisy sim (--backend noisy_sim, from rpoemu-example-plugin)"
-    arguments = (
-        Option("--noise-std-m", dict(type=Number(float, gt=0, unit="m"), metavar="M",
-                                     help="standard deviation of the base x, y measurement "
-                                     "noise (default 1e-4)")),
-        Option("--noise-seed", dict(type=Number(int, ge=0), metavar="N",
-                                    help="the noise's seed (default 0)")),
-    )
-
-    def metadata(self, request) -> dict[str, str]:
-        return {"noise_std_m": f"{request.backend_args.get('noise_std_m') or 1e-4:g}"}
+from rpoemu_example_plugin.options import NoisyOptions
 
 
 class NoisySimBackend(SimBackend):
