@@ -21,7 +21,7 @@ FOXGLOVE_CDR := tests/foxglove_cdr
 $(STAMP): pyproject.toml $(PLUGIN)/pyproject.toml $(wildcard $(PLUGIN)/rpoemu_example_plugin/*) \
 		$(FOXGLOVE_CDR)/package-lock.json | $(BIN)/python
 	$(BIN)/pip install --upgrade pip >/dev/null
-	$(BIN)/pip install -e '.[test]'
+	$(BIN)/pip install -e '.[all,test]'
 	$(BIN)/pip install --no-build-isolation --no-deps --force-reinstall $(PLUGIN)
 	npm ci --prefix $(FOXGLOVE_CDR) --no-audit --no-fund --loglevel=error
 	touch $(STAMP)

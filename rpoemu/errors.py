@@ -62,6 +62,11 @@ class InputError(RpoemuError):
         return f"{where}:{field} {self.reason}"
 
 
+class MissingExtraError(InputError):
+    """A command needs an optional part of rpoemu that is not installed (``rpoemu[NAME]``,
+    :mod:`rpoemu.extras`)."""
+
+
 class ConfigError(InputError):
     """A rig or session configuration file is malformed or non-physical."""
 

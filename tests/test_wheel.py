@@ -8,6 +8,7 @@ checks (a path line does not run the editable install's finder)."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import sysconfig
@@ -59,6 +60,31 @@ def test_the_wheel_holds_the_package_data(installed):
                    "rpoemu/data/foxglove/FrameTransforms.json",
                    "rpoemu/data/requirements/idss.toml"):
         assert needed in names, needed
+
+
+def test_the_wheels_metadata_leaves_plots_exports_live_view_and_sweeps_to_extras(installed):
+    """A control host installs the core; figures and tables, the live view and the sweeps
+    are ``rpoemu[analysis]``, ``[live]``, ``[sweep]`` (``[all]`` every one)."""
+    wheel, *_ = installed
+    with zipfile.ZipFile(wheel) as z:
+        (meta,) = [n for n in z.namelist() if n.endswith(".dist-info/METADATA")]
+        lines = z.read(meta).decode().splitlines()
+    requires = [line.split(":", 1)[1].strip() for line in lines
+                if line.startswith("Requires-Dist:")]
+    core = {re.split(r"[\s<>=!~;\[(]", r, maxsplit=1)[0].lower() for r in requires
+            if "extra ==" not in r}
+    assert {"numpy", "scipy", "numba", "msgspec", "ruckig", "eclipse-zenoh", "python-can",
+            "canopen", "mcap", "zstandard", "lz4", "cryptography"} <= core
+    assert not core & {"matplotlib", "pyarrow", "foxglove-sdk", "dask", "distributed",
+                       "tomli-w", "tomli_w"}, core
+    extras = {line.split(":", 1)[1].strip() for line in lines
+              if line.startswith("Provides-Extra:")}
+    assert {"analysis", "live", "sweep", "all", "test"} <= extras
+    for dist, extra in (("matplotlib", "analysis"), ("pyarrow", "analysis"),
+                        ("foxglove-sdk", "live"), ("dask", "sweep"), ("tomli-w", "sweep"),
+                        ("rpoemu", "sweep"), ("rpoemu", "all")):
+        assert any(re.match(rf"{dist}\b", r.lower()) and f'extra == "{extra}"' in r
+                   for r in requires), (dist, extra, requires)
 
 
 @pytest.mark.timeout(900)

@@ -21,6 +21,9 @@ from rpoemu.log.model import open_log as open  # noqa: A001 (rpoemu.log.open, as
 def channel_tables(log, topics=None):
     """Every channel (or ``topics``) as a lossless pyarrow Table: :func:`rpoemu.log.tables.
     tables` (imported here on first use: pyarrow and numba take a while to import)."""
+    from rpoemu.extras import need
+
+    need("analysis", "rpoemu.log.channel_tables")
     from rpoemu.log.tables import tables as _tables
 
     return _tables(log, topics)   # (not named tables: the submodule would shadow it)

@@ -116,10 +116,13 @@ def _add_replay(sub) -> None:
 
 
 def cmd_analyze(args) -> int:
+    from rpoemu.extras import need
     from rpoemu.log.metrics import run_analysis
     from rpoemu.log.requirements import check, load_requirements, requirements_path
     from rpoemu.log.verdict import verdict
 
+    if args.report:
+        need("analysis", "--report")
     reqs = load_requirements(args.require) if args.require else None   # before reading
     result, analysis = run_analysis(require_mcap(args.log), args.window,
                                     figures=bool(args.report), progress_to=sys.stderr)
@@ -304,6 +307,9 @@ def cmd_foxglove(args) -> int:
 
 
 def cmd_scene(args) -> int:
+    from rpoemu.extras import need
+
+    need("analysis", "rpoemu log scene")
     from rpoemu.viz.render import render
 
     when = render(require_mcap(args.log), Path(args.out), args.at)

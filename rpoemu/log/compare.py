@@ -242,6 +242,10 @@ def fail_if(result: dict, exprs: list[str], parsed: list[tuple]) -> list[dict]:
 def cmd_compare(args) -> int:
     exprs = args.fail_if or []
     trees = [parse(e) for e in exprs]                     # bad input before any reading
+    if args.report:
+        from rpoemu.extras import need
+
+        need("analysis", "--report")
     result = compare(args.logs, progress_to=sys.stderr)
     series = result.pop("series")
     rows = fail_if(result, exprs, trees)

@@ -162,6 +162,10 @@ def run_main(args) -> int:
     request = RunRequest.from_namespace(args)
     if getattr(args, "live_port", None) is not None and not args.live:
         raise InputError("--live-port", "applies with --live only")
+    if getattr(args, "live", False):                # before the plan: said at once
+        from rpoemu.extras import need
+
+        need("live", "--live")
     lock = _host_lock(request)
     try:
         return _run_locked(args, request, lock.claim)

@@ -14,7 +14,7 @@ _SCHEDULER = re.compile(r"^tcp://[^/:]+:\d{1,5}$")
 def cmd_sweep(args) -> int:
     import logging
 
-    from rpoemu.sweep.run import run_sweep
+    from rpoemu.extras import need
 
     # the application's choice: a sample's failure is its row; distributed's own warnings
     # (tasks cancelled by a Ctrl-C) and tornado's error from its cancelled sync call add
@@ -27,6 +27,9 @@ def cmd_sweep(args) -> int:
                          "--workers and --scheduler")
     if args.scheduler and not _SCHEDULER.match(args.scheduler):
         raise InputError("--scheduler", f"{args.scheduler!r}: expected tcp://HOST:PORT")
+    need("sweep", "rpoemu sweep")
+    from rpoemu.sweep.run import run_sweep
+
     out = Path(args.out)
     rows = run_sweep(Path(args.spec), out, args.workers, args.scheduler, args.resume)
     s = json.loads((out / "report.json").read_text())

@@ -16,6 +16,7 @@ def cmd_validate_base(args: argparse.Namespace) -> int:
     from rpoemu.validation.base_report import format_table, run_base_validation, write_plots
 
     rig = load_rig(args.rig)
+    _plots_need(args)
     summary, free, runs = run_base_validation(rig, duration_s=args.duration)
     if args.plots:
         summary["plots"] = [str(p) for p in write_plots(Path(args.plots), free, runs)]
@@ -36,6 +37,7 @@ def cmd_validate_stewart(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     if rig.platform is None:
         raise InputError(args.rig, "has no [platform] section", key="platform")
+    _plots_need(args)
     summary, main, energy, rows = run_stewart_validation(rig, args.duration,
                                                          do_sweep=not args.no_sweep)
     if args.plots:
@@ -54,6 +56,13 @@ def cmd_validate_stewart(args: argparse.Namespace) -> int:
         for p in summary.get("plots", []):
             print(f"wrote {p}")
     return EXIT_CHECK_FAILED if summary["failed"] else EXIT_OK
+
+
+def _plots_need(args: argparse.Namespace) -> None:
+    if args.plots:                                  # before the scenarios run, not after
+        from rpoemu.extras import need
+
+        need("analysis", "--plots")
 
 
 def _emit(args: argparse.Namespace, summary: dict) -> None:

@@ -23,6 +23,9 @@ LEAVING = "leaving the view (it only listens: the session goes on)"
 
 
 def run_view(args) -> int:
+    from rpoemu.extras import need
+
+    need("live", "rpoemu view")
     from rpoemu.runtime.bus import Bus
     from rpoemu.runtime.interrupts import Interrupts
     from rpoemu.runtime.messages import BaseState, PlatformState, SessionStatus
