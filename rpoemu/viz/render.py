@@ -9,15 +9,22 @@ from pathlib import Path
 
 import numpy as np
 from mcap.reader import make_reader
-from scipy.spatial.transform import Rotation
 
 from rpoemu.errors import InputError
 from rpoemu.runtime.mcap_log import read_to_the_end
 from rpoemu.runtime.mcap_walk import require_mcap
+from rpoemu.traj.rotations import quat_to_matrix
 
 
-def _quat(q: dict) -> Rotation:
-    return Rotation.from_quat([q["x"], q["y"], q["z"], q["w"]])
+def _quat(q: dict) -> np.ndarray:
+    """The rotation matrix of a Foxglove quaternion (normalised: a writer's rounding)."""
+    w = np.array([[q["w"], q["x"], q["y"], q["z"]]], dtype=float)
+    return quat_to_matrix(w / np.linalg.norm(w))[0]
+
+
+def _apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` for one vector (3,) or each row of (N, 3)."""
+    return v @ R.T
 
 
 def _vec(v: dict) -> np.ndarray:
@@ -47,12 +54,12 @@ def scene_at(path: Path, at_s: float | None) -> tuple[dict, list, float]:
                          "(the default) or add it with `rpoemu log foxglove`")
     links = {x["child_frame_id"]: x for x in tf}
 
-    def pose(frame: str) -> tuple[Rotation, np.ndarray]:
+    def pose(frame: str) -> tuple[np.ndarray, np.ndarray]:
         if frame == "lab":
-            return Rotation.identity(), np.zeros(3)
+            return np.eye(3), np.zeros(3)
         link = links[frame]
         R0, t0 = pose(link["parent_frame_id"])
-        return R0 * _quat(link["rotation"]), t0 + R0.apply(_vec(link["translation"]))
+        return R0 @ _quat(link["rotation"]), t0 + _apply(R0, _vec(link["translation"]))
     return {f: pose(f) for f in [*links, "lab"]}, list(entities.values()), when
 
 
@@ -76,10 +83,11 @@ def _polylines(e: dict) -> list[tuple[np.ndarray, dict]]:
     for kind, shape in (("cubes", _box), ("cylinders", _cylinder)):
         for p in e[kind]:
             R, t = _quat(p["pose"]["orientation"]), _vec(p["pose"]["position"])
-            out += [(R.apply(seg) + t, p["color"]) for seg in shape(_vec(p["size"]))]
+            out += [(_apply(R, seg) + t, p["color"]) for seg in shape(_vec(p["size"]))]
     for p in e["arrows"]:
         R, t = _quat(p["pose"]["orientation"]), _vec(p["pose"]["position"])
-        out.append((R.apply(np.array([[0, 0, 0], [p["shaft_length"], 0, 0]])) + t, p["color"]))
+        out.append((_apply(R, np.array([[0, 0, 0], [p["shaft_length"], 0, 0]])) + t,
+                    p["color"]))
     for p in e["lines"]:
         pts = np.array([_vec(v) for v in p["points"]])
         if p["type"] == 2:                              # LINE_LIST: pairs
@@ -106,7 +114,7 @@ def render(path: Path, png: Path, at_s: float | None = None) -> float:
             continue
         R, t = poses[e["frame_id"]]
         for pts, c in _polylines(e):
-            w = R.apply(pts) + t
+            w = _apply(R, pts) + t
             ax.plot(w[:, 0], w[:, 1], w[:, 2], color=(c["r"], c["g"], c["b"]),
                     alpha=max(c["a"], 0.3), linewidth=1.2)
     span = 0.9
