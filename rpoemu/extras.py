@@ -21,11 +21,14 @@ EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
 """Extra -> (what it serves, the modules it must make importable)."""
 
 
-def need(extra: str, what: str) -> None:
+def need(extra: str, what: str, *modules: str) -> None:
     """:param what: the command or option that needs it (``rpoemu sweep``, ``--live``)
-    :raises MissingExtraError: a module of ``extra`` does not import"""
-    purpose, modules = EXTRAS[extra]
-    for module in modules:
+    :param modules: those of the extra's modules it uses (default all: an export imports
+        pyarrow, not matplotlib)
+    :raises MissingExtraError: one of them does not import"""
+    purpose, provided = EXTRAS[extra]
+    assert set(modules) <= set(provided), (extra, modules)
+    for module in modules or provided:
         try:
             importlib.import_module(module)
         except ImportError as err:

@@ -23,7 +23,7 @@ def channel_tables(log, topics=None):
     tables` (imported here on first use: pyarrow and numba take a while to import)."""
     from rpoemu.extras import need
 
-    need("analysis", "rpoemu.log.channel_tables")
+    need("analysis", "rpoemu.log.channel_tables", "pyarrow")
     from rpoemu.log.tables import tables as _tables
 
     return _tables(log, topics)   # (not named tables: the submodule would shadow it)

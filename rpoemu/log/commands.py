@@ -122,7 +122,7 @@ def cmd_analyze(args) -> int:
     from rpoemu.log.verdict import verdict
 
     if args.report:
-        need("analysis", "--report")
+        need("analysis", "--report", "matplotlib")
     reqs = load_requirements(args.require) if args.require else None   # before reading
     result, analysis = run_analysis(require_mcap(args.log), args.window,
                                     figures=bool(args.report), progress_to=sys.stderr)
@@ -309,7 +309,7 @@ def cmd_foxglove(args) -> int:
 def cmd_scene(args) -> int:
     from rpoemu.extras import need
 
-    need("analysis", "rpoemu log scene")
+    need("analysis", "rpoemu log scene", "matplotlib")
     from rpoemu.viz.render import render
 
     when = render(require_mcap(args.log), Path(args.out), args.at)

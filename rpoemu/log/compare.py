@@ -245,7 +245,7 @@ def cmd_compare(args) -> int:
     if args.report:
         from rpoemu.extras import need
 
-        need("analysis", "--report")
+        need("analysis", "--report", "matplotlib")
     result = compare(args.logs, progress_to=sys.stderr)
     series = result.pop("series")
     rows = fail_if(result, exprs, trees)

@@ -74,7 +74,7 @@ def add_command(sub) -> None:
 def cmd_export(args) -> int:
     from rpoemu.extras import need
 
-    need("analysis", "rpoemu export")
+    need("analysis", "rpoemu export", "pyarrow")
     manifest = export(Path(args.log), Path(args.out), args.format, args.topics, args.align)
     for f in manifest["files"]:
         print(f"{f['file']:40s} {f['rows']:9d} rows")

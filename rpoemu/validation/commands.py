@@ -62,7 +62,7 @@ def _plots_need(args: argparse.Namespace) -> None:
     if args.plots:                                  # before the scenarios run, not after
         from rpoemu.extras import need
 
-        need("analysis", "--plots")
+        need("analysis", "--plots", "matplotlib")
 
 
 def _emit(args: argparse.Namespace, summary: dict) -> None:
