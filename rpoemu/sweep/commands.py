@@ -14,7 +14,7 @@ _SCHEDULER = re.compile(r"^tcp://[^/:]+:\d{1,5}$")
 def cmd_sweep(args) -> int:
     import logging
 
-    from rpoemu.sweep.run import run_sweep
+    from rpoemu.extras import need
 
     # the application's choice: a sample's failure is its row; distributed's own warnings
     # (tasks cancelled by a Ctrl-C) and tornado's error from its cancelled sync call add
@@ -27,6 +27,9 @@ def cmd_sweep(args) -> int:
                          "--workers and --scheduler")
     if args.scheduler and not _SCHEDULER.match(args.scheduler):
         raise InputError("--scheduler", f"{args.scheduler!r}: expected tcp://HOST:PORT")
+    need("sweep", "rpoemu sweep")
+    from rpoemu.sweep.run import run_sweep
+
     out = Path(args.out)
     rows = run_sweep(Path(args.spec), out, args.workers, args.scheduler, args.resume)
     s = json.loads((out / "report.json").read_text())
@@ -41,9 +44,7 @@ def cmd_sweep(args) -> int:
 def add_command(sub) -> None:
     from rpoemu.cli_args import OUT_DIR, Number
 
-    p = sub.add_parser("sweep", help="Monte Carlo over the rig's or session's values: every "
-                       "sample a lockstep session on Dask; a table and a report (exit 1 if a "
-                       "sample did not complete)")
+    p = sub.add_parser("sweep")
     p.add_argument("spec", help="SPEC.toml (examples/sweep/demo.toml)")
     p.add_argument("--out", required=True, metavar="DIR", type=OUT_DIR)
     p.add_argument("--workers", type=Number(int, ge=1, le=256), default=None, metavar="N",

@@ -23,6 +23,9 @@ LEAVING = "leaving the view (it only listens: the session goes on)"
 
 
 def run_view(args) -> int:
+    from rpoemu.extras import need
+
+    need("live", "rpoemu view")
     from rpoemu.runtime.bus import Bus
     from rpoemu.runtime.interrupts import Interrupts
     from rpoemu.runtime.messages import BaseState, PlatformState, SessionStatus
@@ -105,8 +108,7 @@ def run_view(args) -> int:
 def add_command(sub) -> None:
     from rpoemu.cli_args import CONNECT_ENDPOINT, PORT, POSITIVE_S, add_plan_arguments
 
-    v = sub.add_parser("view", help="serve a running multi-process session's scene to "
-                       "Foxglove (live), listening on the bus only")
+    v = sub.add_parser("view")
     add_plan_arguments(v, "the session's trajectory (for the planned paths)")
     v.add_argument("--connect", action="append", metavar="EP", type=CONNECT_ENDPOINT,
                    help="the router (default tcp/127.0.0.1:7447); repeatable")
