@@ -68,3 +68,31 @@ def test_systemd_rates_each_unit_confined(units, unit):
     can = re.search(r"^(\S+)\s+RestrictAddressFamilies=~AF_NETLINK", r.stdout, re.M)
     assert can, r.stdout
     assert (can.group(1) == "✗") == (unit == "rpoemu-node@backend.service"), r.stdout
+
+
+@pytest.mark.parametrize(("unit", "drop_in"), [
+    ("rpoemu-node@backend.service", "node-realtime.conf"),
+    ("rpoemu-router.service", "router-realtime.conf")])
+def test_the_realtime_drop_ins_allow_sched_fifo_and_keep_the_units_confined(units, tmp_path,
+                                                                           unit, drop_in):
+    """deploy/systemd/realtime/: installed as their comments say, systemd verifies the
+    units, rates them still at most 3.0, reads RestrictRealtime off and RLIMIT_RTPRIO 50 (the
+    nodes' and the router's ``--rt-priority 50``), and the router's drop-in starts it from
+    the venv at that priority."""
+    here = str(Path(sys.executable).parent / "rpoemu")
+    tree = tmp_path / "units"
+    shutil.copytree(units, tree)
+    base = "rpoemu-node@.service" if unit.startswith("rpoemu-node@") else unit
+    (tree / f"{base}.d").mkdir(exist_ok=True)
+    text = (UNITS / "realtime" / drop_in).read_text()
+    (tree / f"{base}.d" / "realtime.conf").write_text(text.replace(VENV_RPOEMU, here))
+    r = _analyze("verify", f"./{unit}", cwd=tree)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stdout + r.stderr
+    r = _analyze("security", "--offline=yes", f"./{unit}", cwd=tree)
+    m = re.search(r"Overall exposure level for \S+: (\d+\.\d+)", r.stdout)
+    assert m and float(m.group(1)) <= MAX_EXPOSURE, r.stdout
+    assert re.search(r"^✗\s+RestrictRealtime=", r.stdout, re.M), r.stdout
+    assert "LimitRTPRIO=50" in text
+    if unit == "rpoemu-router.service":
+        assert f"ExecStart={VENV_RPOEMU} router --secure /etc/rpoemu/pki --listen " \
+            "tls/0.0.0.0:7448 --rt-priority 50" in text.splitlines()
