@@ -19,6 +19,7 @@ from rpoemu.cli_args import (
     PORT,
     POSITIVE_HZ,
     POSITIVE_S,
+    RT_PRIORITY,
     add_plan_arguments,
 )
 from rpoemu.cli_commands import COMMANDS, Subcommands, add_stubs
@@ -147,7 +148,7 @@ def _add_session_arguments(p: argparse.ArgumentParser) -> None:
                    help="backend name (default sim)")
     p.add_argument("--realtime", action="store_true",
                    help="pace by the wall clock at the control rate (default: lockstep)")
-    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+    p.add_argument("--rt-priority", type=RT_PRIORITY, default=None, metavar="N",
                    help="realtime: run the session at SCHED_FIFO priority N (1-99) once it "
                    "starts (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= N)")
     p.add_argument("--plant-rate", type=POSITIVE_HZ, default=None, metavar="HZ",
@@ -283,7 +284,7 @@ def _add_router(sub) -> None:
     rtr.add_argument("--secure", metavar="DIR", help="mutual TLS with the lab's "
                      "certificates in DIR (rpoemu pki init) and the default-deny ACL of its "
                      "rig; listens on tls/127.0.0.1:7448 unless --listen says otherwise")
-    rtr.add_argument("--rt-priority", type=int, default=None, metavar="N",
+    rtr.add_argument("--rt-priority", type=RT_PRIORITY, default=None, metavar="N",
                      help="forward at SCHED_FIFO priority N (1-99), as a realtime session's "
                      "nodes do (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= N)")
     rtr.set_defaults(func=_cmd_router)

@@ -54,6 +54,8 @@ class Number:
 
 POSITIVE_S = Number(float, gt=0, unit="s")
 POSITIVE_HZ = Number(float, gt=0, unit="Hz")
+RT_PRIORITY = Number(int, ge=1, le=99)
+"""SCHED_FIFO's priorities (sched(7))."""
 PORT = Number(int, ge=0, le=65535)
 NON_NEGATIVE_S = Number(float, ge=0, unit="s")
 NON_NEGATIVE = Number(float, ge=0)
