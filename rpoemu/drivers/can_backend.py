@@ -272,7 +272,7 @@ class CanBackend(Backend):
         """Quick stop to every drive on every bus; says how many confirmed it (an SDO
         download is confirmed by the drive's response) and which did not."""
         if not self.masters:
-            return StopReport()                   # nothing was opened, nothing can move
+            return StopReport("", True)           # nothing was opened, nothing can move
         if self.sim is not None:
             self.sim.release()                    # no simulated drive waits for a SYNC now
         self._stopped = True

@@ -34,6 +34,10 @@ IP_ENABLE = 0x10            # controlword bit 4 in interpolated position: follow
 REACHES = {"shutdown": "READY TO SWITCH ON", "switch on": "SWITCHED ON",
            "enable operation": "OPERATION ENABLED", "disable operation": "SWITCHED ON",
            "quick stop": "QUICK STOP ACTIVE"}
+STOPPED = ("QUICK STOP ACTIVE", "SWITCH ON DISABLED", "FAULT")
+"""What a drive may report after a quick stop to count as stopped (CiA 402): braking then
+holding (it was enabled, transition 11), switched off (it was not, transitions 7 and 10), or
+in FAULT, whose drive function is disabled already."""
 
 
 class DriveFaultError(BackendOperationError):
@@ -257,16 +261,23 @@ class CanopenMaster:
                 self.command(cmd, [nid])
 
     def quick_stop_all(self) -> list[str]:
-        """Quick stop through every drive's controlword; failures are returned, not raised."""
+        """Quick stop through every drive's controlword, each confirmed by its statusword
+        read back (:data:`STOPPED`); a drive that did not answer, or reports another state,
+        is returned, not raised."""
         if self._heartbeat is not None:
             self._heartbeat.disarm()               # an orderly stop: the loop may rest now
         failed = []
         for nid in self.node_ids:
             try:
                 self.nodes[nid].sdo[0x6040].raw = CONTROLWORD["quick stop"]
-                self.expected[nid] = "QUICK STOP ACTIVE"
+                status = self.nodes[nid].sdo[0x6041].raw
             except (SdoError, can.CanError) as err:
                 failed.append(f"{self.label(nid)}: quick stop failed: {err}")
+                continue
+            self.expected[nid] = state = state_of(status)
+            if state not in STOPPED:
+                failed.append(f"{self.label(nid)}: {state} after the quick stop (statusword "
+                              f"0x{status:04X})")
         return failed
 
     # -- cyclic exchange (lockstep): RPDOs, SYNC, then every TPDO

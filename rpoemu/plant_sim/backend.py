@@ -1,4 +1,12 @@
-"""The simulated plant as a backend: the coupled base + platform model."""
+"""The simulated plant as a backend: the coupled base + platform model.
+
+Its emergency stop is the safe command latched until the next ``start``: the wheels' windings
+shorted (0 V: back-EMF braking, the wheel speeds decay with the motors' i = -Ke N omega / R),
+the legs on their brakes at the lengths they have (already braked legs keep their grip). The
+brake model is an undamped spring, so the plate rings about the lock within the brakes' sag and
+feeds a small residual motion back into the base; nothing else moves it. The model obeys at
+once, so the stop is always confirmed.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +15,7 @@ import numpy as np
 
 from rpoemu.plant_sim.coupled_plant import CoupledPlant, CoupledSample
 from rpoemu.rig import RigConfig
-from rpoemu.runtime.backend import Backend, BackendState
+from rpoemu.runtime.backend import Backend, BackendState, StopReport
 from rpoemu.runtime.signals import LegCommand, LegMode, WheelCommand, WheelMode
 
 BRAKE_STIFFNESS_N_PER_M = 1.0e5
@@ -22,6 +30,7 @@ class SimBackend(Backend):
                 rig.simulation, plant_rate_Hz=plant_rate_Hz))
         self.plant = CoupledPlant(rig)
         self._leg_mode: LegMode | None = None
+        self._stopped = False
         # load the compiled kernels now, not in the first control period
         z = self.plant.pp.home_height_m
         self.plant.reset(np.zeros(12), np.zeros(3), np.array([0, 0, z, 0, 0, 0.0]), np.zeros(6))
@@ -34,9 +43,12 @@ class SimBackend(Backend):
 
     def start(self, q_b, v_b, q_m, qd_m) -> BackendState:
         self._leg_mode = None
+        self._stopped = False
         return self._state(self.plant.reset(q_b, v_b, q_m, qd_m))
 
     def step(self, wheel: WheelCommand, leg: LegCommand) -> BackendState:
+        if self._stopped:                        # stopped: the commands are ignored
+            wheel, leg = self.safe_command()
         if leg.mode == LegMode.LOCKED and self._leg_mode != LegMode.LOCKED:
             self.plant.lock_legs_here()           # brakes grip where the legs are now
         self._leg_mode = leg.mode
@@ -46,3 +58,11 @@ class SimBackend(Backend):
         """Wheels shorted (0 V: back-EMF braking), legs on their brakes where they are."""
         return (WheelCommand(WheelMode.VOLTAGE, np.zeros(6)),
                 LegCommand(LegMode.LOCKED, np.full(6, BRAKE_STIFFNESS_N_PER_M)))
+
+    def emergency_stop(self) -> StopReport:
+        """The safe command from now until the next ``start`` (the module's docstring)."""
+        if self._leg_mode != LegMode.LOCKED:
+            self.plant.lock_legs_here()
+            self._leg_mode = LegMode.LOCKED
+        self._stopped = True
+        return StopReport("", True)

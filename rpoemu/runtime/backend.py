@@ -41,11 +41,12 @@ class BackendState:
 
 @dataclass(frozen=True)
 class StopReport:
-    """What ``emergency_stop`` did: ``text`` for the log, and whether every actuator
-    confirmed it (a session whose stop is not confirmed is faulted, never done)."""
+    """What ``emergency_stop`` did: ``text`` for the log (empty: nothing to say), and whether
+    every actuator confirmed it (a session whose stop is not confirmed is faulted, never
+    done). Both are said by every stop: there is no default confirmation."""
 
-    text: str = ""
-    confirmed: bool = True
+    text: str
+    confirmed: bool
 
 
 class Backend(ABC):
@@ -79,10 +80,13 @@ class Backend(ABC):
     def safe_command(self) -> tuple[WheelCommand, LegCommand]:
         """What to apply on a stop: wheels braking, legs holding."""
 
+    @abstractmethod
     def emergency_stop(self) -> StopReport:
         """Stop every actuator now by the hardware's own means (at every session's end, and
-        on a fault; never raises). A plant with nothing to stop confirms at once."""
-        return StopReport()
+        on a fault; never raises), confirmed only if every actuator reports it stopped. Until
+        the next ``start`` the actuators stay stopped, whatever ``step`` is given (as a
+        quick-stopped CiA 402 drive ignores its targets). Abstract: a backend that forgot its
+        stop cannot be built, rather than confirm a stop it never made."""
 
     def idle(self) -> None:  # noqa: B027 (optional hook)
         """Called about every 0.1 s while a lockstep session waits for its commands, or a
