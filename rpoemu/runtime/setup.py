@@ -9,14 +9,13 @@ import numpy as np
 
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.keys import Keys
+from rpoemu.runtime.roles import NODE_NAMES  # noqa: F401 (here for its importers)
 from rpoemu.session_config import SessionConfig
 from rpoemu.traj.rotations import matrix_to_euler_zyx
 
 if TYPE_CHECKING:        # the planner (ruckig, scipy, numba) only where a plan is made
     from rpoemu.traj.preflight import Plan
 
-NODE_NAMES = ("supervisor", "recorder", "reference", "base_controller", "stewart_controller",
-              "backend")
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 """Where ``rpoemu router`` listens, and node processes connect, unless told otherwise."""
 START_TIMEOUT_S = 60.0

@@ -1,8 +1,8 @@
-"""The router's access control, generated from the key table (``runtime/keys.py``, the one
-source of truth; ``rpoemu acl --rig NAME`` prints it): default deny; every role may
-subscribe to and receive everything of its rig, and put only its own keys; nobody holds a
-put grant on a wildcard (a grant on ``rpoemu/**`` would let a wildcard put past every
-deny: zenoh 1.10, tried). Subjects are the certificates' common names
+"""The router's access control, generated from the roles' table (``runtime/roles.py``: what
+each role puts, on the keys of ``runtime/keys.py``; ``rpoemu acl --rig NAME`` prints it):
+default deny; every role may subscribe to and receive everything of its rig, and put only its
+own keys; nobody holds a put grant on a wildcard (a grant on ``rpoemu/**`` would let a
+wildcard put past every deny: zenoh 1.10, tried). Subjects are the certificates' common names
 (:mod:`rpoemu.secure.pki`): one subject per role, listing the common names of that role's
 certificates the lab's register holds and has not revoked (:mod:`rpoemu.secure.register`).
 A role without one has no subject at all: zenoh reads an empty subject as "anyone". The
@@ -11,22 +11,18 @@ router's log names them when they try (:mod:`rpoemu.secure.denials`)."""
 
 from __future__ import annotations
 
+from rpoemu.runtime import roles
 from rpoemu.runtime.keys import Keys
 
-NODE_ROLES = ("supervisor", "reference", "base_controller", "stewart_controller", "backend",
-              "recorder")
-OPERATOR = "operator"
+NODE_ROLES = roles.NODE_NAMES
+OPERATOR = roles.OPERATOR.name
 
 
 def put_grants(keys: Keys) -> dict[str, list[str]]:
-    """Role -> the keys it may put (docs/keys.md's publisher column): each node its own
-    topics, its heartbeat and events, and the e-stop; the operator the e-stop alone."""
-    own = {"supervisor": [keys.status], "reference": [keys.base_ref, keys.platform_ref],
-           "base_controller": [keys.base_cmd], "stewart_controller": [keys.platform_cmd],
-           "backend": [keys.base_state, keys.platform_state], "recorder": []}
-    grants = {r: [*own[r], keys.event(r), keys.estop, keys.heartbeat(r)] for r in NODE_ROLES}
-    grants[OPERATOR] = [keys.estop]
-    return grants
+    """Role -> the keys it may put (docs/keys.md's publisher column): ``Role.puts``, each
+    node's own keys (``<node>``) made its own."""
+    return {r.name: [f"{keys.prefix}/{roles.own(leaf, r.name)}" for leaf in r.puts]
+            for r in roles.BUS_ROLES}
 
 
 def access_control(rig: str, granted: dict[str, list[str]] | None = None,
@@ -59,8 +55,10 @@ def access_control(rig: str, granted: dict[str, list[str]] | None = None,
         rules.append({"id": f"put_{role}", "permission": "allow", "flows": ["ingress"],
                       "messages": ["put"], "key_exprs": puts})
         rights = ["watch", "deliver", f"put_{role}"]
-        if role != OPERATOR:         # a node announces itself; the operator only stops
-            rights.append("owner_answer" if role == "supervisor" else "owner_ask")
+        owner = roles.role(role).owner
+        if owner:
+            rights.append(f"owner_{owner}")
+        if roles.role(role).node:    # a node announces itself; the operator only stops
             rules.append({"id": f"token_{role}", "permission": "allow",
                           "flows": ["ingress"], "messages": ["liveliness_token"],
                           "key_exprs": [keys.alive(role)]})

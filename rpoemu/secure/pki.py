@@ -22,11 +22,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rpoemu.errors import InputError, SecurityError
+from rpoemu.runtime.roles import CERT_ROLES
 from rpoemu.secure import register
 
-ROLES = ("supervisor", "reference", "base_controller", "stewart_controller", "backend",
-         "recorder", "operator", "router")
-"""One certificate each: the six node roles, an operator (e-stop), the router."""
+ROLES = CERT_ROLES
+"""One certificate each: the six node roles, an operator (e-stop), the router
+(:mod:`rpoemu.runtime.roles`)."""
 DEFAULT_DAYS = 365
 CA_DAYS = 3650
 SERVER_ROLE = "router"
