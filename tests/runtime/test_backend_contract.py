@@ -158,6 +158,7 @@ def _shorted_time_constant_s(rig) -> float:
 # expedited, size given; then the index little-endian, the subindex, the data
 SDO_DOWNLOAD_2 = (1 << 5) | (2 << 2) | (1 << 1) | 1                # 0x2B
 SDO_UPLOAD_REQUEST = 2 << 5                                         # ccs 2: 0x40
+SDO_UPLOAD_2 = (2 << 5) | (2 << 2) | (1 << 1) | 1                  # its answer, 2 bytes: 0x4B
 # CiA 402 controlword: bit 1 enable voltage, bit 2 quick stop (0 = quick stop), others 0
 QUICK_STOP_CW = 1 << 1                                              # 0x0002
 
@@ -185,17 +186,18 @@ def _check_can_stop(setup, be, report) -> None:
     for bus in {d.bus for d in setup.rig.can.drive}:
         frames = list(can.LogReader(str(raw_log_path(prefix, bus))))
         for nid in (d.node_id for d in setup.rig.can.drive if d.bus == bus):
-            to, back = [m for m in frames if m.arbitration_id in (0x600 + nid, 0x580 + nid)], []
+            to = [m for m in frames if m.arbitration_id in (0x600 + nid, 0x580 + nid)]
             stops = [k for k, m in enumerate(to) if m.arbitration_id == 0x600 + nid and
                      bytes(m.data) == _sdo_frame(SDO_DOWNLOAD_2, 0x6040,
                                                  QUICK_STOP_CW.to_bytes(2, "little"))]
             assert len(stops) == 1, (bus, nid, stops)
             after = to[stops[0] + 1:]
-            asked = [k for k, m in enumerate(after) if m.arbitration_id == 0x600 + nid
-                     and bytes(m.data) == _sdo_frame(SDO_UPLOAD_REQUEST, 0x6041)]
-            assert asked, f"{bus} node {nid}: no statusword read after the quick stop"
-            back = [m for m in after[asked[0] + 1:] if m.arbitration_id == 0x580 + nid
-                    and bytes(m.data[1:4]) == bytes([0x41, 0x60, 0x00])]
+            assert any(m.arbitration_id == 0x600 + nid and
+                       bytes(m.data) == _sdo_frame(SDO_UPLOAD_REQUEST, 0x6041) for m in after), \
+                f"{bus} node {nid}: no statusword read after the quick stop"
+            # its answer (logged by another thread than the request: maybe just before it)
+            back = [m for m in after if m.arbitration_id == 0x580 + nid and
+                    bytes(m.data[:4]) == bytes([SDO_UPLOAD_2, 0x41, 0x60, 0x00])]
             assert back and _stopped_statusword(int.from_bytes(back[0].data[4:6], "little"))
             n += 1
     assert n == len(setup.rig.can.drive) == 12
