@@ -5,8 +5,9 @@ entry point, so a lab's own backend, controller or trajectory reader is a packag
 Groups: ``rpoemu.backends`` (name -> a :class:`~rpoemu.runtime.backend.Backend` subclass),
 ``rpoemu.controllers`` (``base.NAME`` or ``platform.NAME`` -> a controller class),
 ``rpoemu.readers`` (format name -> a :class:`~rpoemu.traj.formats.base.TrajectoryReader`
-subclass; files named ``*.NAME`` are read by it). A row is ``(module, attribute)``: nothing
-is imported until its name is used.
+subclass; files named ``*.NAME`` are read by it), ``rpoemu.metrics`` (name -> a
+:class:`~rpoemu.log.registry.Metric` or a sequence of them: a backend's own analysis). A row
+is ``(module, attribute)``: nothing is imported until its name is used.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from importlib.metadata import entry_points
 
 from rpoemu.errors import RpoemuError
 
-GROUPS = ("rpoemu.backends", "rpoemu.controllers", "rpoemu.readers")
+GROUPS = ("rpoemu.backends", "rpoemu.controllers", "rpoemu.readers", "rpoemu.metrics")
+METRICS: dict[str, tuple[str, str]] = {"can": ("rpoemu.log.can_side", "METRIC")}
+"""The built-in backends' own analyses (:mod:`rpoemu.log.registry`)."""
 
 
 class PluginError(RpoemuError):

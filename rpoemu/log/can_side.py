@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from rpoemu.errors import InputError
+from rpoemu.log.registry import Metric
 
 FUNCTIONS = {0: "NMT", 1: "SYNC/EMCY", 2: "TIME", 3: "TPDO1", 4: "RPDO1", 5: "TPDO2",
              6: "RPDO2", 7: "TPDO3", 8: "RPDO3", 9: "TPDO4", 10: "RPDO4", 11: "SDO tx",
@@ -181,3 +182,38 @@ def analyze_can(log_path: Path, rig, clock: str, wheel_mode: str = "") -> dict:
         out[bus] = {"file": str(path), **r}
     return out
 
+
+
+def _summary(kept, ctx) -> dict | None:
+    meta = ctx.prov.metadata
+    return analyze_can(ctx.log.path, ctx.prov.rig, meta.get("clock", ""),
+                       meta.get("can_wheel_mode", "")) or None
+
+
+def _text(buses: dict | None, result: dict) -> list[str]:
+    out = []
+    for bus, c in (buses or {}).items():
+        if "problem" in c:
+            out.append(f"CAN bus {bus}: {c['problem']}")
+            continue
+        line = f"CAN bus {bus}: {c['frames']} frames, {c['cycles']} cycles"
+        if "load" in c:
+            line += (f"; bus time per cycle mean {c['bits_per_cycle']['mean']:.0f} / max "
+                     f"{c['bits_per_cycle']['max']:.0f} bits (load {c['load']['mean']:.1%} / "
+                     f"{c['load']['max']:.1%})")
+        if "predicted" in c:
+            line += (f", predicted worst case {c['predicted']['bits_per_cycle_worst_case']} "
+                     f"({c['predicted']['load_worst_case']:.1%}), {c['cycles_over_prediction']}"
+                     " cycles above it")
+        if c.get("sync_jitter_s"):
+            line += f"; SYNC jitter max {c['sync_jitter_s']['max'] * 1e6:.0f} us"
+        out.append(line + f"; {len(c['emcy'])} EMCY")
+        out += [f"  EMCY node {e['node']} {e['drive']}: code {e['code']} at cycle {e['cycle']}"
+                for e in c["emcy"]]
+    return out
+
+
+METRIC = Metric("can", "bits, s", "per CAN bus with a candump file beside the log: frames by "
+                "function and node, bus time and load per cycle against the budget, SYNC "
+                "jitter, EMCYs", _summary, text=_text, beside_log=True)
+"""The CAN backend's own analysis (``rpoemu.registry.METRICS`` finds it by name)."""

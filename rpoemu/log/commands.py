@@ -144,13 +144,10 @@ def cmd_analyze(args) -> int:
     return result["exit"]
 
 
-def _fmt(v: float, unit: str) -> str:
-    scale, shown = {"m": (1e3, "mm"), "rad": (1e3, "mrad")}.get(unit, (1.0, unit))
-    return f"{v * scale:10.4g} {shown}"
-
-
 def print_analysis(r: dict) -> None:
-    from rpoemu.log.docking import docking_line
+    """The text summary: the log's head and end, then every registered metric's lines
+    (:mod:`rpoemu.log.registry`), then the requirements."""
+    from rpoemu.log.registry import metrics
     from rpoemu.log.verdict import headline
 
     p = r["provenance"]
@@ -165,59 +162,10 @@ def print_analysis(r: dict) -> None:
     if r["states"] == 0:
         print("the log holds no states: nothing to analyse")
         return
-    for title, block in (("emulation fidelity (plate against its plan), lab frame",
-                          r["fidelity"].get("lab")),
-                         ("emulation fidelity, orbital frame (RTN, orbit units)",
-                          r["fidelity"].get("orbit")),
-                         ("base tracking", r.get("base_tracking"))):
-        if not block or not block.get("samples"):
-            continue
-        print(f"{title}: {block['samples']} samples; RMS / p99 / max (at t)")
-        for axis, s in block.items():
-            if isinstance(s, dict) and "rms" in s:
-                unit = "rad" if axis.endswith("_rad") else "m"
-                name = axis.removesuffix(f"_{unit}")        # shown in mm or mrad, not in m
-                print(f"  {name:14s} {_fmt(s['rms'], unit)} {_fmt(s['p99'], unit)} "
-                      f"{_fmt(s['max'], unit)} (t = {s['t_max_s']:.3f} s)")
-    for ph in r.get("phases", []):
-        s = ph["plate_position_m"]
-        print(f"  phase {ph['phase']:14s} {ph['start_s']:8.2f}-{ph['end_s']:8.2f} s: plate "
-              f"RMS {s.get('rms', 0) * 1e6:.4g} um, max {s.get('max', 0) * 1e6:.4g} um")
-    w = r.get("effort", {}).get("wheels", {})
-    if w:
-        print(f"effort: wheel current RMS max {max(w['current_rms_A']):.4g} A "
-              f"({w['current_rms_over_rating'] * 100:.3g} % of the continuous rating), "
-              f"at the drive limit {max(w['time_at_limit_s']):.3g} s; electrical energy "
-              f"{w['electrical_energy_J']:.4g} J")
-    t = r["timing"]
-    print(f"timing: {t['session_s']:.3f} s of session; deadline misses "
-          f"{t.get('deadline_misses', '-')}, missed command periods "
-          f"{t.get('missed_command_periods', '-')}; sequence gaps "
-          f"{sum(c['seq_gaps'] for c in t['channels'].values())}")
-    for e in r["events"]:
-        if e["kind"] not in ("finished", "stopped"):
-            print(f"  event t = {e['t_s']:.3f} s {e['node']}: {e['kind']}: {e['text']}")
-    if r.get("docking"):
-        print(docking_line(r["docking"]))
-    for bus, c in r.get("can", {}).items():
-        if "problem" in c:
-            print(f"CAN bus {bus}: {c['problem']}")
-            continue
-        line = f"CAN bus {bus}: {c['frames']} frames, {c['cycles']} cycles"
-        if "load" in c:
-            line += (f"; bus time per cycle mean {c['bits_per_cycle']['mean']:.0f} / max "
-                     f"{c['bits_per_cycle']['max']:.0f} bits (load {c['load']['mean']:.1%} / "
-                     f"{c['load']['max']:.1%})")
-        if "predicted" in c:
-            line += (f", predicted worst case {c['predicted']['bits_per_cycle_worst_case']} "
-                     f"({c['predicted']['load_worst_case']:.1%}), {c['cycles_over_prediction']}"
-                     " cycles above it")
-        if c.get("sync_jitter_s"):
-            line += f"; SYNC jitter max {c['sync_jitter_s']['max'] * 1e6:.0f} us"
-        print(line + f"; {len(c['emcy'])} EMCY")
-        for e in c["emcy"]:
-            print(f"  EMCY node {e['node']} {e['drive']}: code {e['code']} at cycle "
-                  f"{e['cycle']}")
+    for m in metrics():
+        if m.text is not None and m.name in r:
+            for line in m.text(r[m.name], r):
+                print(line)
     for row in r.get("requirements", {}).get("rows", []):
         verdict = "met" if row["met"] else f"NOT MET: {row['problem']}"
         print(f"  require {row['metric']}: {verdict}")

@@ -1,27 +1,25 @@
 """The analysis' figures (PNG, on matplotlib's Agg canvas, no pyplot state): pose, error,
-effort, timing (realtime lateness), events. A figure that has nothing to show is None (a
+effort, timing (realtime lateness), events, each declared by its metric
+(:mod:`rpoemu.log.metric_defs`). A figure that has nothing to show is None (a
 lockstep log has no lateness: the page says so in words). Text from the log is drawn
 plain (``_plain``: no mathtext)."""
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from rpoemu.log.accumulate import Series
+from rpoemu.log.page import ENDS, STATS
 from rpoemu.log.quantities import quantity, si_prefix, unit_of
 
 MIN_SPAN = 1e-3          # the pose figure's least y span (m, rad): the errors have their own
-STATS = ("rms", "p50", "p95", "p99", "max")
 POSE = (("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad"))
 BASE_POSE = (("x", "m"), ("y", "m"), ("yaw", "rad"))
 ERRORS = {"lab": ("plate_error", ("lab frame",) * 2, "xyz", ("roll", "pitch", "yaw"), "m"),
           "orbit": ("plate_error_orbit", ("orbital frame (RTN)", "chaser body axes"), "RTN",
                     ("rot x", "rot y", "rot z"), "orbit m")}
-ENDS = ("finished", "stopped")
 BANDS = ("#5cb85c", "#5b8fd6", "#c9a227")      # requirement bands: what is allowed
 OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1, 1)}    # a legend right of its plot
 
@@ -210,11 +208,3 @@ def fig_events(result: dict, series: Series) -> Figure:
     more = f" (first 40 of {len(events)} labelled)" if len(events) > 40 else ""
     _label(ax, f"events by node{more}", "node", {"title": "kind", **OUTSIDE})
     return fig
-
-
-FIGURES: tuple[tuple[str, str, Callable[[dict, Series], Figure | None]], ...] = (
-    ("pose", "Pose: planned against emulated", fig_pose),
-    ("error", "Fidelity: plate error, lab and orbital frame", fig_error),
-    ("effort", "Effort: wheel currents and leg forces", fig_effort),
-    ("timing", "Timing: realtime loop lateness", fig_timing),
-    ("events", "Events", fig_events))

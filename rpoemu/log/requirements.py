@@ -1,7 +1,9 @@
 """Requirements on an analysis: a TOML file of thresholds on any of its numbers, by dotted
 path (``docking.closing_rate_m_s``, ``fidelity.orbit.position_m.max``, an index for a list:
-``effort.wheels.current_rms_A[2]``, or ``[*]`` for every element). A bare name is one of
-rpoemu's own files (package data, ``rpoemu/data/requirements/``): ``idss``.
+``effort.wheels.current_rms_A[2]``, or ``[*]`` for every element) whose first part is a
+registered metric (:func:`rpoemu.log.registry.names`; another is bad input, exit 2, before
+the log is read). A bare name is one of rpoemu's own files (package data,
+``rpoemu/data/requirements/``): ``idss``.
 
 ::
 
@@ -26,6 +28,7 @@ import msgspec
 
 from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
 from rpoemu.errors import ConfigError
+from rpoemu.log.registry import names
 
 _PART = re.compile(r"([^.\[\]]+)|\[(\d+|\*)\]")
 _PATH = re.compile(r"[A-Za-z_]\w*(\[(\d+|\*)\])*(\.[A-Za-z_]\w*(\[(\d+|\*)\])*)*")
@@ -75,6 +78,7 @@ def load_requirements(path: str | Path) -> Requirements:
     path = resolved
     text = read_config_text(path)
     reqs = convert_toml(text, str(path), Requirements)
+    known = names()
     for i, r in enumerate(reqs.require):
         key = f"require[{i}]"
         if r.min is None and r.max is None:
@@ -86,6 +90,11 @@ def load_requirements(path: str | Path) -> Requirements:
         if not _PATH.fullmatch(r.metric):
             raise ConfigError(str(path), f"{r.metric!r} is not a dotted metric path",
                               key=f"{key}.metric", line=find_line(text, f"{key}.metric"))
+        head = _PART.match(r.metric).group(0)
+        if head not in known:
+            raise ConfigError(str(path), f"{r.metric!r}: no metric {head!r} (the metrics: "
+                              f"{', '.join(known)})", key=f"{key}.metric",
+                              line=find_line(text, f"{key}.metric"))
     return reqs
 
 
