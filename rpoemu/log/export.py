@@ -22,7 +22,7 @@ import numpy as np
 from rpoemu.cli_args import OUT_DIR
 from rpoemu.errors import EXIT_OK, InputError
 from rpoemu.log.accumulate import wrapped
-from rpoemu.log.metrics import BASE_AXES, PLATE_LAB_AXES
+from rpoemu.log.kept import BASE_AXES, PLATE_LAB_AXES
 from rpoemu.log.model import Log
 
 if TYPE_CHECKING:        # pyarrow and the tables' numba pass: imported when exporting

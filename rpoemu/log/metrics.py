@@ -11,15 +11,7 @@ import numpy as np
 
 from rpoemu.log.accumulate import NoSeries, Series
 from rpoemu.log.frames import LabMap
-from rpoemu.log.kept import (  # noqa: F401 (the axes, as they were found here)
-    BASE_AXES,
-    PLATE_LAB_AXES,
-    PLATE_ORBIT_AXES,
-    Channels,
-    Happenings,
-    StateCounts,
-    Tracking,
-)
+from rpoemu.log.kept import Channels, Happenings, StateCounts, Tracking
 from rpoemu.log.model import Log
 from rpoemu.log.registry import Context, Kept, metrics
 

@@ -28,7 +28,8 @@ import msgspec
 import numpy as np
 
 from rpoemu.log.accumulate import Series, wrapped
-from rpoemu.log.metrics import BASE_AXES, FIELDS, PLATE_LAB_AXES, Analysis
+from rpoemu.log.kept import BASE_AXES, PLATE_LAB_AXES
+from rpoemu.log.metrics import FIELDS, Analysis
 from rpoemu.log.model import Log, open_log
 from rpoemu.runtime.codec import any_encoding
 from rpoemu.runtime.messages import MESSAGE_TYPES
