@@ -97,9 +97,13 @@ class Metric:
 
 
 class MetricError(RpoemuError):
-    """A metric declared twice, or a declaration that is no Metric."""
+    """A metric declared twice, under a name that is no identifier or one of the analysis'
+    own keys, or a declaration that is no Metric."""
 
 
+HEAD = ("log", "provenance", "complete", "truncated", "damaged_chunks", "damaged_records",
+        "fields_missing", "non_finite_metrics", "requirements", "verdict", "exit", "report")
+"""The analysis' keys that are no metric's (the log's head; what analyze adds)."""
 _ADDED: list[Metric] = []
 _FOUND: list[Metric] | None = None
 
@@ -107,8 +111,7 @@ _FOUND: list[Metric] | None = None
 def register(metric: Metric) -> Metric:
     """Adds ``metric`` after the registered ones (a lab's own, at run time); returns it.
     :raises MetricError: its name is taken"""
-    if any(m.name == metric.name for m in metrics()):
-        raise MetricError(f"a metric named {metric.name!r} is registered already")
+    _check([*metrics(), metric])
     _ADDED.append(metric)
     return metric
 
@@ -124,13 +127,21 @@ def metrics() -> list[Metric]:
     if _FOUND is None:
         from rpoemu.log.metric_defs import BUILT_IN
 
-        _FOUND = [*BUILT_IN, *_declared()]
-        names = [m.name for m in _FOUND]
-        twice = sorted({n for n in names if names.count(n) > 1})
-        if twice:
-            _FOUND = None
-            raise MetricError(f"metrics declared twice: {', '.join(twice)}")
+        found = [*BUILT_IN, *_declared()]
+        _check(found)
+        _FOUND = found
     return [*_FOUND, *_ADDED]
+
+
+def _check(found: list[Metric]) -> None:
+    taken = [m.name for m in found]
+    twice = sorted({n for n in taken if taken.count(n) > 1})
+    if twice:
+        raise MetricError(f"metrics declared twice: {', '.join(twice)}")
+    bad = [n for n in taken if not n.isidentifier() or n in HEAD]
+    if bad:
+        raise MetricError(f"metric names that no --require path can start with (an "
+                          f"identifier, not one of {', '.join(HEAD)}): {', '.join(bad)}")
 
 
 def names() -> list[str]:

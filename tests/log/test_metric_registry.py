@@ -199,3 +199,15 @@ def test_a_distribution_s_metric_is_found_by_its_entry_point(faulted_log, tmp_pa
     assert got["requirements"]["rows"][0]["met"]
     r = analyze()
     assert f"lab beats: {sum(beats.values())}" in r.stdout.splitlines(), r.stdout
+
+
+@pytest.mark.parametrize("name, says", [("timing", "declared twice: timing"),
+                                        ("exit", "no --require path can start with"),
+                                        ("log", "no --require path can start with"),
+                                        ("two words", "no --require path can start with")])
+def test_a_metric_under_a_taken_or_unusable_name_is_refused(name, says):
+    from rpoemu.log.registry import MetricError
+
+    with pytest.raises(MetricError, match=says):
+        register(Metric(name, "", "", lambda kept, ctx: 0))
+    assert names().count(name) == (name == "timing")
