@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from rpoemu.errors import InputError
-from rpoemu.log.registry import Metric
+from rpoemu.log.metric import Metric
 
 FUNCTIONS = {0: "NMT", 1: "SYNC/EMCY", 2: "TIME", 3: "TPDO1", 4: "RPDO1", 5: "TPDO2",
              6: "RPDO2", 7: "TPDO3", 8: "RPDO3", 9: "TPDO4", 10: "RPDO4", 11: "SDO tx",

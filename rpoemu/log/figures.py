@@ -11,7 +11,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from rpoemu.log.accumulate import Series
-from rpoemu.log.page import ENDS, STATS
+from rpoemu.log.page import ENDS, STATS, no_lateness
 from rpoemu.log.quantities import quantity, si_prefix, unit_of
 
 MIN_SPAN = 1e-3          # the pose figure's least y span (m, rad): the errors have their own
@@ -146,17 +146,6 @@ def fig_effort(result: dict, series: Series) -> Figure:
                            label=f"continuous rating ±{rating:g} A" if s > 0 else None)
         _label(ax, what, ylabel, OUTSIDE)
     return fig
-
-
-def no_lateness(result: dict) -> str:
-    """Why a log has no lateness histogram ("" if it has one)."""
-    t = result.get("timing", {})
-    if (t.get("lateness_hist_us") or {}).get("counts"):
-        return ""
-    clock = result.get("provenance", {}).get("clock", "")
-    return ("lockstep: no realtime lateness (the loop steps without waiting on a clock)"
-            if clock == "lockstep" else
-            f"{clock or 'unknown clock'}: no lateness histogram in the log")
 
 
 def fig_timing(result: dict, series: Series) -> Figure | None:

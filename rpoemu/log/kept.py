@@ -11,7 +11,7 @@ import numpy as np
 from rpoemu.log.accumulate import Effort, Errors, Windows, wrapped
 from rpoemu.log.docking import ContactWatch
 from rpoemu.log.frames import attitude_error
-from rpoemu.log.registry import Accumulator, Context, Kept
+from rpoemu.log.metric import Accumulator, Context, Kept
 
 PLATE_LAB_AXES = ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad")
 PLATE_ORBIT_AXES = ("R_m", "T_m", "N_m", "rot_x_rad", "rot_y_rad", "rot_z_rad")

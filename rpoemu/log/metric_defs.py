@@ -14,7 +14,7 @@ import numpy as np
 from rpoemu.log import page, text
 from rpoemu.log.accumulate import Errors, stats
 from rpoemu.log.kept import Channels, Contact, Efforts, Happenings, StateCounts, Tracking
-from rpoemu.log.registry import Context, Kept, Metric
+from rpoemu.log.metric import Context, Kept, Metric
 from rpoemu.log.timing import timing_counts
 
 MIN_HOLD_S = 1.0

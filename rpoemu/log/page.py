@@ -1,6 +1,7 @@
 """The HTML of the built-in metrics in the report (:mod:`rpoemu.log.report` lays out the
 page): tables of escaped cells (``html.escape``), each metric's section with its figures
-where they belong. Light: the figures are drawn elsewhere, only placed here."""
+where they belong (drawn by :mod:`rpoemu.log.figures`, only placed here), or why there is
+none."""
 
 from __future__ import annotations
 
@@ -58,6 +59,17 @@ def event_text(e: dict) -> str:
                      for k, v in got.items() if isinstance(v, int | float))
 
 
+def no_lateness(result: dict) -> str:
+    """Why a log has no lateness histogram ("" if it has one)."""
+    t = result.get("timing", {})
+    if (t.get("lateness_hist_us") or {}).get("counts"):
+        return ""
+    clock = result.get("provenance", {}).get("clock", "")
+    return ("lockstep: no realtime lateness (the loop steps without waiting on a clock)"
+            if clock == "lockstep" else
+            f"{clock or 'unknown clock'}: no lateness histogram in the log")
+
+
 # -- the built-in metrics' sections: (value, result, figures) -> HTML parts
 def fidelity(v: dict | None, result: dict, figs: dict[str, str]) -> list[str]:
     v = v or {}
@@ -112,12 +124,7 @@ def timing(v: dict | None, result: dict, figs: dict[str, str]) -> list[str]:
                 for n, x in lag.items()]
         out.append("<h3>each node's clock against the backend's (by their heartbeats)</h3>" +
                    table(("node", "behind or ahead", "median", "max"), rows))
-    if "timing" in figs:
-        drawn = figs["timing"]
-    else:
-        from rpoemu.log.figures import no_lateness
-
-        drawn = f"<p>{h(no_lateness(result))}</p>"
+    drawn = figs.get("timing") or f"<p>{h(no_lateness(result))}</p>"
     return ["<h2>Timing</h2>", "\n".join(out), drawn]
 
 

@@ -28,7 +28,6 @@ import msgspec
 
 from rpoemu.config_io import Strict, convert_toml, find_line, read_config_text
 from rpoemu.errors import ConfigError
-from rpoemu.log.registry import names
 
 _PART = re.compile(r"([^.\[\]]+)|\[(\d+|\*)\]")
 _PATH = re.compile(r"[A-Za-z_]\w*(\[(\d+|\*)\])*(\.[A-Za-z_]\w*(\[(\d+|\*)\])*)*")
@@ -77,6 +76,8 @@ def load_requirements(path: str | Path) -> Requirements:
         raise ConfigError(str(path), f"no such file, nor one of rpoemu's own ({own})")
     path = resolved
     text = read_config_text(path)
+    from rpoemu.log.registry import names  # the metrics: loaded when a file is read
+
     reqs = convert_toml(text, str(path), Requirements)
     known = names()
     for i, r in enumerate(reqs.require):
