@@ -60,6 +60,7 @@ def _requires(tmp_path, rows: list[tuple[str, str]]) -> str:
     return str(path)
 
 
+@pytest.mark.timeout(600)       # the CAN session of its log (the first to ask), analyses
 def test_every_registered_metric_is_in_every_output_that_declares_it(faulted_log, tmp_path,
                                                                       capsys):
     registered = {m.name: m for m in metrics()}
@@ -82,6 +83,7 @@ def test_every_registered_metric_is_in_every_output_that_declares_it(faulted_log
     assert (tmp_path / "rep" / "error.png").is_file()          # a metric's own figure
 
 
+@pytest.mark.timeout(600)       # the CAN session of its log (the first to ask)
 def test_a_requirement_on_an_unknown_metric_is_bad_input_naming_it(faulted_log, tmp_path,
                                                                    capsys):
     req = _requires(tmp_path, [("timing.session_s", "min = 0"),
@@ -127,6 +129,7 @@ def test_metric():
     unregister("test_legs")
 
 
+@pytest.mark.timeout(600)       # the CAN session of its log (the first to ask), analyses
 def test_a_metric_registered_by_a_test_reaches_every_output(test_metric, faulted_log,
                                                             tmp_path, capsys):
     speeds = [max(map(abs, m["leg_speeds_m_s"])) for _, name, _, _, m in decoded(faulted_log)
@@ -167,6 +170,7 @@ METRIC = Metric("lab_beats", "", "heartbeats per node", lambda kept, ctx: kept[B
 '''
 
 
+@pytest.mark.timeout(600)       # the CAN session of its log (the first to ask), analyses
 def test_a_distribution_s_metric_is_found_by_its_entry_point(faulted_log, tmp_path):
     """A lab's package declares ``rpoemu.metrics`` (as pip leaves it): a fresh process's
     analyze has it in the JSON, the summary and ``--require``, with no edit of rpoemu."""
