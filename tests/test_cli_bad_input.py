@@ -1,7 +1,7 @@
 """Bad input on the command line exits 2 naming its option (or file:line), before anything is
-opened or moves. The table of single values is generated from the parser itself: every option
-with a type brings values its type must refuse, and an option with a bare ``float``/``int``
-type fails the first test, so a new option cannot skip validation."""
+opened or moves. Which values each typed option must refuse is written here, by option, from
+its documented range (``OPTION_KINDS``), not taken from the parser's types; an option with no
+row, or with a bare ``float``/``int`` type, fails, so a new option cannot skip validation."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import sys
 import pytest
 
 from rpoemu.cli import COMMANDS, build_parser, main
+from tests.cli_option_kinds import BY_COMMAND, OPTION_KINDS, WRITING, kind
 from tests.conftest import REPO
 
 TRAJ = str(REPO / "examples" / "flyaround.csv")
@@ -59,16 +60,28 @@ def test_every_command_has_positionals_in_the_table():
         assert len(built) <= 5, (name, built)               # not all 25
 
 
-def test_every_typed_option_uses_a_checking_type():
+def test_no_option_takes_a_bare_number_type():
     """A bare float/int would take nan, inf, 0 or -5 where a positive number is meant."""
     plain = [(path, a.option_strings[0]) for path, a in _typed_options()
-             if not hasattr(a.type, "bad_examples")]
+             if a.type in (int, float)]
     assert not plain, f"options with an unchecked type: {plain}"
-    assert len(list(_typed_options())) >= 20
+
+
+def test_every_typed_option_has_a_row_and_every_row_an_option():
+    typed = {(path, a.option_strings[0]) for path, a in _typed_options()}
+    missing = sorted(k for k in typed if kind(*k) is None)
+    assert not missing, f"typed options without a row in OPTION_KINDS: {missing}"
+    assert {o for _, o in typed} >= set(OPTION_KINDS), set(OPTION_KINDS) - {o for _, o in typed}
+    assert typed >= set(BY_COMMAND)
+    assert len(typed) >= 60
 
 
 BAD_VALUES = [(path, action.option_strings[0], value) for path, action in _typed_options()
-              for value in action.type.bad_examples()]
+              if kind(path, action.option_strings[0]) is not None
+              for value in kind(path, action.option_strings[0]).bad()]
+GOOD_VALUES = [(path, action, value) for path, action in _typed_options()
+               if kind(path, action.option_strings[0]) is not None
+               for value in kind(path, action.option_strings[0]).good()]
 
 
 @pytest.mark.parametrize(("path", "option", "value"), BAD_VALUES,
@@ -79,6 +92,18 @@ def test_the_parser_refuses_a_bad_value_naming_its_option(path, option, value, c
     assert exited.value.code == 2
     err = capsys.readouterr().err
     assert f"argument {option}" in err and "Traceback" not in err, err
+
+
+def test_the_types_take_the_values_at_their_documented_bounds():
+    """The other side of the table: a bound stricter than documented is caught too."""
+    refused = []
+    for path, action, value in GOOD_VALUES:
+        try:
+            action.type(value)
+        except argparse.ArgumentTypeError as err:
+            refused.append((path, action.option_strings[0], value, str(err)))
+    assert not refused
+    assert len(GOOD_VALUES) >= 60
 
 
 def _gen(profile, *extra):
@@ -148,17 +173,6 @@ def test_an_option_that_does_not_fit_is_bad_input_and_nothing_opens(argv, said, 
     assert list(tmp_path.iterdir()) == []              # no log, no raw frames, no file
 
 
-WRITING = {("run",): {"--out": "file"}, ("node",): {"--out": "file"},
-           ("gen",): {"--out": "file", "--attitude-out": "file"},
-           ("export",): {"-o": "dir"}, ("analyze",): {"--report": "dir"},
-           ("compare",): {"--report": "dir"}, ("log", "recover"): {"-o": "file"},
-           ("log", "foxglove"): {"-o": "file"}, ("log", "scene"): {"-o": "file"},
-           ("validate", "base"): {"--plots": "dir", "--json-out": "file"},
-           ("validate", "stewart"): {"--plots": "dir", "--json-out": "file"},
-           ("schema",): {"--out": "dir"}, ("pki", "init"): {"dir": "dir"},
-           ("pki", "issue"): {"dir": "dir"}, ("pki", "revoke"): {"dir": "dir"},
-           ("sweep",): {"--out": "dir"}}
-"""Every argument a command writes to (a file or a directory); the rest only read."""
 OUTPUT_DESTS = {"out", "report", "plots", "json_out", "attitude_out"}
 
 
