@@ -13,22 +13,30 @@ def _slack_ns() -> int:
     return ctypes.CDLL(None).prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
 
 
+PERIOD_NS, PERIODS = 2_000_000, 100
+
+
 def test_the_pacer_wakes_at_period_boundaries_with_a_tight_slack_in_its_own_thread():
     seen: dict[str, object] = {}
 
     def paced() -> None:
         before = _slack_ns()
-        pacer = Pacer(2_000_000)
+        pacer = Pacer(PERIOD_NS)
         seen["slack"] = (before, pacer.timer_slack_ns, _slack_ns())
-        seen["late"] = [pacer.wait(k) for k in range(1, 11)]
+        seen["late"] = [pacer.wait(k) for k in range(1, PERIODS + 1)]
         seen["end"] = monotonic_ns() - pacer.t0
 
     t = threading.Thread(target=paced)
     t.start()
-    t.join(5.0)
+    t.join(10.0)
     before, reported, after = seen["slack"]
     assert before > TIMER_SLACK_NS                 # the kernel's default (50 us)
     assert reported == after == TIMER_SLACK_NS
     assert _slack_ns() == before                   # this thread untouched
     assert all(late >= 0 for late in seen["late"])
-    assert seen["end"] >= 10 * 2_000_000           # never early
+    assert seen["end"] >= PERIODS * PERIOD_NS       # never early
+    # nor slow: the mean period over 200 ms is the period. A loaded host delays a wake by a
+    # few ms, and a late wake does not shift the next boundary, so only the last one counts;
+    # a pacer 1.5x slow (or one period late at every wake) takes >= 300 ms
+    assert seen["end"] / PERIODS < 1.5 * PERIOD_NS, seen["end"] / PERIODS
+    assert seen["late"][-1] <= seen["end"] - PERIODS * PERIOD_NS   # lateness as the clock saw
