@@ -44,18 +44,82 @@ def test_every_base_controller_keeps_the_contract(name):
     assert np.isfinite(cmd.values).all() and np.abs(cmd.values).max() > 0   # it acts
 
 
+def _rotation(th) -> np.ndarray:
+    """Any regular parametrisation of the plate's attitude near home will do: the statics
+    below are the same in all of them (both sides of J^T f = dV/dq transform alike)."""
+    cx, cy, cz, sx, sy, sz = *np.cos(th), *np.sin(th)
+    return (np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+            @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+            @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]]))
+
+
+def _legs(q_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Base joints B (on the mobile base at rest at the origin, mount height up), top joints P
+    and leg lengths at the plate pose q_m = [X, Y, Z, angles], from the rig file's numbers."""
+    g = RIG.platform.geometry
+    B = np.array(g.base_joints_m) + [0.0, 0.0, g.mount_height_m]
+    P = q_m[:3] + np.array(g.top_joints_m) @ _rotation(q_m[3:]).T
+    return B, P, np.linalg.norm(P - B, axis=1)
+
+
+def _weight_J(q_m) -> float:
+    """Potential energy of the plate and the legs: each leg a cylinder whose centre of mass
+    is its given distance from the base joint along the leg, and a piston likewise from the
+    top joint."""
+    leg, grav = RIG.platform.leg, RIG.simulation.gravity_m_s2
+    B, P, L = _legs(q_m)
+    n_z = (P - B)[:, 2] / L
+    legs = (leg.cylinder_mass_kg * (B[:, 2] + leg.cylinder_com_from_base_joint_m * n_z)
+            + leg.piston_mass_kg * (P[:, 2] - leg.piston_com_from_top_joint_m * n_z))
+    return grav * (RIG.platform.top_plate.mass_kg * q_m[2] + legs.sum())
+
+
+def _force_per_A() -> float:
+    """A ball screw's leg force per drive ampere: efficiency x torque constant x 2 pi gear /
+    lead."""
+    a = RIG.platform.actuator
+    return a.efficiency * a.torque_constant_Nm_per_A * 2 * np.pi * a.gear_ratio / a.screw_lead_m
+
+
+def _holding_forces_N(q_m) -> np.ndarray:
+    """The leg forces that hold the plate still at q_m: J_L^T f = dV/dq (virtual work, by
+    central differences)."""
+    h, J, dV = 1e-6, np.empty((6, 6)), np.empty(6)
+    for k in range(6):
+        dq = np.zeros(6)
+        dq[k] = h
+        J[:, k] = (_legs(q_m + dq)[2] - _legs(q_m - dq)[2]) / (2 * h)
+        dV[k] = (_weight_J(q_m + dq) - _weight_J(q_m - dq)) / (2 * h)
+    return np.linalg.solve(J.T, dV)
+
+
 @pytest.mark.parametrize("name", list(platform_controllers()))
 def test_every_platform_controller_keeps_the_contract(name):
+    """At rest on its reference the plate is held against gravity: the leg currents are the
+    statics' (a controller that outputs zeros, or drops the legs' weight, fails); 1 mm off in
+    X, the legs push it towards the reference."""
     law = platform_controller_class(name)
-    ctrl = law(RIG.controller_platform_model, RIG.platform_controller,
-               RIG.simulation.gravity_m_s2)
-    ctrl.reset(0)
-    home = np.array([0.0, 0.0, RIG.platform.geometry.mount_height_m, 0.0, 0.0, 0.0])
-    cmd = ctrl.step(1_000_000, PlatformReference(home + [0.001, 0, 0, 0, 0, 0], np.zeros(6),
-                                                 np.zeros(6)),
-                    PlatformMeasurement(home, np.zeros(6), np.zeros(3), np.zeros(3)))
-    assert cmd.mode == law.commands and cmd.values.shape == (6,)
-    assert np.isfinite(cmd.values).all()
+    g = RIG.platform.geometry
+    home = np.array([0.0, 0.0, g.mount_height_m + g.nominal_height_m, 0.0, 0.0, 0.0])
+    still = np.zeros(6)
+    results = {}
+    for what, ref in (("at rest", home), ("1 mm off", home + [0.001, 0, 0, 0, 0, 0])):
+        ctrl = law(RIG.controller_platform_model, RIG.platform_controller,
+                   RIG.simulation.gravity_m_s2)
+        ctrl.reset(0)
+        cmd = ctrl.step(1_000_000, PlatformReference(ref, still, still),
+                        PlatformMeasurement(home, still, np.zeros(3), np.zeros(3)))
+        assert cmd.mode == law.commands and cmd.values.shape == (6,)
+        assert np.isfinite(cmd.values).all()
+        results[what] = np.asarray(cmd.values)
+    holding_N = _holding_forces_N(home)
+    B, P, L = _legs(home)
+    n = (P - B) / L[:, None]
+    plate_N = RIG.platform.top_plate.mass_kg * RIG.simulation.gravity_m_s2
+    assert (holding_N > 0).all() and n[:, 2] @ holding_N > plate_N   # the plate and some legs
+    np.testing.assert_allclose(results["at rest"] * _force_per_A(), holding_N, rtol=1e-4)
+    push_N = n.T @ ((results["1 mm off"] - results["at rest"]) * _force_per_A())
+    assert push_N[0] > 0 and push_N[0] > 10 * np.abs(push_N[1:]).max(), push_N
 
 
 def test_an_unknown_controller_is_refused_by_name():
