@@ -123,17 +123,58 @@ def test_lockstep_waits_for_a_late_command_and_the_physics_do_not_change(make_se
     assert physics_messages(a.mcap) == physics_messages(b.mcap)
 
 
+WATCHDOG_KINDS = {"command_watchdog", "state_watchdog"}
+"""The watchdogs' events (README, "Timing words"): each is a deadline missed."""
+
+
+def _timing_from_the_log(path, setup) -> dict:
+    """The summary's timing words held to what the log's own records say: the backend's end
+    counts (its lateness histogram), the commands' stamps and the watchdogs' events."""
+    s = summarize(path)
+    log = list(read_log(path))
+    events = [m for _, sc, _, _, m in log if sc == "rpoemu.SessionEvent"]
+    raw = json.loads([e for e in events if e.kind in ("finished", "stopped")][-1].text)
+    edges, counts = raw["lateness_hist_us"]["edges"], raw["lateness_hist_us"]["counts"]
+    assert sum(counts) == raw["steps"] == s["steps"] > 0
+    # the percentiles lie in the histogram's bins of their order statistics
+    lows = np.repeat(edges, counts)
+    highs = np.repeat([*edges[1:], math.inf], counts)
+    for q, key in ((0.5, "jitter_p50_us"), (0.99, "jitter_p99_us"), (1.0, "jitter_max_us")):
+        i = q * (len(lows) - 1)
+        assert lows[math.floor(i)] <= s[key] < highs[math.ceil(i)], (key, s[key], counts)
+    # an overrun wakes more than one period late
+    period_us = setup.period_ns / 1e3
+    bins = list(zip(edges, [*edges[1:], math.inf], counts, strict=True))
+    assert sum(c for lo, _, c in bins if lo >= period_us) <= s["overruns"] \
+        <= sum(c for _, hi, c in bins if hi > period_us)
+    # a period whose command is not in the log at all was stepped without it
+    stamps = {sc: {m.stamp_ns for _, t, _, _, m in log if t == sc}
+              for sc in ("rpoemu.WheelCommand", "rpoemu.LegCommand")}
+    unanswered = sum(any(k * setup.period_ns not in got for got in stamps.values())
+                     for k in range(s["steps"]))
+    assert s["missed_command_periods"] >= unanswered
+    # a late period is one with a missed command or an overrun, counted once
+    assert max(s["missed_command_periods"], s["overruns"]) <= s["late_periods"] \
+        <= s["missed_command_periods"] + s["overruns"]
+    trips = sum(e.kind in WATCHDOG_KINDS for e in events)
+    assert s["watchdog_trips"] == trips
+    assert s["deadline_misses"] == s["late_periods"] + trips
+    return {**s, "unanswered": unanswered, "loop_wall_s": raw["loop_wall_s"]}
+
+
 def test_realtime_clock_reports_deadlines_and_jitter(make_setup):
     """Pacing and its statistics. The watchdog is widened to 200 ms here: on a loaded 2-core
     machine a scheduling hiccup can exceed 20 ms, and the watchdogs have their own tests."""
     setup = make_setup(duration=1.0, realtime=True)
     setup.watchdog_periods = 200
     r = run_embedded(setup, progress=False)
-    s = summarize(r.mcap)
     assert r.state == "done", r.reason
     assert 0.9 < r.wall_s                                   # paced, not as fast as possible
-    assert {"deadline_misses", "jitter_p50_us", "jitter_p99_us", "jitter_max_us"} <= set(s)
+    s = _timing_from_the_log(r.mcap, setup)
     assert s["jitter_max_us"] >= s["jitter_p99_us"] >= s["jitter_p50_us"] >= 0
+    assert s["steps"] == setup.steps and s["unanswered"] == 0 and s["watchdog_trips"] == 0
+    assert s["loop_wall_s"] >= setup.steps * setup.period_ns * 1e-9     # never early
+    assert s["session_s"] == pytest.approx(setup.steps * setup.period_ns * 1e-9)
 
 
 class _SilentBaseController(BaseControllerNode):
@@ -226,8 +267,9 @@ def test_realtime_backend_without_commands_holds_zero_torque_and_reports(make_se
     r = _run_with(setup, {"base_controller": _SilentBaseController})
     assert r.state == "faulted" and "command_watchdog" in r.reason, r.reason
     assert ("backend", "command_watchdog") in _events(r.mcap)
-    s = summarize(r.mcap)
-    assert s["missed_command_periods"] >= setup.watchdog_periods
+    s = _timing_from_the_log(r.mcap, setup)
+    assert s["missed_command_periods"] >= s["unanswered"] >= setup.watchdog_periods
+    assert s["watchdog_trips"] >= 1 and s["deadline_misses"] > s["late_periods"]
     volts = [m.motor_voltages_V for t, sc, lt, d, m in read_log(r.mcap)
              if sc == "rpoemu.BaseState" and lt > 0.4e9]
     assert volts and np.allclose(volts, 0.0)
