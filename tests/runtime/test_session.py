@@ -429,13 +429,15 @@ def test_a_backend_that_wakes_late_still_takes_the_commands_already_in(make_setu
                                               values=[1.0] * 6)))
         node.inbox.put(("leg", LegCommand(stamp_ns=stamp, seq=0, mode="current",
                                           values=[0.5] * 6)))
-        w, leg, estop = node._collect(stamp, pacer, {})
-        assert (w.values, leg.values, estop) == ([1.0] * 6, [0.5] * 6, None)
+        fresh = {"wheel": -1, "leg": -1}                 # nothing applied yet
+        got, estop = node._collect(stamp, pacer, {}, fresh)
+        assert (got["wheel"].values, got["leg"].values, estop) == ([1.0] * 6, [0.5] * 6, None)
         stamp += period
         node.inbox.put(("wheel", WheelCommand(stamp_ns=stamp, seq=1, mode="voltage",
                                               values=[2.0] * 6)))
-        w, leg, _ = node._collect(stamp, pacer, {})          # the leg command never came
-        assert w.values == [2.0] * 6 and leg is None
+        fresh = {"wheel": 5, "leg": 5}
+        got, _ = node._collect(stamp, pacer, {}, fresh)       # the leg command never came
+        assert got["wheel"].values == [2.0] * 6 and "leg" not in got
     finally:
         node.backend.close()
         bus.close()
