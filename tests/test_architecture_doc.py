@@ -1,5 +1,6 @@
 """docs/architecture.md's layout is held to the tree: every module and package under rpoemu/
-is named there, every path it names exists, and the cli.py line names every command."""
+is named there, every path it names exists, and the cli.py line names every command. And
+README's deadlines of the start are the code's."""
 
 from __future__ import annotations
 
@@ -84,3 +85,19 @@ def test_the_layout_s_cli_line_names_every_command():
     listed = {c.strip() for c in cli.split("rpoemu ", 1)[1].split("(exit")[0].split("|")}
     commands = {" ".join(path) for path, _ in _commands(build_parser())}
     assert listed == commands, (sorted(commands - listed), sorted(listed - commands))
+
+
+def test_the_readme_says_the_start_deadlines_the_code_has():
+    from rpoemu.runtime.multiprocess import _start_limit_s
+    from rpoemu.runtime.nodes.supervisor import ARM_TIMEOUT_S
+    from rpoemu.runtime.setup import START_TIMEOUT_S
+
+    readme = " ".join((REPO / "README.md").read_text().split())
+    assert (f"arming (an embedded session's nodes {ARM_TIMEOUT_S:g} s, fixed; node processes "
+            f"`rpoemu node --start-timeout S`, default {START_TIMEOUT_S:g} s,") in readme
+    assert "S + min(S, 10 s) for the session to start" in readme
+    assert [_start_limit_s(s) for s in (5.0, 60.0)] == [10.0, 70.0]
+    options = {path: {o for a in parser._actions for o in a.option_strings}
+               for path, parser in _commands(build_parser())}
+    assert "--start-timeout" in options[("node",)]
+    assert "--start-timeout" not in options[("run",)]            # embedded: fixed
