@@ -18,6 +18,7 @@ import can
 import canopen
 from canopen.sdo.exceptions import SdoError
 
+from rpoemu.drivers import virtual_can
 from rpoemu.drivers.cia402 import CONTROLWORD, state_of
 from rpoemu.drivers.master_heartbeat import MasterHeartbeat
 from rpoemu.drivers.pdo_layout import Entry, Layout
@@ -84,7 +85,7 @@ class CanopenMaster:
         self.network = canopen.Network()
         kwargs = {} if bitrate_bps is None or interface == "virtual" else {"bitrate": bitrate_bps}
         try:
-            self.network.connect(interface=interface, channel=channel, **kwargs)
+            virtual_can.connect(self.network, interface, channel, **kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as err:
             raise BackendInitError(f"cannot open CAN {interface}:{channel}: {err}") from err
         self.specs = {d.node_id: d for d in drives}
@@ -98,6 +99,7 @@ class CanopenMaster:
         self._got = threading.Condition()
         self._rx = {0x180 + n: (n, self.specs[n].layout.tpdo_struct) for n in self.node_ids}
         self._tx = {n: (0x200 + n, self.specs[n].layout.rpdo_struct) for n in self.node_ids}
+        self._n_drives = len(self.node_ids)
         self._heartbeat: MasterHeartbeat | None = None
         self._closed = False
         self.network.notifier.add_listener(_BusWatch(self.faults))
@@ -132,8 +134,9 @@ class CanopenMaster:
         nid, st = self._rx[cob_id]
         if len(data) == st.size:
             with self._got:
-                self._feedback[nid] = st.unpack(bytes(data))
-                self._got.notify_all()
+                self._feedback[nid] = st.unpack(data)
+                if len(self._feedback) == self._n_drives:   # one wake-up per cycle, not
+                    self._got.notify_all()                  # one per TPDO (GIL hand-offs)
 
     # -- configuration
     def sdo(self, nid: int, index: int, subindex: int = 0, value: int | None = None) -> int:

@@ -49,6 +49,7 @@ class SimDrive402:
         self.state = "SWITCH ON DISABLED"
         self._controlword = 0
         self._store = self.node.data_store
+        self._vars: dict[tuple[int, int], canopen.objectdictionary.ODVariable] = {}
         self._watch: threading.Thread | None = None
         self._master_seen = 0.0
         self._stop = threading.Event()
@@ -62,17 +63,20 @@ class SimDrive402:
         self.node.nmt.state = "PRE-OPERATIONAL"          # booted: waits for NMT start
 
     # -- object dictionary helpers
+    def _var(self, index: int, subindex: int) -> canopen.objectdictionary.ODVariable:
+        var = self._vars.get((index, subindex))
+        if var is None:                                   # looked up once per object
+            var = self.node.object_dictionary[index]
+            if subindex or not isinstance(var, canopen.objectdictionary.ODVariable):
+                var = var[subindex]
+            self._vars[(index, subindex)] = var
+        return var
+
     def get(self, index: int, subindex: int = 0) -> int:
-        var = self.node.object_dictionary[index]
-        if subindex or not isinstance(var, canopen.objectdictionary.ODVariable):
-            var = var[subindex]
-        return var.decode_raw(self.node.get_data(index, subindex))
+        return self._var(index, subindex).decode_raw(self.node.get_data(index, subindex))
 
     def _set(self, index: int, value: int, subindex: int = 0) -> None:
-        var = self.node.object_dictionary[index]
-        if not isinstance(var, canopen.objectdictionary.ODVariable):
-            var = var[subindex]
-        self._store.setdefault(index, {})[subindex] = var.encode_raw(value)
+        self._store.setdefault(index, {})[subindex] = self._var(index, subindex).encode_raw(value)
 
     def set_feedback(self, position: int, current: int = 0, velocity: int = 0) -> None:
         self._set(0x6064, position)
@@ -155,9 +159,12 @@ class SimDrive402:
     def transmit_tpdos(self) -> None:
         if not self.operational:
             return
-        get = self.node.get_data
+        store, get = self._store, self.node.get_data
         for cob, entries in self._tpdos:
-            payload = b"".join(get(i, s)[:n] for i, s, n in entries)
+            try:     # what LocalNode.get_data returns: no read callback is registered here
+                payload = b"".join(store[i][s][:n] for i, s, n in entries)
+            except KeyError:                              # an object never written: its default
+                payload = b"".join(get(i, s)[:n] for i, s, n in entries)
             self.network.send_message(cob, payload)
 
     # -- faults (injected by tests and fault drills)

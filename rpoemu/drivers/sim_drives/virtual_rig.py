@@ -26,6 +26,7 @@ import canopen
 import numpy as np
 
 from rpoemu.backend import BackendState
+from rpoemu.drivers import virtual_can
 from rpoemu.drivers.can_config import eds_path
 from rpoemu.drivers.drive_codecs import LegCodec, SmartMotorCodec
 from rpoemu.drivers.sim_drives.drive402 import SimDrive402
@@ -55,7 +56,7 @@ class VirtualRig:
         self.named: dict[str, SimDrive402] = {}
         for b in cfg.bus:
             net = canopen.Network()
-            net.connect(interface="virtual", channel=b.channel)
+            virtual_can.connect(net, "virtual", b.channel)
             net.subscribe(0x80, lambda cid, data, ts, bus=b.name: self._on_sync(bus))
             self.networks[b.name] = net
             self.by_bus[b.name] = []
