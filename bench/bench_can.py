@@ -8,7 +8,8 @@ Measures (one process; threads told apart by /proc/self/task CPU times):
   core, lateness p50/p99/max, cycles later than one period;
 - full sessions (``rpoemu run``), --backend can vs --backend sim, lockstep RTF.
 
-Usage: .venv/bin/python bench/bench_can.py [--cycles 5000] [--realtime-s 10]
+Usage: .venv/bin/python bench/bench_can.py [--cycles 5000] [--realtime-s 10] [--session-s 10]
+       [--session-runs 2]
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import calibration_line
 
 from rpoemu.drivers.can_backend import CanBackend
 from rpoemu.runtime.clock import Pacer
@@ -94,11 +96,12 @@ def session_rtf(tmp: Path, backend: str, duration: float) -> float:
     import json
 
     out = tmp / f"{backend}.mcap"
+    env = dict(os.environ, RPOEMU_RUN_DIR=str(tmp / "run"))    # not another agent's rig lock
     r = subprocess.run([sys.executable, "-m", "rpoemu.cli", "run",
                         str(REPO / "examples/flyaround.csv"), "--session",
                         str(REPO / "examples/session_can.toml"), "--backend", backend,
                         "--duration", str(duration), "--out", str(out), "--json"],
-                       capture_output=True, text=True, check=True)
+                       capture_output=True, text=True, check=True, env=env)
     s = json.loads(r.stdout[r.stdout.index("{"):])
     return duration / s["loop_wall_s"]
 
@@ -108,7 +111,10 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=5000)
     ap.add_argument("--realtime-s", type=float, default=10.0)
     ap.add_argument("--session-s", type=float, default=10.0)
+    ap.add_argument("--session-runs", type=int, default=2)
     a = ap.parse_args()
+    print(calibration_line(), f"; load average {os.getloadavg()[0]:.2f} on "
+          f"{os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         be, setup = make_backend(tmp)
@@ -133,10 +139,12 @@ def main() -> None:
             lr = loop(be, a.cycles, None)
         print(f"lockstep with the raw-frame log on: {lr['cycles_per_s']:.0f} cycles/s, master "
               f"CPU {lr['master_cpu_us_per_cycle']:.0f} us/cycle")
-        can_rtf = session_rtf(tmp, "can", a.session_s)
-        sim_rtf = session_rtf(tmp, "sim", a.session_s)
-        print(f"full session lockstep RTF, {a.session_s:g} s at 500 Hz: can {can_rtf:.2f}x, "
-              f"sim {sim_rtf:.2f}x (ratio {can_rtf / sim_rtf:.2f})")
+        for k in range(a.session_runs):                   # alternated: the same host load
+            can_rtf = session_rtf(tmp, "can", a.session_s)
+            sim_rtf = session_rtf(tmp, "sim", a.session_s)
+            print(f"full session {k + 1}, loop RTF (lockstep, {a.session_s:g} s at 500 Hz): "
+                  f"can {can_rtf:.2f}x, sim {sim_rtf:.2f}x (ratio can/sim {can_rtf / sim_rtf:.2f})"
+                  f"; load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

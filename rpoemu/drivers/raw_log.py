@@ -31,6 +31,15 @@ class _LockedWriter(can.Listener):
         with self._lock:
             self._writer.on_message_received(msg)
 
+    def send_and_log(self, send, msg: can.Message, timeout: float | None) -> None:
+        """Send, then log the frame before any frame it caused: on a virtual rig the drives
+        answer a SYNC inside ``send`` (drivers/virtual_can.py), and the master's notifier
+        thread would log those answers first."""
+        with self._lock:
+            send(msg, timeout)
+            msg.timestamp, msg.is_rx = time.time(), False
+            self._writer.on_message_received(msg)
+
     def flush(self) -> None:
         with self._lock:
             self._writer.file.flush()
@@ -58,9 +67,7 @@ class RawFrameLog:
         send = bus.send
 
         def logged_send(msg: can.Message, timeout: float | None = None) -> None:
-            send(msg, timeout)
-            msg.timestamp, msg.is_rx = time.time(), False
-            writer.on_message_received(msg)
+            writer.send_and_log(send, msg, timeout)
 
         bus.send = logged_send
 

@@ -13,11 +13,12 @@ channel registry as the stock class, so a plain ``can.Bus(interface="virtual")``
 from __future__ import annotations
 
 import queue
+import threading
 import time
 
 import can
 import canopen
-from can.interfaces.virtual import VirtualBus
+from can.interfaces.virtual import VirtualBus, channels_lock
 
 
 class CopyingVirtualBus(VirtualBus):
@@ -43,8 +44,48 @@ class CopyingVirtualBus(VirtualBus):
             raise can.CanOperationError("Could not send message to one or more recipients")
 
 
-def connect(network: canopen.Network, interface: str, channel: str, **kwargs) -> None:
-    """``network.connect``, with a :class:`CopyingVirtualBus` for ``interface="virtual"``."""
+class _Delivery:
+    """Stands in a channel's list of receive queues: ``put`` hands the frame to the receiving
+    network's listeners at once, in the sender's thread, one frame at a time (a lock), as its
+    notifier thread would have, less the thread hand-off."""
+
+    def __init__(self, network: canopen.Network) -> None:
+        self.network = network
+        self.lock = threading.RLock()
+        self.closed = threading.Event()
+
+    def put(self, msg: can.Message, block: bool = True, timeout: float | None = None) -> None:
+        notifier = self.network.notifier                # None while connect() runs
+        with self.lock:
+            for listener in notifier.listeners if notifier else self.network.listeners:
+                listener(msg)
+
+    def get(self, block: bool = True, timeout: float | None = None) -> can.Message:
+        self.closed.wait(min(timeout or 0.05, 0.05))        # its notifier thread idles
+        raise queue.Empty
+
+
+class InlineVirtualBus(CopyingVirtualBus):
+    """A virtual bus whose received frames are delivered in the sending thread (the drive side
+    of a virtual rig: a SYNC then moves the plant in the master's own thread)."""
+
+    def __init__(self, network: canopen.Network, channel: str, **kwargs) -> None:
+        super().__init__(channel=channel, **kwargs)
+        with channels_lock:
+            self.channel.remove(self.queue)
+            self.queue = _Delivery(network)
+            self.channel.append(self.queue)
+
+    def shutdown(self) -> None:
+        self.queue.closed.set()
+        super().shutdown()
+
+
+def connect(network: canopen.Network, interface: str, channel: str, inline: bool = False,
+            **kwargs) -> None:
+    """``network.connect``; on ``interface="virtual"`` with a :class:`CopyingVirtualBus`, or an
+    :class:`InlineVirtualBus` if ``inline``."""
     if interface == "virtual" and network.bus is None:
-        network.bus = CopyingVirtualBus(channel=channel, **kwargs)
+        network.bus = InlineVirtualBus(network, channel, **kwargs) if inline else \
+            CopyingVirtualBus(channel=channel, **kwargs)
     network.connect(interface=interface, channel=channel, **kwargs)

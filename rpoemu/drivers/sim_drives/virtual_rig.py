@@ -1,9 +1,10 @@
 """The drive side of a virtual CAN backend: one simulated CiA 402 drive per wheel motor and
 leg on the rig's buses (python-can virtual channels), moved by the plant simulation.
 
-On a SYNC each bus's handler waits at a barrier until every bus has seen its SYNC; the
-barrier's action then advances the plant one control period with the targets the drives hold
-(latched from the RPDOs that came before the SYNC), and each drive answers with TPDOs carrying
+The drives' networks take their frames in the sender's thread (``InlineVirtualBus``,
+drivers/virtual_can.py: no notifier thread hand-off per frame). When every bus has seen its
+SYNC, the last one advances the plant one control period with the targets the drives hold
+(latched from the RPDOs that came before the SYNC), and every drive answers with TPDOs carrying
 the state at the end of that period: the same contract as the sim backend, so lockstep runs
 compare one to one. Drive states map onto the plant as a real drive behaves:
 OPERATION ENABLED follows the target; QUICK STOP ACTIVE brakes (wheels shorted, legs on their
@@ -56,7 +57,7 @@ class VirtualRig:
         self.named: dict[str, SimDrive402] = {}
         for b in cfg.bus:
             net = canopen.Network()
-            virtual_can.connect(net, "virtual", b.channel)
+            virtual_can.connect(net, "virtual", b.channel, inline=True)
             net.subscribe(0x80, lambda cid, data, ts, bus=b.name: self._on_sync(bus))
             self.networks[b.name] = net
             self.by_bus[b.name] = []
@@ -68,7 +69,9 @@ class VirtualRig:
             self.named[d.name] = drive
             group = self.wheels if d.kind == "smartmotor" else self.legs
             group[d.index] = (drive, codecs[d.name])
-        self.barrier = threading.Barrier(len(cfg.bus), action=self._advance, timeout=2.0)
+        self._synced: set[str] = set()
+        self._sync_lock = threading.Lock()
+        self._released = False
         self.cycle = 0
         self.state: BackendState | None = None
         self.error: Exception | None = None
@@ -83,23 +86,33 @@ class VirtualRig:
         return self.state
 
     def _on_sync(self, bus: str) -> None:
-        try:
-            self.barrier.wait()
-        except threading.BrokenBarrierError:
-            return                                   # closing, or the other bus never synced
-        for drive in self.by_bus[bus]:
-            drive.transmit_tpdos()
+        """Delivered in the master's thread (virtual_can.InlineVirtualBus): the last bus's SYNC
+        of a period advances the plant, then every bus's drives answer with their TPDOs."""
+        with self._sync_lock:
+            if self._released:
+                return                               # closing, or the plant failed
+            self._synced.add(bus)
+            if len(self._synced) < len(self.networks):
+                return                               # the other buses' SYNCs are to come
+            self._synced.clear()
+            if not self._advance():
+                return
+            for drives in self.by_bus.values():
+                for drive in drives:
+                    drive.transmit_tpdos()
 
-    def _advance(self) -> None:
+    def _advance(self) -> bool:
         try:
             wheel, leg = self._commands()
             self.state = self.plant.step(wheel, leg)
         except Exception as err:  # noqa: BLE001 - reported by the backend, not the notifier
             self.error = err
-            raise
+            self._released = True                    # no drive answers a SYNC any more
+            return False
         self._publish_feedback(self.state, legs_driven=leg.mode == LegMode.CURRENT)
         self.cycle += 1
         self._fire(self.cycle * self.period_s)
+        return True
 
     def _commands(self) -> tuple[WheelCommand, LegCommand]:
         legs = [g for g in self.legs if g is not None]
@@ -176,10 +189,10 @@ class VirtualRig:
     def release(self) -> None:
         """No SYNC handler waits any more (a bus that synced alone is let go): from here on
         the drives answer SDO but no longer move the plant."""
-        self.barrier.abort()
+        self._released = True
 
     def close(self) -> None:
-        self.barrier.abort()
+        self._released = True
         for d in self.named.values():
             d.stop_heartbeat()
             d.close()
