@@ -85,7 +85,7 @@ class CanopenMaster:
         self.network = canopen.Network()
         kwargs = {} if bitrate_bps is None or interface == "virtual" else {"bitrate": bitrate_bps}
         try:
-            virtual_can.connect(self.network, interface, channel, **kwargs)
+            virtual_can.connect(self.network, interface, channel, inline=True, **kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as err:
             raise BackendInitError(f"cannot open CAN {interface}:{channel}: {err}") from err
         self.specs = {d.node_id: d for d in drives}

@@ -32,13 +32,14 @@ class _LockedWriter(can.Listener):
             self._writer.on_message_received(msg)
 
     def send_and_log(self, send, msg: can.Message, timeout: float | None) -> None:
-        """Send, then log the frame before any frame it caused: on a virtual rig the drives
-        answer a SYNC inside ``send`` (drivers/virtual_can.py), and the master's notifier
-        thread would log those answers first."""
+        """Log the frame, then send it: on virtual buses the drives answer inside ``send``
+        and the answers are logged there (drivers/virtual_can.py), after it. The lock is not
+        held across ``send``: a drive's own thread delivering a frame to the master, then
+        waiting for this file, would deadlock against it."""
         with self._lock:
-            send(msg, timeout)
             msg.timestamp, msg.is_rx = time.time(), False
             self._writer.on_message_received(msg)
+        send(msg, timeout)
 
     def flush(self) -> None:
         with self._lock:

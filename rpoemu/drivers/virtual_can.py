@@ -61,7 +61,7 @@ class _Delivery:
                 listener(msg)
 
     def get(self, block: bool = True, timeout: float | None = None) -> can.Message:
-        self.closed.wait(min(timeout or 0.05, 0.05))        # its notifier thread idles
+        self.closed.wait(min(timeout or 0.01, 0.01))        # its notifier thread idles
         raise queue.Empty
 
 
