@@ -31,6 +31,16 @@ class _LockedWriter(can.Listener):
         with self._lock:
             self._writer.on_message_received(msg)
 
+    def send_and_log(self, send, msg: can.Message, timeout: float | None) -> None:
+        """Log the frame, then send it: on virtual buses the drives answer inside ``send``
+        and the answers are logged there (drivers/virtual_can.py), after it. The lock is not
+        held across ``send``: a drive's own thread delivering a frame to the master, then
+        waiting for this file, would deadlock against it."""
+        with self._lock:
+            msg.timestamp, msg.is_rx = time.time(), False
+            self._writer.on_message_received(msg)
+        send(msg, timeout)
+
     def flush(self) -> None:
         with self._lock:
             self._writer.file.flush()
@@ -58,9 +68,7 @@ class RawFrameLog:
         send = bus.send
 
         def logged_send(msg: can.Message, timeout: float | None = None) -> None:
-            send(msg, timeout)
-            msg.timestamp, msg.is_rx = time.time(), False
-            writer.on_message_received(msg)
+            writer.send_and_log(send, msg, timeout)
 
         bus.send = logged_send
 
