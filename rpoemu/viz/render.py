@@ -11,9 +11,9 @@ import numpy as np
 from mcap.reader import make_reader
 
 from rpoemu.errors import InputError
+from rpoemu.model.rotations import quat_to_matrix
 from rpoemu.runtime.mcap_log import read_to_the_end
 from rpoemu.runtime.mcap_walk import require_mcap
-from rpoemu.traj.rotations import quat_to_matrix
 
 
 def _quat(q: dict) -> np.ndarray:

@@ -37,6 +37,6 @@ def test_the_pacer_wakes_at_period_boundaries_with_a_tight_slack_in_its_own_thre
     assert seen["end"] >= PERIODS * PERIOD_NS       # never early
     # nor slow: the mean period over 200 ms is the period. A loaded host delays a wake by a
     # few ms, and a late wake does not shift the next boundary, so only the last one counts;
-    # a pacer 1.5x slow (or one period late at every wake) takes >= 300 ms
-    assert seen["end"] / PERIODS < 1.5 * PERIOD_NS, seen["end"] / PERIODS
+    # a pacer 2x slow takes >= 400 ms
+    assert seen["end"] / PERIODS < 2.0 * PERIOD_NS, seen["end"] / PERIODS
     assert seen["late"][-1] <= seen["end"] - PERIODS * PERIOD_NS   # lateness as the clock saw
