@@ -58,11 +58,12 @@ def main() -> None:
                                                                           np.zeros(6))
     bs = convert.base_state_msg(0, 0, s.q_b, s.qd_b, s.currents_A, s.volts_V)
     ps = convert.platform_state_msg(0, 0, s)
-    b, (q, qd, qdd) = setup.plan.base, setup.plate_reference()
     w = WINDOW_PERIODS
+    (pos, vel, acc), (q, qd, qdd) = (setup.playback.base_window(0, w),
+                                     setup.playback.plate_window(0, w))
     br = BaseReference(stamp_ns=0, seq=0, period_ns=setup.period_ns,
-                       pose_m_rad=b.pos[:w].tolist(), velocity_m_s_rad_s=b.vel[:w].tolist(),
-                       acceleration_m_s2_rad_s2=b.acc[:w].tolist())
+                       pose_m_rad=pos.tolist(), velocity_m_s_rad_s=vel.tolist(),
+                       acceleration_m_s2_rad_s2=acc.tolist())
     pr = PlatformReference(stamp_ns=0, seq=0, period_ns=setup.period_ns,
                            pose_m_rad=q[:w].tolist(), velocity_m_s_rad_s=qd[:w].tolist(),
                            acceleration_m_s2_rad_s2=qdd[:w].tolist())

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rpoemu.model.rotations import matrix_to_euler_zyx
 from rpoemu.rig import RigConfig
 from rpoemu.runtime.keys import Keys
 from rpoemu.session_config import SessionConfig
+from rpoemu.traj.playback import Playback
 
 if TYPE_CHECKING:        # the planner (ruckig, scipy, numba) only where a plan is made
     from rpoemu.traj.preflight import Plan
@@ -40,7 +40,9 @@ BUS_LAYOUTS = ("shared", "mesh")
 class SessionSetup:
     rig: RigConfig
     session: SessionConfig
-    plan: Plan
+    plan: InitVar[Plan]
+    """The checked plan: only what the session plays of it is kept (:attr:`playback`), the
+    preflight's part (lab poses, platform poses) is left to be freed."""
     lockstep: bool = True
     backend: str = "sim"
     plant_rate_Hz: float | None = None
@@ -73,6 +75,13 @@ class SessionSetup:
     """Backend-specific: for "can" ``can_interface``, ``armed``, ``raw_log_prefix``,
     ``drills``, ``metrology``."""
 
+    playback: Playback = field(init=False)
+
+    def __post_init__(self, plan: Plan) -> None:
+        # a rig without a platform plays the plate's lab pose (no node moves a plate)
+        mount_m = self.rig.platform.geometry.mount_height_m if self.rig.platform else 0.0
+        self.playback = Playback.of_plan(plan, mount_m, self.period_ns * 1e-9)
+
     @property
     def keys(self) -> Keys:
         return Keys(self.rig.rig.name)
@@ -87,7 +96,7 @@ class SessionSetup:
 
     @property
     def steps(self) -> int:
-        return self.plan.base.t_s.size - 1
+        return self.playback.samples - 1
 
     @property
     def input_timeout_ns(self) -> int:
@@ -98,26 +107,14 @@ class SessionSetup:
         return round(STATE_LIVENESS_FACTOR * self.liveness_s * 1e9) if self.lockstep else \
             self.watchdog_periods * self.period_ns
 
-    def plate_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Inertial plate reference q_m (N,6) and its rate and acceleration."""
-        p = self.plan.lab
-        z = p.p_lab_m[:, 2] + self.rig.platform.geometry.mount_height_m
-        eul = matrix_to_euler_zyx(p.R_lab)
-        eul[:, 2] = np.unwrap(eul[:, 2])
-        q = np.column_stack([p.p_lab_m[:, :2], z, eul])
-        dt = self.period_ns * 1e-9
-        qd = np.gradient(q, dt, axis=0)
-        return q, qd, np.gradient(qd, dt, axis=0)
-
     def initial_state(self) -> tuple[np.ndarray, ...]:
         """Base at rest at the plan's start, castors trailing its first motion; plate on its
         reference."""
-        b = self.plan.base
+        pos, vel = self.playback.base_pos, self.playback.base_vel
         q_b = np.zeros(12)
-        q_b[:3] = b.pos[0]
-        moving = np.flatnonzero(np.hypot(b.vel[:, 0], b.vel[:, 1]) > 1e-4)
+        q_b[:3] = pos[0]
+        moving = np.flatnonzero(np.hypot(vel[:, 0], vel[:, 1]) > 1e-4)
         if moving.size:
             k = moving[0]
-            q_b[3:6] = np.arctan2(b.vel[k, 1], b.vel[k, 0]) - b.pos[0, 2]
-        q, _, _ = self.plate_reference()
-        return q_b, np.zeros(3), q[0], np.zeros(6)
+            q_b[3:6] = np.arctan2(vel[k, 1], vel[k, 0]) - pos[0, 2]
+        return q_b, np.zeros(3), self.playback.plate_q[0].copy(), np.zeros(6)

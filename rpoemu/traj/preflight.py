@@ -100,48 +100,62 @@ def make_plan(traj: RelativeTrajectory, session: SessionConfig) -> Plan:
     return Plan(poses, base, platform_poses(poses, base))
 
 
-def _base_margins(plan: Plan, rig: RigConfig, session: SessionConfig) -> dict[str, np.ndarray]:
+def _base_margins(plan: Plan, rig: RigConfig, session: SessionConfig, a: int, b: int
+                  ) -> dict[str, np.ndarray]:
+    """The base's margins of samples ``a`` to ``b - 1`` (the jerk of sample a from a - 1)."""
     s, lab, g = session.split, session.lab, rig.base.geometry
     footprint = g.R_m + g.rho_m + g.R_w_m
-    x, y = plan.base.pos[:, 0], plan.base.pos[:, 1]
+    x, y = plan.base.pos[a:b, 0], plan.base.pos[a:b, 1]
     floor = np.minimum.reduce([x - lab.floor_x_m[0], lab.floor_x_m[1] - x,
                                y - lab.floor_y_m[0], lab.floor_y_m[1] - y]) - footprint
-    v, a = np.abs(plan.base.vel), np.abs(plan.base.acc)
-    j = np.vstack([np.zeros((1, 3)), np.abs(plan.base.jerk)])
+    v, a_ = np.abs(plan.base.vel[a:b]), np.abs(plan.base.acc[a:b])
+    lo = max(a - 1, 0)
+    acc, t = plan.base.acc[lo:b], plan.base.t_s[lo:b]
+    j = np.abs(np.diff(acc, axis=0) / np.diff(t)[:, None])
+    if a == 0:
+        j = np.vstack([np.zeros((1, 3)), j])
     return {
         "floor_m": floor,
         "base_velocity_m_s": s.base_max_velocity_m_s - v[:, :2].max(axis=1),
         "base_yaw_rate_rad_s": s.base_max_yaw_rate_rad_s - v[:, 2],
-        "base_acceleration_m_s2": s.base_max_acceleration_m_s2 - a[:, :2].max(axis=1),
-        "base_yaw_acceleration_rad_s2": s.base_max_yaw_acceleration_rad_s2 - a[:, 2],
+        "base_acceleration_m_s2": s.base_max_acceleration_m_s2 - a_[:, :2].max(axis=1),
+        "base_yaw_acceleration_rad_s2": s.base_max_yaw_acceleration_rad_s2 - a_[:, 2],
         "base_jerk_m_s3": s.base_max_jerk_m_s3 - j[:, :2].max(axis=1),
         "base_yaw_jerk_rad_s3": s.base_max_yaw_jerk_rad_s3 - j[:, 2],
     }
 
 
 def check_plan(plan: Plan, rig: RigConfig, session: SessionConfig) -> PreflightReport:
-    """Smallest margin per constraint and the first violation (time, constraint, by how much)."""
-    arrays = _base_margins(plan, rig, session)
-    if rig.platform is not None:
-        kin = PlatformKinematics.from_params(rig.platform)
-        dt = 1.0 / session.split.control_rate_Hz
-        every = session.split.singularity_check_every
-        parts: dict[str, list[np.ndarray]] = {}
-        n = plan.platform_pose.shape[0]
-        for a in range(0, n, CHUNK):
+    """Smallest margin per constraint and the first violation (time, constraint, by how much).
+    ``CHUNK`` samples at a time: each margin is reduced to its minimum and its first
+    violation as it goes, so no array of a margin per sample outlives its chunk."""
+    kin = PlatformKinematics.from_params(rig.platform) if rig.platform is not None else None
+    dt = 1.0 / session.split.control_rate_Hz
+    every = session.split.singularity_check_every
+    t = plan.base.t_s
+    n = t.size
+    margins: dict[str, float] = {}
+    bad_at: dict[str, tuple[int, float]] = {}   # each constraint's first violation, by
+    for a in range(0, n, CHUNK):
+        arrays = _base_margins(plan, rig, session, a, a + CHUNK)
+        if kin is not None:
             lo = max(0, a - 1)                        # one sample of overlap for leg speed
             m = batch_margins(kin, plan.platform_pose[lo:a + CHUNK], dt,
                               rig.platform.actuator.speed_limit_m_s, every)
-            for k, val in m.items():
-                parts.setdefault(k, []).append(val[a - lo:])
-        arrays.update({f"platform_{k}": np.concatenate(v) for k, v in parts.items()})
-    t = plan.base.t_s
-    margins = {k: float(v.min()) for k, v in arrays.items()}
+            arrays.update({f"platform_{k}": val[a - lo:] for k, val in m.items()})
+        for k, v in arrays.items():
+            low = float(v.min())
+            margins[k] = min(margins[k], low) if k in margins else low
+            if k not in bad_at and low < -TOLERANCE:
+                i = int(np.flatnonzero(v < -TOLERANCE)[0])
+                bad_at[k] = (a + i, float(-v[i]))
+        del arrays
     first = None
-    for k, v in arrays.items():
-        bad = np.flatnonzero(v < -TOLERANCE)
-        if bad.size and (first is None or t[bad[0]] < first["t_s"]):
-            first = {"t_s": float(t[bad[0]]), "constraint": k, "by": float(-v[bad[0]])}
+    for k in margins:                    # in the constraints' order: the earlier wins a tie
+        if k in bad_at:
+            i, by = bad_at[k]
+            if first is None or t[i] < first["t_s"]:
+                first = {"t_s": float(t[i]), "constraint": k, "by": by}
     return PreflightReport(first is None, float(t[-1]), int(t.size), margins, first)
 
 

@@ -59,16 +59,18 @@ Write = Callable[[str, str, bytes, int], None]
 
 
 class SceneRecorder:
-    """``ref_t_ns`` (N,) and ``ref_q_m`` (N, 6): the plate's planned pose (lab) over time;
+    """``ref_t_ns`` (N,) and ``ref_q_m`` (N, 6): the plate's planned pose (lab) over time
+    (``ref_t_ns`` an int: the period of a grid from 0, a session's plan);
     ``base_path_m`` (M, >= 2): the base's planned x, y. ``offset_ns`` is added to the
     timestamps inside Foxglove's messages (they must be on the log's log_time axis)."""
 
-    def __init__(self, rig, target_lab_m, ref_t_ns: np.ndarray, ref_q_m: np.ndarray,
+    def __init__(self, rig, target_lab_m, ref_t_ns: np.ndarray | int, ref_q_m: np.ndarray,
                  base_path_m: np.ndarray, write: Write, offset_ns: int = 0) -> None:
         self.scene = RigScene(rig, target_lab_m)
         self.write, self.offset_ns = write, offset_ns
         self.every_ns = round(1e9 / FRAME_RATE_HZ)
-        self.ref_t_ns, self.ref_q_m = np.asarray(ref_t_ns), np.asarray(ref_q_m)
+        self.ref_t_ns = ref_t_ns if isinstance(ref_t_ns, int) else np.asarray(ref_t_ns)
+        self.ref_q_m = np.asarray(ref_q_m)
         self.base_path_m = np.asarray(base_path_m)
         self.limit_A = rig.base.motor.peak_current_A          # the drive's current limit
         pg = rig.platform.geometry
@@ -82,10 +84,10 @@ class SceneRecorder:
 
     @classmethod
     def of_setup(cls, setup, write: Write, offset_ns: int = 0) -> SceneRecorder:
-        q, _, _ = setup.plate_reference()
-        t = np.arange(q.shape[0], dtype=np.int64) * setup.period_ns
-        return cls(setup.rig, setup.session.lab.origin_m, t, q, setup.plan.base.pos, write,
-                   offset_ns)
+        p = setup.playback
+        # the plate's path on the period grid: an index, not an array of N stamps
+        return cls(setup.rig, setup.session.lab.origin_m, setup.period_ns, p.plate_q,
+                   p.base_pos, write, offset_ns)
 
     def _put(self, which: str, message, t_ns: int) -> None:
         topic = TOPICS[which]
@@ -99,7 +101,10 @@ class SceneRecorder:
                                             self.ref_q_m[::step, :3]), t_ns)
 
     def reference_at(self, stamp_ns: int) -> np.ndarray:
-        k = int(np.searchsorted(self.ref_t_ns, stamp_ns, side="right")) - 1
+        if isinstance(self.ref_t_ns, int):            # the last period at or before it
+            k = stamp_ns // self.ref_t_ns
+        else:
+            k = int(np.searchsorted(self.ref_t_ns, stamp_ns, side="right")) - 1
         return self.ref_q_m[min(max(k, 0), len(self.ref_q_m) - 1)]
 
     def on_message(self, t: type, msg, data: bytes, stamp_ns: int) -> None:

@@ -120,23 +120,23 @@ def test_reference_windows_have_fixed_boundaries_whatever_the_beats(make_setup, 
     assert stamps == [k * p for k in range(setup.steps + 1)]
     assert all(w.stamp_ns % (WINDOW_PERIODS * p) == 0 for w in windows)
     assert [w.pose_m_rad for w in windows[:2]] == \
-        [setup.plan.base.pos[k:k + WINDOW_PERIODS].tolist() for k in (0, WINDOW_PERIODS)]
+        [setup.playback.base_pos[k:k + WINDOW_PERIODS].tolist() for k in (0, WINDOW_PERIODS)]
 
 
 def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make_setup, bus):
     setup = make_setup()
     node = BaseControllerNode(setup, bus)
     cmds = bus.queue(setup.keys.base_cmd, WheelCommand)
-    p, b, n = setup.period_ns, setup.plan.base, WINDOW_PERIODS
+    p, b, n = setup.period_ns, setup.playback, WINDOW_PERIODS
     k0 = 20 * n                                    # mid-flight: the samples differ
     q_b, v_b, _, _ = setup.initial_state()
     qd_b = np.concatenate([v_b, np.zeros(9)])
     states = [convert.base_state_msg((k0 + j) * p, j, q_b + 0.001 * j, qd_b, [0.0] * 6,
                                      [0.0] * 6) for j in range(n + 2)]
     window = BaseReference(stamp_ns=k0 * p, seq=0, period_ns=p,
-                           pose_m_rad=b.pos[k0:k0 + n].tolist(),
-                           velocity_m_s_rad_s=b.vel[k0:k0 + n].tolist(),
-                           acceleration_m_s2_rad_s2=b.acc[k0:k0 + n].tolist())
+                           pose_m_rad=b.base_pos[k0:k0 + n].tolist(),
+                           velocity_m_s_rad_s=b.base_vel[k0:k0 + n].tolist(),
+                           acceleration_m_s2_rad_s2=b.base_acc[k0:k0 + n].tolist())
     for s in states[:3]:                           # states first: nothing to compute yet
         node.handle("base_state", s)
     assert node.computed == 0
@@ -150,20 +150,20 @@ def test_a_controller_waits_for_the_window_that_holds_its_state_s_reference(make
     ctrl = DynamicBaseController(setup.rig.controller_base_model, setup.rig.base_controller)
     for j in range(n):
         k = k0 + j
-        want = ctrl.step(k * p, BaseRef(b.pos[k], b.vel[k], b.acc[k]),
+        want = ctrl.step(k * p, BaseRef(b.base_pos[k], b.base_vel[k], b.base_acc[k]),
                          convert.base_measurement(states[j]))
         got = cmds.get(timeout=5)
         assert got.stamp_ns == (k0 + j) * p and got.values == want.values.tolist()
     assert len({tuple(r) for r in window.velocity_m_s_rad_s}) > 1
     k1 = k0 + n                                    # the next window frees the last two
     node.handle("base_ref", BaseReference(
-        stamp_ns=k1 * p, seq=1, period_ns=p, pose_m_rad=b.pos[k1:k1 + n].tolist(),
-        velocity_m_s_rad_s=b.vel[k1:k1 + n].tolist(),
-        acceleration_m_s2_rad_s2=b.acc[k1:k1 + n].tolist()))
+        stamp_ns=k1 * p, seq=1, period_ns=p, pose_m_rad=b.base_pos[k1:k1 + n].tolist(),
+        velocity_m_s_rad_s=b.base_vel[k1:k1 + n].tolist(),
+        acceleration_m_s2_rad_s2=b.base_acc[k1:k1 + n].tolist()))
     assert node.computed == n + 2 and not node.waiting
     for j in (n, n + 1):
         k = k0 + j
-        want = ctrl.step(k * p, BaseRef(b.pos[k], b.vel[k], b.acc[k]),
+        want = ctrl.step(k * p, BaseRef(b.base_pos[k], b.base_vel[k], b.base_acc[k]),
                          convert.base_measurement(states[j]))
         assert cmds.get(timeout=5).values == want.values.tolist()
 
@@ -172,14 +172,15 @@ def test_a_window_that_does_not_fit_the_session_s_periods_is_reported_not_used(m
                                                                               bus):
     setup = make_setup()
     node = BaseControllerNode(setup, bus)
-    p, b = setup.period_ns, setup.plan.base
+    p, b = setup.period_ns, setup.playback
     q_b, v_b, _, _ = setup.initial_state()
     node.handle("base_state", convert.base_state_msg(0, 0, q_b, np.concatenate(
         [v_b, np.zeros(9)]), [0.0] * 6, [0.0] * 6))
     for period_ns, stamp_ns in ((p // 2, 0), (p, p // 3)):
         node.handle("base_ref", BaseReference(
-            stamp_ns=stamp_ns, seq=0, period_ns=period_ns, pose_m_rad=b.pos[:4].tolist(),
-            velocity_m_s_rad_s=b.vel[:4].tolist(), acceleration_m_s2_rad_s2=b.acc[:4].tolist()))
+            stamp_ns=stamp_ns, seq=0, period_ns=period_ns, pose_m_rad=b.base_pos[:4].tolist(),
+            velocity_m_s_rad_s=b.base_vel[:4].tolist(),
+            acceleration_m_s2_rad_s2=b.base_acc[:4].tolist()))
     assert node.computed == 0 and node.malformed == 2 and list(node.waiting) == [0]
     assert [node.inbox.get_nowait()[0] for _ in range(2)] == ["_malformed"] * 2
 

@@ -135,8 +135,8 @@ class BaseControllerNode(_ControllerNode):
         self.ctrl = law(rig.controller_base_model, rig.base_controller)
         # load the compiled kernels now, not in the first control period
         q_b, v_b, _, _ = self.setup.initial_state()
-        b = self.setup.plan.base
-        self.ctrl.step(0, BaseRef(b.pos[0], b.vel[0], b.acc[0]),
+        pos, vel, acc = self.setup.playback.base_window(0, 1)
+        self.ctrl.step(0, BaseRef(pos[0], vel[0], acc[0]),
                        BaseMeasurement(q_b, np.concatenate([v_b, np.zeros(9)])))
         self.ctrl.reset()
 
@@ -165,7 +165,7 @@ class StewartControllerNode(_ControllerNode):
         self.ctrl = law(rig.controller_platform_model, rig.platform_controller,
                         rig.simulation.gravity_m_s2)
         q_b, v_b, q_m, qd_m = self.setup.initial_state()
-        q, qd, qdd = self.setup.plate_reference()
+        q, qd, qdd = self.setup.playback.plate_window(0, 1)
         self.ctrl.step(0, PlateRef(q[0], qd[0], qdd[0]),
                        PlatformMeasurement(q_m, qd_m, q_b[:3], v_b))
         self.ctrl.reset()

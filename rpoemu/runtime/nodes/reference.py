@@ -33,9 +33,7 @@ class ReferenceNode(Node):
     def declare(self) -> None:
         self.base_pub = self.bus.publisher(self.keys.base_ref, BaseReference)
         self.plate_pub = self.bus.publisher(self.keys.platform_ref, PlatformReference)
-        b = self.setup.plan.base
-        self.base = (b.pos, b.vel, b.acc)
-        self.plate = self.setup.plate_reference()
+        self.plan = self.setup.playback
         self.k = 0
         self.seen = -1
         self.ahead = AHEAD_LOCKSTEP if self.setup.lockstep else \
@@ -75,9 +73,10 @@ class ReferenceNode(Node):
         period = self.setup.period_ns
         self.sim_ns = t = k * period
         # only a window becomes Python lists: the whole plan as lists would be ~5.7 GB for
-        # an hour at 1 kHz, and each full GC pass over it 1.7 s (docs/benchmarks.md)
-        b = [a[k:end].tolist() for a in self.base]
-        p = [a[k:end].tolist() for a in self.plate]
+        # an hour at 1 kHz, and each full GC pass over it 1.7 s (docs/benchmarks.md); the
+        # plate's rate and acceleration are made per window (traj/playback.py)
+        b = [a.tolist() for a in self.plan.base_window(k, end)]
+        p = [a.tolist() for a in self.plan.plate_window(k, end)]
         self.base_pub.put(lambda seq: BaseReference(
             stamp_ns=t, seq=seq, period_ns=period, pose_m_rad=b[0], velocity_m_s_rad_s=b[1],
             acceleration_m_s2_rad_s2=b[2]))
