@@ -8,7 +8,7 @@ joint angles, leg speeds and distance to singularity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -91,13 +91,26 @@ def make_plan(traj: RelativeTrajectory, session: SessionConfig) -> Plan:
     dt = 1.0 / split.control_rate_Hz
     n, n_tail = (int(x) for x in plan_samples(traj, session))
     t_lab = np.arange(n + n_tail) * dt
-    t_orbit = traj.states.t_s[0] + np.minimum(t_lab, (n - 1) * dt) / lab.time_scale
-    r = sample_positions(traj.states, t_orbit)
-    q = sample_attitude(traj.attitude, t_orbit)
-    poses = replace(map_to_lab(lab, t_orbit - traj.states.t_s[0], r, q), t_s=t_lab)
-    target = base_targets(poses, split.base_smoothing_s, dt)
-    base = plan_base(t_lab, target, split, held_from=n - 1)
-    return Plan(poses, base, platform_poses(poses, base))
+    N = t_lab.size
+    p, R = np.empty((N, 3)), np.empty((N, 3, 3))
+    # sampling, mapping and the platform's poses are elementwise: made CHUNK samples at a
+    # time (the same values) so that their temporaries never span the plan
+    for a in range(0, N, CHUNK):
+        t_orbit = traj.states.t_s[0] + np.minimum(t_lab[a:a + CHUNK], (n - 1) * dt) / \
+            lab.time_scale
+        part = map_to_lab(lab, t_orbit - traj.states.t_s[0],
+                          sample_positions(traj.states, t_orbit),
+                          sample_attitude(traj.attitude, t_orbit))
+        p[a:a + CHUNK], R[a:a + CHUNK] = part.p_lab_m, part.R_lab
+    poses = LabPoses(t_lab, p, R)
+    base = plan_base(t_lab, base_targets(poses, split.base_smoothing_s, dt), split,
+                     held_from=n - 1)
+    platform = np.empty((N, 6))
+    for a in range(0, N, CHUNK):
+        s = slice(a, a + CHUNK)
+        platform[s] = platform_poses(LabPoses(t_lab[s], p[s], R[s]),
+                                     BasePath(t_lab[s], base.pos[s], base.vel[s], base.acc[s]))
+    return Plan(poses, base, platform)
 
 
 def _base_margins(plan: Plan, rig: RigConfig, session: SessionConfig, a: int, b: int

@@ -23,6 +23,8 @@ from rpoemu.model.rotations import matrix_to_euler_zyx
 from rpoemu.session_config import Split
 from rpoemu.traj.lab_map import LabPoses
 
+EULER_CHUNK = 65_536
+
 
 class PlanningError(RpoemuError):
     """ruckig could not plan the base path."""
@@ -48,7 +50,10 @@ def base_targets(poses: LabPoses, smoothing_s: float, dt_s: float) -> np.ndarray
     motion (which the platform then carries); without it the receding horizon chases the
     fine motion's velocity and acceleration and amplifies it.
     """
-    yaw = np.unwrap(matrix_to_euler_zyx(poses.R_lab)[:, 2])
+    yaw = np.empty(poses.R_lab.shape[0])
+    for a in range(0, yaw.size, EULER_CHUNK):         # elementwise: bounded temporaries
+        yaw[a:a + EULER_CHUNK] = matrix_to_euler_zyx(poses.R_lab[a:a + EULER_CHUNK])[:, 2]
+    yaw = np.unwrap(yaw)
     raw = np.column_stack([poses.p_lab_m[:, 0], poses.p_lab_m[:, 1], yaw])
     width = 2 * round(smoothing_s / dt_s / 4) + 1          # odd: centred, no time shift
     if width == 1:
