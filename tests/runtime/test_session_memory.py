@@ -30,9 +30,10 @@ RATE_HZ = 200.0
 """A reduced control rate (the plant's too): the periods, not the session seconds, are what
 a session holds memory for, and 200 Hz makes a long session cheap."""
 SHORT_S, LONG_S = 20.0, 240.0
-BUDGET_B_PER_PERIOD = 250
-"""The playback's 120 B a period, with room for the allocator's rounding; the arrays of
-before took ~420 B a period held (and more at their making)."""
+BUDGET_B_PER_PERIOD = 300
+"""The playback's 120 B a period, with room for the allocator and the log writer's index
+(measured here 194-199 B a period; before this bound, 705 B: the plan, the reference node's
+copy with the plate's rate and acceleration, the scene's stamps and poses)."""
 
 
 def _peak(tmp_path, seconds: float) -> tuple[int, int]:
