@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import time
+from collections.abc import Iterable
 
 
 def wall_ns() -> int:
@@ -58,7 +59,6 @@ def sleep_s(seconds: float) -> None:
 
 
 RT_PRIORITY_MAX = 99           # sched(7): SCHED_FIFO priorities are 1 (low) to 99 (high)
-_APPLIED: list[int] = []
 
 
 def check_realtime_priority(priority: int) -> None:
@@ -71,20 +71,28 @@ def check_realtime_priority(priority: int) -> None:
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def realtime_priority(priority: int) -> None:
-    """SCHED_FIFO at ``priority`` for every thread of this process (threads it starts later
-    inherit it); once per process. Called when the work before the session (imports,
-    compilation, planning) is done: a FIFO thread is never time-sliced against its peers,
-    so one compiling at that priority would hold a core from the others.
+def realtime_priority(priority: int, threads: Iterable[int]) -> None:
+    """SCHED_FIFO at ``priority`` for these threads of this process (native ids; threads they
+    start later inherit it). Only the control loop's: a FIFO thread is never time-sliced
+    against its peers, so a recorder compressing a chunk, or any thread busy at start, at
+    that priority holds a core from the loop (a six-process start at SCHED_FIFO for every
+    thread lost its first state for 2 s, docs/benchmarks.md).
     :raises OSError: without the right (CAP_SYS_NICE, or RLIMIT_RTPRIO >= ``priority``)"""
     import os
 
-    if _APPLIED:
-        return
     param = os.sched_param(priority)
-    for tid in os.listdir("/proc/self/task"):
+    for tid in threads:
         try:
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
         except ProcessLookupError:        # a thread that ended meanwhile
             continue
-    _APPLIED.append(priority)
+
+
+def foreign_threads() -> set[int]:
+    """This process's threads that Python did not start (Zenoh's runtime: the callbacks a
+    controller computes in, the links' I/O)."""
+    import os
+    import threading
+
+    python = {t.native_id for t in threading.enumerate()}
+    return {int(t) for t in os.listdir("/proc/self/task")} - python

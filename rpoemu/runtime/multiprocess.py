@@ -82,7 +82,7 @@ def run_router(listen: str, zenoh_file: str | None = None, secure: str | None = 
     if rt_priority:                       # before Zenoh's threads start: they inherit it
         from rpoemu.runtime.clock import realtime_priority
 
-        realtime_priority(rt_priority)
+        realtime_priority(rt_priority, [threading.get_native_id()])
     try:
         try:
             session = zenoh.open(cfg)

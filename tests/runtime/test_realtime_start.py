@@ -137,25 +137,26 @@ def test_realtime_sessions_across_processes_start_and_end_done_every_time(tmp_pa
         assert 0 <= s["missed_command_periods"] <= s["steps"]
 
 
-def _policies(pid: int) -> list[tuple[int, int]]:
-    """(policy, rt_priority) of each thread of a process: fields 41 and 40 of
+def _policies(pid: int) -> dict[int, tuple[int, int]]:
+    """(policy, rt_priority) of each thread of a process by its id: fields 41 and 40 of
     /proc/PID/task/TID/stat (proc(5)); the command name in parentheses may hold spaces."""
-    out = []
+    out = {}
     for tid in os.listdir(f"/proc/{pid}/task"):
         try:
             stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
         except OSError:                       # a thread that ended meanwhile
             continue
         fields = stat.rsplit(")", 1)[1].split()   # from field 3 (state) on
-        out.append((int(fields[38]), int(fields[37])))
+        out[int(tid)] = (int(fields[38]), int(fields[37]))
     return out
 
 
-def test_rt_priority_runs_the_session_s_threads_at_sched_fifo(tmp_path):
-    """``rpoemu run --realtime --rt-priority 10``: while it runs, every thread of the
-    process is SCHED_FIFO (policy 1) at priority 10, as /proc says; it ends done. On a host
-    that grants no SCHED_FIFO it exits 2 before anything runs, naming the option and what
-    would grant it."""
+def test_rt_priority_runs_the_control_loop_s_threads_at_sched_fifo(tmp_path):
+    """``rpoemu run --realtime --rt-priority 10``: while it runs, the control loop's threads
+    (the backend's, Zenoh's that the controllers compute in) are SCHED_FIFO (policy 1) at
+    priority 10, as /proc says, and no thread at another realtime priority; the main thread
+    and the other nodes' stay SCHED_OTHER (0); it ends done. On a host that grants no
+    SCHED_FIFO it exits 2 before anything runs, naming the option and what would grant it."""
     args = cli("run", REPO / "examples/flyaround.csv", "--duration", "4", "--realtime",
                "--rt-priority", "10", "--out", tmp_path / "s.mcap")
     if not _fifo_permitted():
@@ -163,20 +164,23 @@ def test_rt_priority_runs_the_session_s_threads_at_sched_fifo(tmp_path):
         assert r.returncode == 2 and "--rt-priority" in r.stderr and "CAP_SYS_NICE" in r.stderr
         return
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    seen: list[tuple[int, int]] = []
+    seen: dict[int, tuple[int, int]] = {}
     try:
         deadline = time.monotonic() + 240
         while p.poll() is None and time.monotonic() < deadline:
             now = _policies(p.pid)
-            if any(pol == 1 for pol, _ in now):
-                seen = now
+            if any(pol == 1 for pol, _ in now.values()):
+                time.sleep(0.5)                   # every loop node has taken it by now
+                seen = _policies(p.pid)
                 break
             time.sleep(0.05)
         out, _ = p.communicate(timeout=240)
     finally:
         p.kill()
-    assert seen, "no thread ever ran at SCHED_FIFO"
-    assert set(seen) == {(1, 10)}, seen
+    fifo = [tid for tid, pol in seen.items() if pol == (1, 10)]
+    assert len(fifo) >= 2, seen                   # the backend's thread and Zenoh's at least
+    assert set(seen.values()) == {(1, 10), (0, 0)}, seen
+    assert seen[p.pid] == (0, 0), seen            # the main thread: not on the loop
     assert p.returncode == 0, out[-3000:]
 
 

@@ -55,6 +55,7 @@ TEARDOWN = WatchdogError("teardown", "the session is being torn down")
 class BackendNode(Node):
     name = "backend"
     token_when_ready = True
+    in_loop = True
 
     def declare(self) -> None:
         self.base_pub = self.bus.publisher(self.keys.base_state, BaseState)

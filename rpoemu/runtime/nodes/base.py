@@ -11,7 +11,7 @@ import traceback
 
 from rpoemu.errors import BusError, RpoemuError
 from rpoemu.runtime.bus import Bus
-from rpoemu.runtime.clock import monotonic_ns, realtime_priority, wall_ns
+from rpoemu.runtime.clock import foreign_threads, monotonic_ns, realtime_priority, wall_ns
 from rpoemu.runtime.messages import EStop, Heartbeat, Message, SessionEvent, SessionStatus
 from rpoemu.runtime.setup import SessionSetup
 
@@ -40,6 +40,10 @@ class Node:
     poll_s = 0.05
     """How often ``tick`` runs at the latest."""
     direct = False
+    in_loop = False
+    """On the control loop's path (the backend, the controllers): with ``rt_priority`` its
+    thread and Zenoh's run at SCHED_FIFO once the session runs; the others stay
+    time-shared."""
     """Handle messages in the bus callback (under a lock) instead of the node's thread: saves
     a thread hand-off per message on the control path (the controllers; the reference node in
     lockstep)."""
@@ -138,8 +142,11 @@ class Node:
         if lost:
             self.supervisor_lost()
             return
-        if msg.state == "running" and self.setup.rt_priority and not self.setup.lockstep:
-            realtime_priority(self.setup.rt_priority)   # checked at the start: permitted
+        if msg.state == "running" and self.in_loop and self.setup.rt_priority and \
+                not self.setup.lockstep and self._thread is not None:
+            # its own thread and Zenoh's; permitted (checked at the start)
+            realtime_priority(self.setup.rt_priority,
+                              {self._thread.native_id, *foreign_threads()})
         self.inbox.put(("status", msg))
 
     def _on_supervisor_token(self, key: str, alive: bool) -> None:

@@ -39,6 +39,7 @@ class _ControllerNode(Node):
     ref_topic = ""
     """The reference windows' topic; the other input is the state."""
     direct = True
+    in_loop = True
 
     def declare(self) -> None:
         self.windows: deque[tuple[int, int, ReferenceWindow]] = deque()
