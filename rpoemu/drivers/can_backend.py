@@ -292,15 +292,17 @@ class CanBackend(Backend):
             if self.masters and not self._stopped:
                 self.emergency_stop()             # leave every drive stopped, brakes on
         finally:
+            # a virtual rig's drives go first: once a master stops its heartbeat they would
+            # each report its loss (EMCY 0x8130) into the log after the session's end
+            if self.sim is not None:
+                self.sim.close()
+                self.sim = None
             for m in self.masters.values():
                 try:
                     m.close()
                 except (can.CanError, OSError) as err:
                     self.notices.append(f"{m.name}: close failed: {err}")
             self.masters = {}
-            if self.sim is not None:
-                self.sim.close()
-                self.sim = None
             if self.raw is not None:
                 self.raw.close()
                 self.raw = None
