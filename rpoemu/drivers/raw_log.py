@@ -26,10 +26,14 @@ class _LockedWriter(can.Listener):
     def __init__(self, path: Path, channel: str) -> None:
         self._writer = can.CanutilsLogWriter(path, channel=channel)
         self._lock = threading.Lock()
+        self._closed = False
+        """Stopped: a frame that comes later (a drive's cyclic heartbeat whose task was
+        stopped mid-send, delivered inline by a virtual bus) is not logged, not an error."""
 
     def on_message_received(self, msg: can.Message) -> None:
         with self._lock:
-            self._writer.on_message_received(msg)
+            if not self._closed:
+                self._writer.on_message_received(msg)
 
     def send_and_log(self, send, msg: can.Message, timeout: float | None) -> None:
         """Log the frame, then send it: on virtual buses the drives answer inside ``send``
@@ -37,17 +41,21 @@ class _LockedWriter(can.Listener):
         held across ``send``: a drive's own thread delivering a frame to the master, then
         waiting for this file, would deadlock against it."""
         with self._lock:
-            msg.timestamp, msg.is_rx = time.time(), False
-            self._writer.on_message_received(msg)
+            if not self._closed:
+                msg.timestamp, msg.is_rx = time.time(), False
+                self._writer.on_message_received(msg)
         send(msg, timeout)
 
     def flush(self) -> None:
         with self._lock:
-            self._writer.file.flush()
+            if not self._closed:
+                self._writer.file.flush()
 
     def stop(self) -> None:
         with self._lock:
-            self._writer.stop()
+            if not self._closed:
+                self._closed = True
+                self._writer.stop()
 
 
 class RawFrameLog:

@@ -24,6 +24,10 @@ MATCH_WAIT_S = 2.0
 """At most this long for the router to know of the echo subscription before the put."""
 
 
+SUPERVISOR_GRACE_S = 1.0
+"""After the backend's braking event, how long the supervisor's own answer is waited for
+before the confirmation names the backend alone (the two race: either may come first)."""
+
 def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
     """Put the e-stop on ``cfg``'s bus; the exit code and what to tell the operator."""
     import zenoh
@@ -36,11 +40,13 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
     keys = Keys(rig)
     seen: list[SessionStatus] = []
     answered, echoed = threading.Event(), threading.Event()
+    supervised = threading.Event()          # the supervisor's own answer
     source = f"operator@{socket.gethostname()}"
 
     def on_status(msg: SessionStatus) -> None:
         seen.append(msg)
         if msg.state in STOP_SEEN:
+            supervised.set()
             answered.set()
 
     braking: list[str] = []
@@ -73,6 +79,9 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
         pub.put(lambda seq: EStop(stamp_ns=0, seq=seq, source=source, reason=reason))
         t0 = time.monotonic()
         answered.wait(timeout_s)
+        took_s = time.monotonic() - t0
+        if answered.is_set() and not supervised.is_set():   # the backend's braking first:
+            supervised.wait(SUPERVISOR_GRACE_S)                # the supervisor may be a hop behind
         if not answered.is_set():
             echoed.wait(max(0.0, t0 + timeout_s - time.monotonic()) + 0.5)
             alive = any(True for r in bus.session.liveliness().get(
@@ -85,8 +94,9 @@ def send(cfg, rig: str, reason: str, timeout_s: float) -> tuple[int, str]:
     if answered.is_set():
         last = next((m for m in reversed(seen) if m.state in STOP_SEEN), None)
         by = f"session {last.state}: {last.reason}" if last is not None else \
-            f"the backend: {braking[0]} (the supervisor did not answer)"
-        return EXIT_CONFIRMED, f"e-stop confirmed after {time.monotonic() - t0:.2f} s: {by}"
+            f"the backend: {braking[0]} (the supervisor did not answer within " \
+            f"{SUPERVISOR_GRACE_S:g} s of it)"
+        return EXIT_CONFIRMED, f"e-stop confirmed after {took_s:.2f} s: {by}"
     if not echoed.is_set():
         return EXIT_DENIED, (f"e-stop DENIED on rig {rig!r}: the router did not pass it (not "
                              "even back to this terminal): it refused this certificate's put "
